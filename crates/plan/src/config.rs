@@ -1,0 +1,240 @@
+//! Planner configuration (paper Table 4) and termination conditions.
+
+use std::time::Duration;
+
+use serde::{Deserialize, Serialize};
+
+use crate::model::ModelThresholds;
+
+/// ELAST planner parameters; the defaults are the paper's (Table 4, A.3.2).
+///
+/// Missing fields take their defaults when deserialised, unknown fields are an
+/// error (a misspelt parameter must not be silently ignored).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PlannerConfig {
+    /// Sampling iterations per query, rejected samples included (5000; the
+    /// paper uses 2500 for block-param, planar-robot and cable).
+    pub n_iter: usize,
+    /// Probability of picking the node to expand uniformly (0.2).
+    pub p_uniform: f64,
+    /// Probability of picking it with weight `1 / (1 + #reachable
+    /// neighbours)` (0.78).
+    pub p_bias: f64,
+    /// Probability of picking the node closest to the goal (0.02).
+    pub p_goal: f64,
+    /// Choose the cheapest reachable neighbour as the new node's parent
+    /// (paper Fig. 5d). Off: the expanded node is always the parent.
+    pub choose_parent: bool,
+    /// Rewire neighbours through the new node when that lowers their cost
+    /// (paper Fig. 5e-f).
+    pub rewire: bool,
+    /// Goal region radius; `None`: the model's `r_neigh`.
+    pub goal_radius: Option<f32>,
+    /// Override of the model's `r_neigh`.
+    pub r_neigh: Option<f32>,
+    /// Override of the model's `r_discard`.
+    pub r_discard: Option<f32>,
+    /// Override of the model's `tau_t`.
+    pub tau_t: Option<f32>,
+    /// Override of the model's `tau_e`.
+    pub tau_e: Option<f32>,
+    /// Candidates drawn, expanded and density-checked per network call (not
+    /// in the paper; see the crate docs). 1 is the paper's strictly
+    /// sequential loop.
+    pub batch_size: usize,
+    /// Stop as soon as a node reaches the goal region instead of using every
+    /// iteration to improve the path (off, as in the paper's fixed `n_iter`).
+    pub stop_at_goal: bool,
+    /// Seed of the planner's random stream.
+    pub seed: u64,
+}
+
+impl Default for PlannerConfig {
+    fn default() -> Self {
+        Self {
+            n_iter: 5000,
+            p_uniform: 0.2,
+            p_bias: 0.78,
+            p_goal: 0.02,
+            choose_parent: true,
+            rewire: true,
+            goal_radius: None,
+            r_neigh: None,
+            r_discard: None,
+            tau_t: None,
+            tau_e: None,
+            batch_size: 16,
+            stop_at_goal: false,
+            seed: 0,
+        }
+    }
+}
+
+/// A configuration or threshold that cannot be planned with.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum ConfigError {
+    /// A probability outside `[0, 1]` (or NaN).
+    #[error("{name} = {value} is not a probability in [0, 1]")]
+    Probability {
+        /// Parameter name.
+        name: &'static str,
+        /// Its value.
+        value: f64,
+    },
+    /// `p_uniform + p_bias + p_goal` is not 1.
+    #[error("p_uniform + p_bias + p_goal = {sum}, must be 1")]
+    MixtureSum {
+        /// The sum.
+        sum: f64,
+    },
+    /// A radius below zero (or NaN or infinite).
+    #[error("{name} = {value} must be a finite radius >= 0")]
+    NegativeRadius {
+        /// Parameter name.
+        name: &'static str,
+        /// Its value.
+        value: f32,
+    },
+    /// `r_neigh` must be strictly positive: it sizes the neighbour search.
+    #[error("r_neigh = {0} must be > 0")]
+    ZeroNeighbourRadius(f32),
+    /// A threshold that is NaN.
+    #[error("{0} is NaN")]
+    NanThreshold(&'static str),
+    /// `n_iter = 0`.
+    #[error("n_iter must be at least 1")]
+    ZeroIterations,
+    /// `batch_size = 0`.
+    #[error("batch_size must be at least 1")]
+    ZeroBatch,
+}
+
+/// The thresholds a query runs with: the model's, overridden by the config.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EffectiveThresholds {
+    /// Model thresholds after overrides.
+    pub model: ModelThresholds,
+    /// Goal region radius.
+    pub goal_radius: f32,
+}
+
+impl PlannerConfig {
+    /// Checks every parameter; see [`ConfigError`].
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        if self.n_iter == 0 {
+            return Err(ConfigError::ZeroIterations);
+        }
+        if self.batch_size == 0 {
+            return Err(ConfigError::ZeroBatch);
+        }
+        for (name, value) in [
+            ("p_uniform", self.p_uniform),
+            ("p_bias", self.p_bias),
+            ("p_goal", self.p_goal),
+        ] {
+            if !(0.0..=1.0).contains(&value) {
+                return Err(ConfigError::Probability { name, value });
+            }
+        }
+        let sum = self.p_uniform + self.p_bias + self.p_goal;
+        if (sum - 1.0).abs() > 1e-6 {
+            return Err(ConfigError::MixtureSum { sum });
+        }
+        for (name, value) in [
+            ("goal_radius", self.goal_radius),
+            ("r_neigh", self.r_neigh),
+            ("r_discard", self.r_discard),
+        ] {
+            if let Some(v) = value {
+                check_radius(name, v)?;
+            }
+        }
+        if self.r_neigh == Some(0.0) {
+            return Err(ConfigError::ZeroNeighbourRadius(0.0));
+        }
+        for (name, value) in [("tau_t", self.tau_t), ("tau_e", self.tau_e)] {
+            if value.is_some_and(f32::is_nan) {
+                return Err(ConfigError::NanThreshold(name));
+            }
+        }
+        Ok(())
+    }
+
+    /// The model's thresholds with this config's overrides applied, checked.
+    pub fn effective(&self, model: ModelThresholds) -> Result<EffectiveThresholds, ConfigError> {
+        let m = ModelThresholds {
+            tau_t: self.tau_t.unwrap_or(model.tau_t),
+            tau_e: self.tau_e.unwrap_or(model.tau_e),
+            r_neigh: self.r_neigh.unwrap_or(model.r_neigh),
+            r_discard: self.r_discard.unwrap_or(model.r_discard),
+        };
+        check_radius("r_neigh", m.r_neigh)?;
+        if m.r_neigh <= 0.0 {
+            return Err(ConfigError::ZeroNeighbourRadius(m.r_neigh));
+        }
+        check_radius("r_discard", m.r_discard)?;
+        if m.tau_t.is_nan() {
+            return Err(ConfigError::NanThreshold("tau_t"));
+        }
+        if m.tau_e.is_nan() {
+            return Err(ConfigError::NanThreshold("tau_e"));
+        }
+        let goal_radius = self.goal_radius.unwrap_or(m.r_neigh);
+        check_radius("goal_radius", goal_radius)?;
+        Ok(EffectiveThresholds {
+            model: m,
+            goal_radius,
+        })
+    }
+}
+
+fn check_radius(name: &'static str, value: f32) -> Result<(), ConfigError> {
+    if value.is_finite() && value >= 0.0 {
+        Ok(())
+    } else {
+        Err(ConfigError::NegativeRadius { name, value })
+    }
+}
+
+/// When a query stops: after an iteration count and/or a wall-clock budget,
+/// whichever comes first (like OMPL's combined termination conditions).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Termination {
+    /// Maximum sampling iterations (rejected samples included).
+    pub max_iterations: Option<usize>,
+    /// Maximum wall-clock time. Checked between candidates, so a query may
+    /// overrun by one batch of network calls.
+    pub time_budget: Option<Duration>,
+}
+
+impl Termination {
+    /// Stop after `n` iterations.
+    pub fn iterations(n: usize) -> Self {
+        Self {
+            max_iterations: Some(n),
+            time_budget: None,
+        }
+    }
+
+    /// Stop after `d` of wall-clock time.
+    pub fn time(d: Duration) -> Self {
+        Self {
+            max_iterations: None,
+            time_budget: Some(d),
+        }
+    }
+
+    /// Stop after `n` iterations or `d`, whichever comes first.
+    pub fn iterations_or_time(n: usize, d: Duration) -> Self {
+        Self {
+            max_iterations: Some(n),
+            time_budget: Some(d),
+        }
+    }
+
+    /// The config's `n_iter`.
+    pub fn from_config(config: &PlannerConfig) -> Self {
+        Self::iterations(config.n_iter)
+    }
+}

@@ -1,0 +1,145 @@
+//! Anti-aliased top-down rendering of the workspace `[-1, 1]^2` with tiny-skia.
+//!
+//! The static part of a scene (background, walls, obstacles) is drawn once into
+//! a cached pixmap; each frame copies it and draws the agent on top, which keeps
+//! step + render well above 20k frames/s at 64x64.
+
+use tiny_skia::{Color, FillRule, LineCap, Paint, PathBuilder, Pixmap, Rect, Stroke, Transform};
+
+use crate::SimError;
+
+pub const WHITE: [u8; 3] = [255, 255, 255];
+pub const WALL: [u8; 3] = [70, 70, 70];
+pub const OBSTACLE: [u8; 3] = [210, 30, 30];
+pub const AGENT: [u8; 3] = [0, 160, 0];
+pub const ARM: [u8; 3] = [30, 60, 210];
+pub const GRIPPER: [u8; 3] = [0, 90, 0];
+
+/// A pixmap with the world-to-pixel transform of the `[-1, 1]^2` workspace
+/// (`y` up, top row first).
+pub struct Canvas {
+    pixmap: Pixmap,
+    size: usize,
+}
+
+fn paint(color: [u8; 3]) -> Paint<'static> {
+    let mut p = Paint::default();
+    p.set_color(Color::from_rgba8(color[0], color[1], color[2], 255));
+    p.anti_alias = true;
+    p
+}
+
+impl Canvas {
+    pub fn new(size: usize) -> Result<Self, SimError> {
+        let side = u32::try_from(size)
+            .ok()
+            .filter(|&s| (8..=4096).contains(&s))
+            .ok_or_else(|| SimError::Invalid(format!("resolution {size} must be in 8..=4096")))?;
+        let pixmap = Pixmap::new(side, side)
+            .ok_or_else(|| SimError::Invalid(format!("cannot allocate a {size}x{size} image")))?;
+        Ok(Canvas { pixmap, size })
+    }
+
+    pub fn size(&self) -> usize {
+        self.size
+    }
+
+    /// World units to pixels: `[-1, 1]` maps onto `[0, size]`.
+    fn transform(&self) -> Transform {
+        let s = self.size as f32 / 2.0;
+        Transform::from_row(s, 0.0, 0.0, -s, s, s)
+    }
+
+    pub fn clear(&mut self, color: [u8; 3]) {
+        self.pixmap
+            .fill(Color::from_rgba8(color[0], color[1], color[2], 255));
+    }
+
+    pub fn copy_from(&mut self, other: &Canvas) {
+        self.pixmap.data_mut().copy_from_slice(other.pixmap.data());
+    }
+
+    /// Axis-aligned box given by its corners in world coordinates.
+    pub fn fill_box(&mut self, min: [f32; 2], max: [f32; 2], color: [u8; 3]) {
+        if let Some(rect) = Rect::from_ltrb(min[0], min[1], max[0], max[1]) {
+            let t = self.transform();
+            self.pixmap.fill_rect(rect, &paint(color), t, None);
+        }
+    }
+
+    pub fn fill_circle(&mut self, center: [f32; 2], radius: f32, color: [u8; 3]) {
+        if let Some(path) = PathBuilder::from_circle(center[0], center[1], radius) {
+            let t = self.transform();
+            self.pixmap
+                .fill_path(&path, &paint(color), FillRule::Winding, t, None);
+        }
+    }
+
+    /// A capsule: the segment `a-b` thickened by `radius`, round ends.
+    pub fn capsule(&mut self, a: [f32; 2], b: [f32; 2], radius: f32, color: [u8; 3]) {
+        let mut pb = PathBuilder::new();
+        pb.move_to(a[0], a[1]);
+        pb.line_to(b[0], b[1]);
+        if let Some(path) = pb.finish() {
+            let stroke = Stroke {
+                width: 2.0 * radius,
+                line_cap: LineCap::Round,
+                ..Stroke::default()
+            };
+            let t = self.transform();
+            self.pixmap
+                .stroke_path(&path, &paint(color), &stroke, t, None);
+        }
+    }
+
+    /// A polyline of thickness `width` (world units), for drawing plans.
+    pub fn polyline(&mut self, points: &[[f32; 2]], width: f32, color: [u8; 3]) {
+        let mut pb = PathBuilder::new();
+        let Some(first) = points.first() else { return };
+        pb.move_to(first[0], first[1]);
+        for p in &points[1..] {
+            pb.line_to(p[0], p[1]);
+        }
+        if let Some(path) = pb.finish() {
+            let stroke = Stroke {
+                width,
+                line_cap: LineCap::Round,
+                ..Stroke::default()
+            };
+            let t = self.transform();
+            self.pixmap
+                .stroke_path(&path, &paint(color), &stroke, t, None);
+        }
+    }
+
+    /// Copy into an RGB buffer of `size * size * 3` bytes. The background is
+    /// opaque, so premultiplied and straight colour coincide.
+    pub fn write_rgb(&self, out: &mut [u8]) -> Result<(), SimError> {
+        let expected = self.size * self.size * 3;
+        if out.len() != expected {
+            return Err(SimError::Buffer {
+                got: out.len(),
+                expected,
+                what: "RGB image",
+            });
+        }
+        for (dst, src) in out
+            .chunks_exact_mut(3)
+            .zip(self.pixmap.data().chunks_exact(4))
+        {
+            dst.copy_from_slice(&src[..3]);
+        }
+        Ok(())
+    }
+
+    pub fn pixmap(&self) -> &Pixmap {
+        &self.pixmap
+    }
+}
+
+/// World position to (fractional) pixel coordinates `(column, row)`, matching
+/// [`Canvas`]: pixel `(c, r)` covers `[c, c+1) x [r, r+1)`.
+pub fn world_to_pixel(p: [f32; 2], size: usize) -> [f32; 2] {
+    let s = size as f32 / 2.0;
+    [(p[0] + 1.0) * s, (1.0 - p[1]) * s]
+}
