@@ -1,1 +1,448 @@
-fn main() {}
+//! `elast`: the command line over the elast libraries.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+use clap::{Args, Parser, Subcommand};
+use elast_sim::dataset::{CollectSize, CollectSpec, Dataset, collect};
+use elast_sim::figures::{dataset_montage, testcase_panels};
+use elast_sim::oracle::{OracleEpisode, SearchConfig, run_closed_loop};
+use elast_sim::testcases::{SUITES, TEST_SEED, TestSuite, generate, levels, suite_name};
+use elast_sim::{ENV_NAMES, make_env};
+use indicatif::{ProgressBar, ProgressStyle};
+use rayon::prelude::*;
+
+#[derive(Parser)]
+#[command(
+    name = "elast",
+    version,
+    about = "Expansive Latent Space Trees: long-horizon control from images by planning in a learned latent space",
+    long_about = "Expansive Latent Space Trees: long-horizon control from images by planning in a learned latent space.\n\n\
+        Environments: block-s (levels medium, hard), block-asym, block-param, planar-robot, cable.\n\
+        Start with `elast demo`; every subcommand has its own --help."
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Quick end-to-end demo on block-s: collect a small dataset, build test
+    /// cases, run the oracle, and write pictures under --out.
+    Demo(DemoArgs),
+    /// Collect a random-interaction dataset (.npz) and a montage PNG of its frames.
+    Collect(CollectArgs),
+    /// Build the fixed test cases of an env (JSON), each with a witness action
+    /// sequence that proves it solvable, and a PNG of them drawn on the scene.
+    Testcases(TestcasesArgs),
+    /// Run the true-state oracle planner in closed loop on test cases and print
+    /// its success rate and mean steps beside the witnesses' mean length.
+    Oracle(OracleArgs),
+}
+
+#[derive(Args)]
+struct EnvArgs {
+    /// Environment: block-s, block-asym, block-param, planar-robot or cable.
+    #[arg(long, default_value = "block-s")]
+    env: String,
+    /// A block-world layout TOML file replacing the built-in layout (block envs).
+    #[arg(long)]
+    layout: Option<PathBuf>,
+}
+
+#[derive(Args)]
+struct CollectArgs {
+    #[command(flatten)]
+    env: EnvArgs,
+    /// Small dataset for tests and demos instead of the paper's size.
+    #[arg(long)]
+    quick: bool,
+    /// Override the number of episodes (per context for context envs).
+    #[arg(long)]
+    episodes: Option<usize>,
+    /// Override the number of contexts (context envs only).
+    #[arg(long)]
+    contexts: Option<usize>,
+    /// Override the frames per episode.
+    #[arg(long)]
+    episode_len: Option<usize>,
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Image side in pixels.
+    #[arg(long, default_value_t = 64)]
+    resolution: usize,
+    /// Output file (default data/<env>-seed<seed>.npz); the montage goes beside it.
+    #[arg(long)]
+    out: Option<PathBuf>,
+}
+
+#[derive(Args)]
+struct TestcasesArgs {
+    #[command(flatten)]
+    env: EnvArgs,
+    /// Level (block-s: medium or hard). Without it, every level of the env.
+    #[arg(long)]
+    level: Option<String>,
+    /// Build every env's suites.
+    #[arg(long)]
+    all: bool,
+    #[arg(long, default_value_t = 100)]
+    n: usize,
+    #[arg(long, default_value_t = TEST_SEED)]
+    seed: u64,
+    /// Output folder: <out>/<suite>.json and <suite>.png.
+    #[arg(long, default_value = "data/testcases")]
+    out: PathBuf,
+}
+
+#[derive(Args)]
+struct OracleArgs {
+    #[command(flatten)]
+    env: EnvArgs,
+    #[arg(long)]
+    level: Option<String>,
+    /// Every env's suites.
+    #[arg(long)]
+    all: bool,
+    /// Folder of test-case files; missing suites are generated into it first.
+    #[arg(long, default_value = "data/testcases")]
+    cases: PathBuf,
+    /// Number of test cases when they must be generated.
+    #[arg(long, default_value_t = 100)]
+    n: usize,
+    /// Write per-episode results as JSON here.
+    #[arg(long)]
+    json: Option<PathBuf>,
+}
+
+#[derive(Args)]
+struct DemoArgs {
+    #[arg(long, default_value = "out/demo")]
+    out: PathBuf,
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+}
+
+fn bar(len: usize, what: &str) -> ProgressBar {
+    let pb = ProgressBar::new(len as u64);
+    if let Ok(style) =
+        ProgressStyle::with_template("{msg:>14} [{bar:36}] {pos}/{len} ({elapsed}, eta {eta})")
+    {
+        pb.set_style(style.progress_chars("=> "));
+    }
+    pb.set_message(what.to_string());
+    pb
+}
+
+fn check_env(name: &str, layout: Option<&Path>) -> Result<()> {
+    if layout.is_none() && !ENV_NAMES.contains(&name) {
+        bail!(
+            "unknown environment '{name}'; known environments: {}",
+            ENV_NAMES.join(", ")
+        );
+    }
+    Ok(())
+}
+
+fn run_collect(args: &CollectArgs) -> Result<PathBuf> {
+    let env = &args.env.env;
+    check_env(env, args.env.layout.as_deref())?;
+    let probe = make_env(env, args.env.layout.as_deref(), args.resolution)?;
+    let context_env = probe.context_dim() > 0;
+    let mut size = if args.quick {
+        CollectSize::quick(context_env)
+    } else {
+        CollectSize::paper(context_env)
+    };
+    if let Some(e) = args.episodes {
+        size.episodes_per_context = e;
+    }
+    if let Some(c) = args.contexts {
+        if !context_env {
+            bail!(
+                "--contexts is only for context envs (block-param, planar-robot); {env} has none"
+            );
+        }
+        size.contexts = c;
+    }
+    if let Some(l) = args.episode_len {
+        size.episode_len = l;
+    }
+    let out = args
+        .out
+        .clone()
+        .unwrap_or_else(|| elast_sim::dataset::default_path(env, args.seed));
+    let pb = bar(size.episodes(), "episodes");
+    let began = Instant::now();
+    let spec = CollectSpec {
+        env,
+        layout: args.env.layout.as_deref(),
+        resolution: args.resolution,
+        size,
+        seed: args.seed,
+    };
+    let data = collect(&spec, &|done| pb.set_position(done as u64))?;
+    pb.finish_and_clear();
+    let collected = began.elapsed();
+    data.save(&out)
+        .with_context(|| format!("writing {}", out.display()))?;
+    let montage = out.with_extension("png");
+    dataset_montage(&data, 64, &montage)?;
+    println!(
+        "collected {} frames ({} episodes) of {env} in {:.2} s (saved in {:.2} s total): {}\nmontage: {}",
+        data.len(),
+        size.episodes(),
+        collected.as_secs_f64(),
+        began.elapsed().as_secs_f64(),
+        out.display(),
+        montage.display()
+    );
+    Ok(out)
+}
+
+/// The suites a command addresses: one, every level of one env, or all.
+fn suites_for(env: &str, level: Option<&str>, all: bool) -> Result<Vec<(String, Option<String>)>> {
+    if all {
+        return Ok(SUITES
+            .iter()
+            .map(|(e, l)| (e.to_string(), l.map(str::to_string)))
+            .collect());
+    }
+    let lv = levels(env);
+    match level {
+        Some(l) => {
+            if !lv.contains(&l) {
+                bail!(
+                    "level '{l}' is not a level of {env} (levels: {})",
+                    if lv.is_empty() {
+                        "none".into()
+                    } else {
+                        lv.join(", ")
+                    }
+                );
+            }
+            Ok(vec![(env.to_string(), Some(l.to_string()))])
+        }
+        None if lv.is_empty() => Ok(vec![(env.to_string(), None)]),
+        None => Ok(lv
+            .iter()
+            .map(|l| (env.to_string(), Some(l.to_string())))
+            .collect()),
+    }
+}
+
+fn build_suite(
+    env: &str,
+    level: Option<&str>,
+    layout: Option<&Path>,
+    n: usize,
+    seed: u64,
+    out: &Path,
+) -> Result<TestSuite> {
+    let name = suite_name(env, level);
+    let pb = bar(n, &name);
+    let began = Instant::now();
+    let suite = generate(env, level, layout, n, seed, &|k| pb.set_position(k as u64))?;
+    pb.finish_and_clear();
+    let json = out.join(format!("{name}.json"));
+    suite.save(&json)?;
+    let png = out.join(format!("{name}.png"));
+    testcase_panels(&suite, layout, 16, 160, &png)?;
+    println!(
+        "{name}: {} test cases in {:.1} s, witness mean {:.1} steps (max steps {}): {} and {}",
+        suite.cases.len(),
+        began.elapsed().as_secs_f64(),
+        suite.mean_witness_steps(),
+        suite.max_steps,
+        json.display(),
+        png.display()
+    );
+    Ok(suite)
+}
+
+fn run_testcases(args: &TestcasesArgs) -> Result<()> {
+    check_env(&args.env.env, args.env.layout.as_deref())?;
+    for (env, level) in suites_for(&args.env.env, args.level.as_deref(), args.all)? {
+        build_suite(
+            &env,
+            level.as_deref(),
+            args.env.layout.as_deref(),
+            args.n,
+            args.seed,
+            &args.out,
+        )?;
+    }
+    Ok(())
+}
+
+fn load_or_build(
+    env: &str,
+    level: Option<&str>,
+    layout: Option<&Path>,
+    dir: &Path,
+    n: usize,
+) -> Result<TestSuite> {
+    let path = dir.join(format!("{}.json", suite_name(env, level)));
+    if path.exists() {
+        let suite = TestSuite::load(&path)?;
+        if suite.env != env || suite.level.as_deref() != level {
+            bail!(
+                "{}: holds test cases of {} {:?}, not {env} {level:?}",
+                path.display(),
+                suite.env,
+                suite.level
+            );
+        }
+        return Ok(suite);
+    }
+    build_suite(env, level, layout, n, TEST_SEED, dir)
+}
+
+fn run_oracle_suite(suite: &TestSuite, layout: Option<&Path>) -> Result<Vec<OracleEpisode>> {
+    let cfg = SearchConfig::for_env(&suite.env);
+    let pb = bar(suite.cases.len(), "oracle");
+    let done = std::sync::atomic::AtomicUsize::new(0);
+    let episodes: Vec<OracleEpisode> = suite
+        .cases
+        .par_iter()
+        .map_init(
+            || {
+                (
+                    make_env(&suite.env, layout, 32),
+                    make_env(&suite.env, layout, 32),
+                )
+            },
+            |(world, model), case| -> Result<OracleEpisode> {
+                let (Ok(world), Ok(model)) = (world.as_mut(), model.as_mut()) else {
+                    bail!("cannot build env {}", suite.env);
+                };
+                let d = &case.draft;
+                let ep = run_closed_loop(
+                    world.as_mut(),
+                    model.as_mut(),
+                    &d.context,
+                    &d.start,
+                    &d.goal,
+                    &cfg,
+                )?;
+                pb.set_position(done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) as u64 + 1);
+                Ok(ep)
+            },
+        )
+        .collect::<Result<_>>()?;
+    pb.finish_and_clear();
+    Ok(episodes)
+}
+
+fn run_oracle(args: &OracleArgs) -> Result<()> {
+    check_env(&args.env.env, args.env.layout.as_deref())?;
+    let mut records = Vec::new();
+    println!(
+        "{:<16} {:>7} {:>8} {:>10} {:>10} {:>9}",
+        "suite", "cases", "success", "steps", "witness", "plan s"
+    );
+    for (env, level) in suites_for(&args.env.env, args.level.as_deref(), args.all)? {
+        let suite = load_or_build(
+            &env,
+            level.as_deref(),
+            args.env.layout.as_deref(),
+            &args.cases,
+            args.n,
+        )?;
+        let began = Instant::now();
+        let eps = run_oracle_suite(&suite, args.env.layout.as_deref())?;
+        let ok: Vec<&OracleEpisode> = eps.iter().filter(|e| e.success).collect();
+        let rate = ok.len() as f64 / eps.len().max(1) as f64;
+        let steps = ok.iter().map(|e| e.steps as f64).sum::<f64>() / ok.len().max(1) as f64;
+        let plan: f64 =
+            eps.iter().map(|e| e.planning_seconds).sum::<f64>() / eps.len().max(1) as f64;
+        println!(
+            "{:<16} {:>7} {:>8.2} {:>10.1} {:>10.1} {:>9.3}   ({:.1} s)",
+            suite_name(&env, level.as_deref()),
+            eps.len(),
+            rate,
+            steps,
+            suite.mean_witness_steps(),
+            plan,
+            began.elapsed().as_secs_f64()
+        );
+        records.push(serde_json::json!({
+            "suite": suite_name(&env, level.as_deref()),
+            "success_rate": rate,
+            "mean_steps_successful": steps,
+            "mean_witness_steps": suite.mean_witness_steps(),
+            "episodes": eps,
+        }));
+    }
+    if let Some(path) = &args.json {
+        let text = serde_json::to_string_pretty(&records)?;
+        elast_sim::npz::write_atomic(path, |f| std::io::Write::write_all(f, text.as_bytes()))?;
+        println!("per-episode results: {}", path.display());
+    }
+    Ok(())
+}
+
+fn run_demo(args: &DemoArgs) -> Result<()> {
+    let began = Instant::now();
+    println!(
+        "elast demo: block-s, quick preset, output in {}",
+        args.out.display()
+    );
+    let data_path = args.out.join("block-s.npz");
+    run_collect(&CollectArgs {
+        env: EnvArgs {
+            env: "block-s".into(),
+            layout: None,
+        },
+        quick: true,
+        episodes: None,
+        contexts: None,
+        episode_len: None,
+        seed: args.seed,
+        resolution: 64,
+        out: Some(data_path.clone()),
+    })?;
+    let data = Dataset::load(&data_path)?;
+    println!(
+        "reloaded {} ({} frames, checked)",
+        data_path.display(),
+        data.len()
+    );
+    let cases_dir = args.out.join("testcases");
+    for level in ["medium", "hard"] {
+        let suite = build_suite("block-s", Some(level), None, 20, TEST_SEED, &cases_dir)?;
+        let eps = run_oracle_suite(&suite, None)?;
+        let ok = eps.iter().filter(|e| e.success).count();
+        println!(
+            "oracle on block-s-{level}: {ok}/{} solved in closed loop",
+            eps.len()
+        );
+    }
+    println!(
+        "done in {:.1} s. Look at {} (dataset frames) and {}/block-s-*.png (test cases with witness routes).",
+        began.elapsed().as_secs_f64(),
+        data_path.with_extension("png").display(),
+        cases_dir.display()
+    );
+    Ok(())
+}
+
+fn main() {
+    tracing_subscriber::fmt()
+        .with_env_filter(tracing_subscriber::EnvFilter::from_default_env())
+        .with_writer(std::io::stderr)
+        .init();
+    let cli = Cli::parse();
+    let result = match &cli.command {
+        Command::Demo(a) => run_demo(a),
+        Command::Collect(a) => run_collect(a).map(|_| ()),
+        Command::Testcases(a) => run_testcases(a),
+        Command::Oracle(a) => run_oracle(a),
+    };
+    if let Err(e) = result {
+        eprintln!("error: {e:#}");
+        std::process::exit(1);
+    }
+}

@@ -77,8 +77,6 @@ const SETTLE_STEPS: usize = 3;
 const ACTION_NOISE: f32 = 0.3;
 
 type Nodes = [[f32; 2]; NODES];
-#[cfg(test)]
-thread_local! { static TRACE: std::cell::RefCell<Vec<Nodes>> = const { std::cell::RefCell::new(Vec::new()) }; }
 
 const SEGMENT_GROUP: Group = Group::GROUP_1;
 const STATIC_GROUP: Group = Group::GROUP_2;
@@ -408,8 +406,6 @@ impl CableEnv {
     /// Step with an already clipped action (internal walks and witnesses).
     fn step_clipped(&mut self, a: [f32; 2]) {
         self.nodes = advance(&self.nodes, a).0;
-        #[cfg(test)]
-        TRACE.with(|t| t.borrow_mut().push(self.nodes));
     }
 
     fn settle(&mut self) {
@@ -555,10 +551,7 @@ const WANDER_MOVES: usize = 5;
 pub fn sample_test_case(env: &mut CableEnv, rng: &mut ChaCha8Rng) -> Option<TestCaseDraft> {
     // `s = 1`: start left of the pole (x < -0.2), goal right of it; `s = -1`: the mirror.
     let s: f32 = if rng.random_bool(0.5) { 1.0 } else { -1.0 };
-    let Some(start) = side_start(env, rng, s) else {
-        eprintln!("DIAG fail start");
-        return None;
-    };
+    let start = side_start(env, rng, s)?;
     env.nodes = start;
 
     let v: f32 = if rng.random_bool(0.5) { 1.0 } else { -1.0 };
@@ -598,15 +591,6 @@ pub fn sample_test_case(env: &mut CableEnv, rng: &mut ChaCha8Rng) -> Option<Test
         witness.push([0.0, 0.0]);
     }
     if !env.nodes.iter().all(|p| s * p[0] > POLE_RADIUS) {
-        eprintln!(
-            "DIAG fail goal: min s*x {} len {} nodes {:?}",
-            env.nodes
-                .iter()
-                .map(|p| s * p[0])
-                .fold(f32::INFINITY, f32::min),
-            witness.len(),
-            env.nodes
-        );
         return None;
     }
     Some(TestCaseDraft {
@@ -655,8 +639,11 @@ fn side_start(env: &mut CableEnv, rng: &mut ChaCha8Rng, s: f32) -> Option<Nodes>
 
 #[cfg(test)]
 mod tests {
-    use super::*;
+    use proptest::prelude::*;
     use rand::SeedableRng;
+
+    use super::*;
+    use crate::render::world_to_pixel;
 
     fn env() -> CableEnv {
         match CableEnv::new(64) {
@@ -665,132 +652,437 @@ mod tests {
         }
     }
 
-    #[test]
-    fn smoke() {
+    fn seeded(seed: u64) -> (CableEnv, ChaCha8Rng) {
         let mut e = env();
-        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
         e.reset(&mut rng);
-        println!("{:?}", e.nodes);
+        (e, rng)
     }
 
-    fn stats(n: &Nodes) -> (f32, f32) {
-        let mut len_err: f32 = 0.0;
-        let mut pole: f32 = f32::INFINITY;
-        for k in 0..SEGMENTS {
-            len_err = len_err.max((norm(sub(n[k + 1], n[k])) - SEGMENT_LENGTH).abs());
-            pole = pole.min(segment_origin_distance(n[k], n[k + 1]));
+    fn image(e: &mut CableEnv) -> Vec<u8> {
+        let mut out = vec![0; 64 * 64 * 3];
+        if let Err(err) = e.render(&mut out) {
+            panic!("{err}");
         }
-        (len_err, pole)
+        out
     }
 
-    #[test]
-    #[ignore]
-    fn route_grid() {
-        let mut e = env();
-        let mut starts = Vec::new();
-        for seed in 0..24u64 {
-            let mut rng = ChaCha8Rng::seed_from_u64(500 + seed);
-            if let Some(st) = side_start(&mut e, &mut rng, 1.0) {
-                starts.push(st);
+    /// Largest joint error and smallest distance from the pole centre to a
+    /// segment axis.
+    fn joint_and_pole(n: &Nodes) -> (f32, f32) {
+        (0..SEGMENTS).fold((0.0f32, f32::INFINITY), |(j, p), k| {
+            let err = (norm(sub(n[k + 1], n[k])) - SEGMENT_LENGTH).abs();
+            (j.max(err), p.min(segment_origin_distance(n[k], n[k + 1])))
+        })
+    }
+
+    /// Checks every step of a run must pass; returns a description of the
+    /// first violation.
+    fn check_invariants(e: &CableEnv) -> Result<(), String> {
+        let (joint, pole) = joint_and_pole(&e.nodes);
+        if joint >= 0.02 {
+            return Err(format!("joint error {joint}"));
+        }
+        // The capsule surface may dip into the pole by the contact tolerance,
+        // far less than the cable radius; the axis must stay outside it.
+        if pole < POLE_RADIUS {
+            return Err(format!("segment axis {pole} from the pole centre"));
+        }
+        if norm(e.nodes[0]) < GRIPPER_POLE_CLEARANCE - 1e-5 {
+            return Err(format!(
+                "gripper {:?} inside the pole clearance",
+                e.nodes[0]
+            ));
+        }
+        nodes_from_slice(&e.state())
+            .map(|_| ())
+            .map_err(|err| err.to_string())
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 16, ..ProptestConfig::default() })]
+
+        /// Random action sequences, clipped ones included, never tear the
+        /// cable, push it into the pole or out of the workspace. Half of the
+        /// moves aim the gripper at the pole centre (plus noise), so that the
+        /// cable is dragged round and pressed onto the pole, not only moved
+        /// about in free space.
+        #[test]
+        fn cable_stays_joined_and_outside_the_pole(
+            seed in any::<u64>(),
+            actions in prop::collection::vec((any::<bool>(), -1.5f32..1.5, -1.5f32..1.5), 30),
+        ) {
+            let (mut e, _) = seeded(seed);
+            prop_assert!(check_invariants(&e).is_ok(), "after reset: {:?}", check_invariants(&e));
+            for (t, (at_pole, x, y)) in actions.into_iter().enumerate() {
+                let a = if at_pole {
+                    let g = e.nodes[0];
+                    let to = action_toward(g, [0.0, 0.0]);
+                    [to[0] + 0.5 * x, to[1] + 0.5 * y]
+                } else {
+                    [x, y]
+                };
+                let info = e.step(&a);
+                prop_assert!(info.is_ok());
+                let res = check_invariants(&e);
+                prop_assert!(res.is_ok(), "step {}: {:?}", t, res);
             }
         }
-        println!("{} starts", starts.len());
-        for h in [0.45f32] {
-            for x1 in [-0.2f32] {
-                for x3 in [0.75f32, 0.8, 0.85, 0.9, 0.95] {
-                    for y3 in [-0.4f32, -0.5, -0.6, -0.7, -0.8] {
-                        let mut ok = 0;
-                        let mut lens = Vec::new();
-                        for (i, st) in starts.iter().enumerate() {
-                            let v = if i % 2 == 0 { 1.0 } else { -1.0 };
-                            e.nodes = *st;
-                            let mut acts = Vec::new();
-                            drive(&mut e, &[[x1, v * h], [x3, v * y3]], 200, &mut acts);
-                            e.settle();
-                            if e.nodes.iter().all(|p| p[0] > POLE_RADIUS) {
-                                ok += 1;
-                                lens.push(acts.len());
-                            }
-                        }
-                        lens.sort();
-                        println!("h {h} x1 {x1} x3 {x3} y3 {y3}: ok {ok} lens {lens:?}");
+    }
+
+    #[test]
+    fn pressing_into_the_pole_and_walls_is_held_back() {
+        // A vertical cable left of the pole; push the gripper at the pole centre.
+        let Some(nodes) = straight_cable([-0.3, 0.4], -std::f32::consts::FRAC_PI_2) else {
+            panic!("test cable invalid")
+        };
+        let mut e = env();
+        e.nodes = nodes;
+        let mut blocked = false;
+        for _ in 0..15 {
+            blocked |= e.step(&[0.75, -1.0]).map(|i| i.blocked).unwrap_or(false);
+            assert_eq!(check_invariants(&e), Ok(()));
+        }
+        assert!(blocked, "the pole must stop the gripper");
+        // Now the far corner: the gripper stops at the wall, the cable inside.
+        let mut blocked = false;
+        for _ in 0..30 {
+            blocked |= e.step(&[1.0, 1.0]).map(|i| i.blocked).unwrap_or(false);
+            assert_eq!(check_invariants(&e), Ok(()));
+        }
+        assert!(blocked);
+        assert_eq!(e.nodes[0], [GRIPPER_BOUND, GRIPPER_BOUND]);
+    }
+
+    #[test]
+    fn same_seed_and_actions_give_identical_states_and_images() {
+        let run = || {
+            let (mut e, mut rng) = seeded(42);
+            let mut a = random_action(&mut rng);
+            let mut states = Vec::new();
+            let mut images = Vec::new();
+            for _ in 0..10 {
+                assert!(e.step(&a).is_ok());
+                a = walk_action(&mut rng, a);
+                states.push(e.state());
+                images.push(image(&mut e));
+            }
+            (states, images)
+        };
+        let (s1, i1) = run();
+        let (s2, i2) = run();
+        assert_eq!(s1, s2);
+        assert!(i1 == i2, "images differ");
+        let (other, _) = seeded(43);
+        assert_ne!(other.state(), s1[0]);
+    }
+
+    /// The state is the whole state: restoring it and continuing is
+    /// bit-identical to not restoring (no tolerance).
+    #[test]
+    fn set_state_round_trips_exactly() {
+        let (mut a, mut rng) = seeded(5);
+        let snapshot = a.state();
+        let mut b = env();
+        assert!(b.set_state(&snapshot).is_ok());
+        assert_eq!(b.state(), snapshot);
+        let mut act = random_action(&mut rng);
+        for _ in 0..12 {
+            assert!(a.step(&act).is_ok());
+            assert!(b.step(&act).is_ok());
+            assert_eq!(a.state(), b.state());
+            // Restoring mid-run must not change anything either.
+            assert!(b.set_state(&a.state()).is_ok());
+            act = walk_action(&mut rng, act);
+        }
+        assert!(image(&mut a) == image(&mut b));
+    }
+
+    #[test]
+    fn invalid_actions_error_and_leave_the_state_unchanged() {
+        let (mut e, _) = seeded(1);
+        let before = e.state();
+        for bad in [
+            [f32::NAN, 0.0],
+            [0.0, f32::INFINITY],
+            [f32::NEG_INFINITY, 1.0],
+        ] {
+            assert!(matches!(e.step(&bad), Err(SimError::InvalidAction(_))));
+            assert_eq!(e.state(), before);
+        }
+        assert!(matches!(e.step(&[0.1]), Err(SimError::InvalidAction(_))));
+        assert!(matches!(
+            e.step(&[0.1, 0.2, 0.3]),
+            Err(SimError::InvalidAction(_))
+        ));
+        assert_eq!(e.state(), before);
+    }
+
+    #[test]
+    fn invalid_states_are_refused_with_clear_messages() {
+        let (mut e, _) = seeded(2);
+        let good = e.state();
+        let message = |e: &mut CableEnv, s: &[f32]| match e.set_state(s) {
+            Err(SimError::InvalidState(m)) => m,
+            other => panic!("expected InvalidState, got {other:?}"),
+        };
+        let m = message(&mut e, &good[..33]);
+        assert!(m.contains("34") && m.contains("33"), "{m}");
+
+        let mut s = good.clone();
+        s[7] = f32::NAN;
+        assert!(message(&mut e, &s).contains("node 3"));
+
+        let mut s = good.clone();
+        s[0] = 1.5;
+        assert!(message(&mut e, &s).contains("outside the workspace"));
+
+        // Node 16 pulled away: segment 15 is stretched.
+        let mut s = good.clone();
+        s[32] += 0.03;
+        let m = message(&mut e, &s);
+        assert!(m.contains("nodes 15 and 16"), "{m}");
+
+        // A straight cable through the pole centre.
+        let through: Vec<f32> = (0..NODES)
+            .flat_map(|k| [-0.5 + k as f32 * SEGMENT_LENGTH, 0.0])
+            .collect();
+        assert!(message(&mut e, &through).contains("pole"));
+
+        // Nothing changed by the refusals.
+        assert_eq!(e.state(), good);
+    }
+
+    #[test]
+    fn gripper_moves_by_the_scaled_action_when_unobstructed() {
+        let Some(nodes) = straight_cable([-0.45, 0.55], 0.0) else {
+            panic!("test cable invalid")
+        };
+        let mut e = env();
+        e.nodes = nodes;
+        for a in [[0.5f32, -0.25], [1.0, 1.0], [-0.3, 0.0]] {
+            let before = e.nodes[0];
+            let info = e.step(&a).unwrap_or_default();
+            assert_eq!(
+                info,
+                StepInfo {
+                    clipped: false,
+                    blocked: false
+                }
+            );
+            for i in 0..2 {
+                assert!((e.nodes[0][i] - before[i] - STEP_SCALE * a[i]).abs() < 1e-6);
+            }
+        }
+        let before = e.nodes[0];
+        let info = e.step(&[3.0, -0.5]).unwrap_or_default();
+        assert!(info.clipped && !info.blocked);
+        assert!((e.nodes[0][0] - before[0] - STEP_SCALE).abs() < 1e-6);
+        // The rest of the cable follows the pull: the free end moved too.
+        assert!(norm(sub(e.nodes[SEGMENTS], nodes[SEGMENTS])) > 0.01);
+    }
+
+    #[test]
+    fn test_cases_cross_the_pole_and_their_witnesses_replay() {
+        let mut e = env();
+        let mut rng = ChaCha8Rng::seed_from_u64(0x7E57);
+        let mut found = 0;
+        let mut sides = Vec::new();
+        for _ in 0..12 {
+            let Some(tc) = sample_test_case(&mut e, &mut rng) else {
+                continue;
+            };
+            found += 1;
+            let s = if tc.start[0] < 0.0 { 1.0 } else { -1.0 };
+            sides.push(s);
+            assert!(
+                tc.start.chunks(2).all(|p| s * p[0] < -POLE_RADIUS),
+                "start {:?}",
+                tc.start
+            );
+            assert!(
+                tc.goal.chunks(2).all(|p| s * p[0] > POLE_RADIUS),
+                "goal {:?}",
+                tc.goal
+            );
+            assert!(tc.context.is_empty());
+            assert!(
+                tc.witness.len() <= e.max_steps(),
+                "witness of {}",
+                tc.witness.len()
+            );
+            // Replay through the public interface on a fresh env.
+            let mut replay = env();
+            assert!(replay.set_state(&tc.start).is_ok());
+            assert!(!replay.is_success(&tc.start, &tc.goal));
+            for a in &tc.witness {
+                assert!(replay.step(a).is_ok());
+            }
+            assert!(replay.is_success(&replay.state(), &tc.goal));
+            assert_eq!(replay.state(), tc.goal);
+            if found == 4 {
+                break;
+            }
+        }
+        assert_eq!(found, 4, "too many rejected test cases");
+        assert!(sides.contains(&1.0) || sides.contains(&-1.0));
+    }
+
+    #[test]
+    fn green_pixels_centre_on_the_cable() {
+        for seed in 0..12 {
+            let (mut e, _) = seeded(100 + seed);
+            let img = image(&mut e);
+            let grip = world_to_pixel(e.nodes[0], 64);
+            let exclude = GRIPPER_DRAW_RADIUS * 32.0 + 1.5;
+            // All green-ish pixels, and those away from the gripper disk.
+            let (mut all, mut all_n) = ([0.0f32; 2], 0.0f32);
+            let (mut sum, mut count) = ([0.0f32; 2], 0.0f32);
+            for (i, px) in img.chunks_exact(3).enumerate() {
+                let (r, g, b) = (i32::from(px[0]), i32::from(px[1]), i32::from(px[2]));
+                let c = [(i % 64) as f32 + 0.5, (i / 64) as f32 + 0.5];
+                if g > r + 40 && g > b + 40 {
+                    all = [all[0] + c[0], all[1] + c[1]];
+                    all_n += 1.0;
+                    if norm(sub(c, grip)) > exclude {
+                        sum = [sum[0] + c[0], sum[1] + c[1]];
+                        count += 1.0;
                     }
                 }
             }
+            assert!(count > 20.0, "only {count} green pixels");
+            // The spec's check: the green centroid is at the mean node position
+            // (the gripper disk pulls it a fraction of a pixel toward node 0).
+            let all = [all[0] / all_n, all[1] / all_n];
+            let mean = e
+                .nodes
+                .iter()
+                .fold([0.0; 2], |m, p| [m[0] + p[0], m[1] + p[1]]);
+            let want = world_to_pixel([mean[0] / NODES as f32, mean[1] / NODES as f32], 64);
+            assert!(
+                norm(sub(all, want)) < 1.5,
+                "seed {seed}: centroid {all:?}, cable mean {want:?}"
+            );
+            // Tighter: without the gripper, the pixels centre on the cable axis.
+            let got = [sum[0] / count, sum[1] / count];
+            let (mut axis, mut n) = ([0.0f32; 2], 0.0f32);
+            for k in 0..SEGMENTS {
+                for j in 0..50 {
+                    let t = (j as f32 + 0.5) / 50.0;
+                    let (a, b) = (e.nodes[k], e.nodes[k + 1]);
+                    let p =
+                        world_to_pixel([a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1])], 64);
+                    if norm(sub(p, grip)) > exclude {
+                        axis = [axis[0] + p[0], axis[1] + p[1]];
+                        n += 1.0;
+                    }
+                }
+            }
+            let axis = [axis[0] / n, axis[1] / n];
+            assert!(
+                norm(sub(got, axis)) < 0.75,
+                "seed {seed}: centroid {got:?}, axis centroid {axis:?}"
+            );
         }
     }
 
     #[test]
-    #[ignore]
-    fn diag() {
-        let mut e = env();
-        let mut worst_len: f32 = 0.0;
-        let mut worst_pole: f32 = 1.0;
-        let t = std::time::Instant::now();
-        let mut steps = 0;
-        for seed in 0..40 {
-            let mut rng = ChaCha8Rng::seed_from_u64(seed);
-            e.reset(&mut rng);
-            let mut a = random_action(&mut rng);
-            for _ in 0..50 {
-                e.step_clipped(a);
-                steps += 1;
-                a = walk_action(&mut rng, a);
-                let (l, p) = stats(&e.nodes);
-                worst_len = worst_len.max(l);
-                worst_pole = worst_pole.min(p);
-            }
-        }
-        println!(
-            "worst len err {worst_len} worst pole {worst_pole} ({:?}/step)",
-            t.elapsed() / steps
+    fn scene_has_the_pole_and_no_cable() {
+        let (mut e, _) = seeded(3);
+        let mut scene = vec![0; 64 * 64 * 3];
+        assert!(e.render_scene(&mut scene).is_ok());
+        let px = |x: usize, y: usize| &scene[3 * (64 * y + x)..3 * (64 * y + x) + 3];
+        assert_eq!(px(32, 32), OBSTACLE);
+        assert_eq!(px(1, 1), WHITE);
+        assert!(
+            scene
+                .chunks_exact(3)
+                .all(|p| i32::from(p[1]) <= i32::from(p[0]) + 40)
         );
-        let mut ok = 0;
-        let mut lens = Vec::new();
-        let t = std::time::Instant::now();
-        for seed in 0..40 {
-            let mut rng = ChaCha8Rng::seed_from_u64(1000 + seed);
-            if let Some(tc) = sample_test_case(&mut e, &mut rng) {
-                ok += 1;
-                lens.push(tc.witness.len());
-            }
+        assert!(matches!(
+            e.render(&mut [0u8; 10]),
+            Err(SimError::Buffer { .. })
+        ));
+    }
+
+    #[test]
+    fn distance_success_reachability_and_agent_position() {
+        let (mut e, mut rng) = seeded(9);
+        let s = e.state();
+        assert_eq!(e.distance(&s, &s), 0.0);
+        assert!(e.is_success(&s, &s));
+        let shifted: Vec<f32> = s.iter().map(|v| v + 0.1).collect();
+        assert!((e.distance(&s, &shifted) - 0.1 * 2f32.sqrt()).abs() < 1e-5);
+        assert!(e.is_success(&s, &shifted));
+        let far: Vec<f32> = s.iter().map(|v| v + 0.11).collect();
+        assert!(!e.is_success(&s, &far));
+        assert_eq!(e.distance(&s, &s[..4]), f32::INFINITY);
+        assert!(!e.is_success(&s, &[]));
+        assert_eq!(e.agent_position(&s), [s[0], s[1]]);
+
+        // A state one step away is reachable, and reachable leaves the env alone.
+        let a = random_action(&mut rng);
+        assert!(e.step(&a).is_ok());
+        let next = e.state();
+        let mut probe = env();
+        assert!(probe.set_state(&s).is_ok());
+        assert!(probe.reachable(&s, &next, 1e-3));
+        assert_eq!(probe.state(), s);
+        // Five steps of the same action are not.
+        for _ in 0..4 {
+            assert!(e.step(&a).is_ok());
         }
-        // Render routes as PNG strips.
-        for seed in 0..8u64 {
-            let mut rng = ChaCha8Rng::seed_from_u64(1000 + seed);
-            let mut e2 = CableEnv::new(160).unwrap();
-            TRACE.with(|t| t.borrow_mut().clear());
-            let r = sample_test_case(&mut e2, &mut rng);
-            let trace = TRACE.with(|t| t.borrow().clone());
-            let frames: Vec<&Nodes> = trace
-                .iter()
-                .rev()
-                .step_by(6)
-                .collect::<Vec<_>>()
-                .into_iter()
-                .rev()
-                .collect();
-            let mut strip = tiny_skia::Pixmap::new(160 * frames.len() as u32, 160).unwrap();
-            for (i, n) in frames.iter().enumerate() {
-                e2.nodes = **n;
-                let mut buf = vec![0u8; 160 * 160 * 3];
-                e2.render(&mut buf).unwrap();
-                strip.draw_pixmap(
-                    160 * i as i32,
-                    0,
-                    e2.frame.pixmap().as_ref(),
-                    &tiny_skia::PixmapPaint::default(),
-                    tiny_skia::Transform::identity(),
-                    None,
+        let mut moved = e.state();
+        if e.distance(&s, &moved) < 0.05 {
+            moved = far.clone();
+        }
+        assert!(!probe.reachable(&s, &moved, 1e-3));
+        assert!(!probe.reachable(&s[..3], &next, 1.0));
+    }
+
+    #[test]
+    fn resets_are_valid_and_varied() {
+        let mut e = env();
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        let mut states = Vec::new();
+        for _ in 0..5 {
+            e.reset(&mut rng);
+            assert_eq!(check_invariants(&e), Ok(()));
+            states.push(e.state());
+        }
+        for i in 1..states.len() {
+            assert!(e.distance(&states[0], &states[i]) > 0.05);
+        }
+    }
+
+    /// Sweep of the last witness waypoint (run by hand after changing the
+    /// physics constants): how often the route brings the whole cable across.
+    #[test]
+    #[ignore]
+    fn route_sweep() {
+        let mut e = env();
+        let starts: Vec<Nodes> = (0..24u64)
+            .filter_map(|seed| side_start(&mut e, &mut ChaCha8Rng::seed_from_u64(500 + seed), 1.0))
+            .collect();
+        for x in [0.7f32, 0.8, 0.9, 0.95] {
+            for y in [-0.4f32, -0.5, -0.6, -0.7, -0.8] {
+                let mut lens = Vec::new();
+                for (i, st) in starts.iter().enumerate() {
+                    let v = if i % 2 == 0 { 1.0 } else { -1.0 };
+                    e.nodes = *st;
+                    let mut acts = Vec::new();
+                    drive(&mut e, &[[-0.2, v * 0.5], [x, v * y]], 200, &mut acts);
+                    e.settle();
+                    if e.nodes.iter().all(|p| p[0] > POLE_RADIUS) {
+                        lens.push(acts.len());
+                    }
+                }
+                println!(
+                    "last waypoint ({x}, {y}): {}/{} across, moves {lens:?}",
+                    lens.len(),
+                    starts.len()
                 );
             }
-            strip
-                .save_png(format!(
-                    "/tmp/cable-scratch/strip{seed}_{}.png",
-                    r.is_some()
-                ))
-                .unwrap();
         }
-        println!("test cases {ok}/40 lens {lens:?} {:?}", t.elapsed());
     }
 }

@@ -14,6 +14,7 @@ pub mod cable;
 pub mod dataset;
 pub mod env;
 mod error;
+pub mod figures;
 pub mod layout;
 pub mod npz;
 pub mod oracle;

@@ -115,7 +115,6 @@ struct Node {
     state: Vec<f32>,
     parent: usize,
     action: usize,
-    g: u32,
 }
 
 /// Grid key over at most three of the state's 2-D points (all of a 2-D state;

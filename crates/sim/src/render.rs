@@ -143,3 +143,88 @@ pub fn world_to_pixel(p: [f32; 2], size: usize) -> [f32; 2] {
     let s = size as f32 / 2.0;
     [(p[0] + 1.0) * s, (1.0 - p[1]) * s]
 }
+
+impl Canvas {
+    /// A canvas holding an RGB image (`size * size * 3` bytes).
+    pub fn from_rgb(size: usize, rgb: &[u8]) -> Result<Canvas, SimError> {
+        let mut c = Canvas::new(size)?;
+        if rgb.len() != size * size * 3 {
+            return Err(SimError::Buffer {
+                got: rgb.len(),
+                expected: size * size * 3,
+                what: "RGB image",
+            });
+        }
+        for (dst, src) in c
+            .pixmap
+            .data_mut()
+            .chunks_exact_mut(4)
+            .zip(rgb.chunks_exact(3))
+        {
+            dst[..3].copy_from_slice(src);
+            dst[3] = 255;
+        }
+        Ok(c)
+    }
+
+    /// Outline of a circle, for goal markers.
+    pub fn ring(&mut self, center: [f32; 2], radius: f32, width: f32, color: [u8; 3]) {
+        if let Some(path) = PathBuilder::from_circle(center[0], center[1], radius) {
+            let stroke = Stroke {
+                width,
+                ..Stroke::default()
+            };
+            let t = self.transform();
+            self.pixmap
+                .stroke_path(&path, &paint(color), &stroke, t, None);
+        }
+    }
+}
+
+/// Tile square RGB images (all `tile` pixels wide) into a grid with a grey gap.
+pub fn tile_images(images: &[Vec<u8>], tile: usize, cols: usize) -> (usize, usize, Vec<u8>) {
+    let gap = 2;
+    let cols = cols.max(1).min(images.len().max(1));
+    let rows = images.len().div_ceil(cols).max(1);
+    let (w, h) = (cols * (tile + gap) + gap, rows * (tile + gap) + gap);
+    let mut out = vec![180u8; w * h * 3];
+    for (k, img) in images.iter().enumerate() {
+        let (ox, oy) = (
+            gap + (k % cols) * (tile + gap),
+            gap + (k / cols) * (tile + gap),
+        );
+        for r in 0..tile {
+            let src = &img[r * tile * 3..(r + 1) * tile * 3];
+            let at = ((oy + r) * w + ox) * 3;
+            out[at..at + tile * 3].copy_from_slice(src);
+        }
+    }
+    (w, h, out)
+}
+
+/// Save an RGB image as PNG, atomically.
+pub fn save_png(
+    path: &std::path::Path,
+    width: usize,
+    height: usize,
+    rgb: &[u8],
+) -> Result<(), SimError> {
+    let (w, h) = (
+        u32::try_from(width).unwrap_or(0),
+        u32::try_from(height).unwrap_or(0),
+    );
+    let mut pixmap = Pixmap::new(w, h)
+        .ok_or_else(|| SimError::Invalid(format!("cannot make a {width}x{height} image")))?;
+    for (dst, src) in pixmap
+        .data_mut()
+        .chunks_exact_mut(4)
+        .zip(rgb.chunks_exact(3))
+    {
+        dst[..3].copy_from_slice(src);
+        dst[3] = 255;
+    }
+    let bytes = pixmap
+        .encode_png()
+        .map_err(|e| SimError::file(path, format!("PNG encoding failed: {e}")))?;
+    crate::npz::write_atomic(path, |f| std::io::Write::write_all(f, &bytes))
+}

@@ -1,0 +1,157 @@
+//! Test cases are built as SPEC §2 says, carry witnesses that replay to
+//! success, and the oracle solves them in closed loop.
+
+use elast_sim::oracle::{SearchConfig, replay, run_closed_loop};
+use elast_sim::testcases::{TestSuite, generate};
+use elast_sim::{Env, make_env};
+
+fn suite(env: &str, level: Option<&str>, n: usize) -> TestSuite {
+    generate(env, level, None, n, 1234, &|_| {}).unwrap()
+}
+
+fn check_witnesses_and_oracle(s: &TestSuite) {
+    let mut env = make_env(&s.env, None, 32).unwrap();
+    let mut model = make_env(&s.env, None, 32).unwrap();
+    let cfg = SearchConfig::for_env(&s.env);
+    for case in &s.cases {
+        let d = &case.draft;
+        env.set_context(&d.context).unwrap();
+        assert!(d.witness.len() <= env.max_steps());
+        let steps = replay(env.as_mut(), &d.start, &d.goal, &d.witness).unwrap();
+        assert_eq!(
+            steps,
+            Some(case.witness_steps),
+            "{}: case {} witness does not replay",
+            s.env,
+            case.id
+        );
+        assert!(
+            !env.is_success(&d.start, &d.goal),
+            "{}: case {} starts at its goal",
+            s.env,
+            case.id
+        );
+        let ep = run_closed_loop(
+            env.as_mut(),
+            model.as_mut(),
+            &d.context,
+            &d.start,
+            &d.goal,
+            &cfg,
+        )
+        .unwrap();
+        assert!(
+            ep.success,
+            "{}: oracle failed case {}: {ep:?}",
+            s.env, case.id
+        );
+        assert!(ep.steps <= env.max_steps());
+    }
+}
+
+#[test]
+fn block_s_cases_are_in_the_right_lanes() {
+    let lane = |y: f32| {
+        if y < -1.0 / 3.0 {
+            0
+        } else if y < 1.0 / 3.0 {
+            1
+        } else {
+            2
+        }
+    };
+    let medium = suite("block-s", Some("medium"), 8);
+    for c in &medium.cases {
+        let (s, g) = (&c.draft.start, &c.draft.goal);
+        let (ls, lg) = (lane(s[1]), lane(g[1]));
+        assert_eq!(
+            (ls as i32 - lg as i32).abs(),
+            1,
+            "medium: lanes {ls} and {lg}"
+        );
+        // Away from the gap: bottom-middle gap is on the right, middle-top on the left.
+        if ls.min(lg) == 0 {
+            assert!(s[0] <= 0.0 && g[0] <= 0.0, "{s:?} {g:?}");
+        } else {
+            assert!(s[0] >= 0.0 && g[0] >= 0.0, "{s:?} {g:?}");
+        }
+    }
+    check_witnesses_and_oracle(&medium);
+    let hard = suite("block-s", Some("hard"), 6);
+    for c in &hard.cases {
+        let lanes = [lane(c.draft.start[1]), lane(c.draft.goal[1])];
+        assert!(lanes == [0, 2] || lanes == [2, 0], "hard: lanes {lanes:?}");
+    }
+    check_witnesses_and_oracle(&hard);
+    // The same seed gives the same cases.
+    assert_eq!(suite("block-s", Some("hard"), 6).cases, hard.cases);
+}
+
+#[test]
+fn block_asym_cases_need_the_long_way_round() {
+    let s = suite("block-asym", None, 6);
+    for c in &s.cases {
+        let (st, g) = (&c.draft.start, &c.draft.goal);
+        assert!(
+            st[1] < -0.5 && g[1] > 0.5 && st[0] < 0.0 && g[0] < 0.0,
+            "{st:?} {g:?}"
+        );
+        // Going round the right takes far more than the straight distance.
+        assert!(
+            c.witness_steps as f32 > 1.5 * (g[1] - st[1]) / 0.1,
+            "witness {} steps",
+            c.witness_steps
+        );
+    }
+    check_witnesses_and_oracle(&s);
+}
+
+#[test]
+fn block_param_cases_are_on_opposite_sides_of_the_wall() {
+    let s = suite("block-param", None, 6);
+    for c in &s.cases {
+        let [h, cx, cy] = [c.draft.context[0], c.draft.context[1], c.draft.context[2]];
+        let (st, g) = (&c.draft.start, &c.draft.goal);
+        assert!(
+            (st[0] - cx) * (g[0] - cx) < 0.0,
+            "same side: {st:?} {g:?} wall x {cx}"
+        );
+        for p in [st, g] {
+            assert!(
+                (p[1] - cy).abs() <= h / 2.0,
+                "outside the wall's extent: {p:?}"
+            );
+        }
+    }
+    check_witnesses_and_oracle(&s);
+    assert_ne!(s.cases[0].draft.context, s.cases[1].draft.context);
+}
+
+#[test]
+fn planar_robot_cases_are_far_apart_with_the_obstacle_between() {
+    let s = suite("planar-robot", None, 6);
+    for c in &s.cases {
+        let d = elast_sim::arm::wrap_angle(c.draft.goal[0] - c.draft.start[0]).abs();
+        assert!(
+            d >= std::f32::consts::FRAC_PI_2 - 1e-4,
+            "base angles only {d} apart"
+        );
+    }
+    check_witnesses_and_oracle(&s);
+}
+
+#[test]
+fn bad_levels_and_files_are_errors() {
+    assert!(
+        generate("block-s", None, None, 1, 0, &|_| {})
+            .unwrap_err()
+            .to_string()
+            .contains("medium")
+    );
+    assert!(generate("block-asym", Some("hard"), None, 1, 0, &|_| {}).is_err());
+    let p = std::env::temp_dir().join(format!("elast-tc-{}.json", std::process::id()));
+    std::fs::write(&p, "{\"format_version\": 1}").unwrap();
+    let e = TestSuite::load(&p).unwrap_err().to_string();
+    assert!(e.contains("not a test-case file"), "{e}");
+    let _ = std::fs::remove_file(p);
+}
