@@ -172,7 +172,6 @@ pub fn search(
         state: start_state.clone(),
         parent: usize::MAX,
         action: usize::MAX,
-        g: 0,
     }];
     let mut seen: HashMap<Vec<i32>, u32> = HashMap::new();
     seen.insert(lattice_key(&start_state, cell), 0);
@@ -202,7 +201,6 @@ pub fn search(
                     state: next,
                     parent: node,
                     action: ai,
-                    g: ng,
                 });
                 return Ok(Some(backtrack(
                     &nodes,
@@ -221,7 +219,6 @@ pub fn search(
                 state: next,
                 parent: node,
                 action: ai,
-                g: ng,
             });
             open.push(Open {
                 f: ng as f32 + cfg.weight * h,
