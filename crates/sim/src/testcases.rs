@@ -248,7 +248,7 @@ pub fn generate(
         }
         let mut rng = derived_rng(seed, 3, attempt);
         attempt += 1;
-        let draft = sample_draft(env.as_mut(), env_name, level, &mut rng)?;
+        let draft = sample_draft(env.as_mut(), env_name, level, layout, &mut rng)?;
         let Some(draft) = draft else { continue };
         env.set_context(&draft.context)?;
         if draft.witness.len() > max_steps {
@@ -279,6 +279,7 @@ fn sample_draft(
     env: &mut dyn Env,
     env_name: &str,
     level: Option<&str>,
+    layout: Option<&Path>,
     rng: &mut ChaCha8Rng,
 ) -> Result<Option<TestCaseDraft>, SimError> {
     // The samplers need the concrete env; rebuild one of the right type (cheap).
@@ -292,12 +293,15 @@ fn sample_draft(
             Ok(crate::cable::sample_test_case(&mut cable, rng))
         }
         _ => {
-            let layout = crate::layout::BlockLayout::builtin(env_name).ok_or_else(|| {
-                SimError::UnknownEnv {
-                    name: env_name.to_string(),
-                    known: crate::ENV_NAMES.join(", "),
-                }
-            })?;
+            let layout = match layout {
+                Some(path) => crate::layout::BlockLayout::from_file(path)?,
+                None => crate::layout::BlockLayout::builtin(env_name).ok_or_else(|| {
+                    SimError::UnknownEnv {
+                        name: env_name.to_string(),
+                        known: crate::ENV_NAMES.join(", "),
+                    }
+                })?,
+            };
             let mut block = BlockEnv::new(layout, env.resolution())?;
             sample_block(&mut block, level, rng)
         }

@@ -1,0 +1,111 @@
+//! The command line: clear errors for bad input, and the main commands work.
+
+use std::process::Command;
+
+fn elast(args: &[&str]) -> (bool, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_elast"))
+        .args(args)
+        .output()
+        .expect("run elast");
+    let text = format!(
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    (out.status.success(), text)
+}
+
+fn tmp(name: &str) -> std::path::PathBuf {
+    let d = std::env::temp_dir().join(format!("elast-cli-{}-{name}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+#[test]
+fn unknown_env_and_bad_layout_are_clear_errors() {
+    let (ok, text) = elast(&["collect", "--env", "block-x", "--quick"]);
+    assert!(
+        !ok && text.contains("unknown environment 'block-x'") && text.contains("block-s"),
+        "{text}"
+    );
+    assert!(!text.contains("panicked"), "{text}");
+    let dir = tmp("layout");
+    let layout = dir.join("bad.toml");
+    std::fs::write(
+        &layout,
+        "name = 'mine'\nmax_steps = 10\nlatent_dim = 8\nstep_scale = 3.0\n",
+    )
+    .unwrap();
+    let (ok, text) = elast(&[
+        "collect",
+        "--env",
+        "mine",
+        "--layout",
+        layout.to_str().unwrap(),
+        "--quick",
+    ]);
+    assert!(
+        !ok && text.contains("bad.toml") && text.contains("step_scale") && text.contains('3'),
+        "{text}"
+    );
+    let (ok, text) = elast(&[
+        "testcases",
+        "--env",
+        "block-s",
+        "--level",
+        "extreme",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert!(
+        !ok && text.contains("extreme") && text.contains("medium"),
+        "{text}"
+    );
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+#[test]
+fn collect_testcases_and_oracle_on_a_custom_layout() {
+    let dir = tmp("custom");
+    let layout = dir.join("room.toml");
+    std::fs::write(
+        &layout,
+        "name = 'room'\nmax_steps = 60\nlatent_dim = 8\n[[walls]]\nmin = [-0.05, -1.0]\nmax = [0.05, 0.6]\n",
+    )
+    .unwrap();
+    let l = layout.to_str().unwrap();
+    let data = dir.join("room.npz");
+    let (ok, text) = elast(&[
+        "collect",
+        "--env",
+        "room",
+        "--layout",
+        l,
+        "--episodes",
+        "5",
+        "--out",
+        data.to_str().unwrap(),
+    ]);
+    assert!(ok, "{text}");
+    assert!(data.exists() && data.with_extension("png").exists());
+    let cases = dir.join("cases");
+    let c = cases.to_str().unwrap();
+    let (ok, text) = elast(&[
+        "testcases",
+        "--env",
+        "room",
+        "--layout",
+        l,
+        "--n",
+        "4",
+        "--out",
+        c,
+    ]);
+    assert!(ok, "{text}");
+    let (ok, text) = elast(&["oracle", "--env", "room", "--layout", l, "--cases", c]);
+    assert!(
+        ok && text.contains("room") && text.contains("1.00"),
+        "{text}"
+    );
+    let _ = std::fs::remove_dir_all(dir);
+}
