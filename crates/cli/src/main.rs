@@ -40,6 +40,50 @@ enum Command {
     /// Run the true-state oracle planner in closed loop on test cases and print
     /// its success rate and mean steps beside the witnesses' mean length.
     Oracle(OracleArgs),
+    /// Plan one query with ELAST and write the tree and path (JSON and a PNG
+    /// over the scene). `--model oracle` plans on the env's true model.
+    Plan(PlanArgs),
+}
+
+#[derive(Args)]
+struct PlanArgs {
+    #[command(flatten)]
+    env: EnvArgs,
+    /// Which latent model to plan on: `oracle` (the env's true dynamics).
+    #[arg(long, default_value = "oracle")]
+    model: String,
+    /// Start state, comma-separated (block: x,y; arm: q1,q2).
+    #[arg(long, allow_hyphen_values = true)]
+    start: Option<String>,
+    /// Goal state, comma-separated.
+    #[arg(long, allow_hyphen_values = true)]
+    goal: Option<String>,
+    /// Context parameters for context envs (block-param: height,cx,cy; arm: radius,cx,cy).
+    #[arg(long, allow_hyphen_values = true)]
+    context: Option<String>,
+    /// Take start, goal and context from test case N of the env's suite instead.
+    #[arg(long)]
+    case: Option<usize>,
+    /// Level of the suite for --case (block-s: medium or hard).
+    #[arg(long)]
+    level: Option<String>,
+    /// Folder of test-case files for --case.
+    #[arg(long, default_value = "data/testcases")]
+    cases: PathBuf,
+    /// Sampling iterations (rejected samples included).
+    #[arg(long, default_value_t = 5000)]
+    iterations: usize,
+    /// Wall-clock budget in seconds (whichever comes first).
+    #[arg(long)]
+    time_budget: Option<f64>,
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Write the result (path, tree, counts) as JSON here.
+    #[arg(long)]
+    json: Option<PathBuf>,
+    /// Picture of the tree and path over the scene (default: beside --json, or plan.png).
+    #[arg(long)]
+    png: Option<PathBuf>,
 }
 
 #[derive(Args)]
@@ -384,6 +428,132 @@ fn run_oracle(args: &OracleArgs) -> Result<()> {
     Ok(())
 }
 
+fn parse_floats(text: &str, what: &str) -> Result<Vec<f32>> {
+    text.split(',')
+        .map(|t| {
+            let v: f32 = t
+                .trim()
+                .parse()
+                .with_context(|| format!("--{what}: '{t}' is not a number"))?;
+            if !v.is_finite() {
+                bail!("--{what}: {v} is not finite");
+            }
+            Ok(v)
+        })
+        .collect()
+}
+
+fn run_plan(args: &PlanArgs) -> Result<()> {
+    use elast_control::TrueModel;
+    use elast_plan::{Planner, PlannerConfig, Termination};
+    let env_name = &args.env.env;
+    check_env(env_name, args.env.layout.as_deref())?;
+    if args.model != "oracle" {
+        bail!(
+            "--model {}: only `oracle` (the env's true model) is available so far",
+            args.model
+        );
+    }
+    let layout = args.env.layout.as_deref();
+    let (context, start, goal) = match args.case {
+        Some(k) => {
+            let suite = load_or_build(env_name, args.level.as_deref(), layout, &args.cases, 100)?;
+            let case = suite.cases.get(k).with_context(|| {
+                format!("--case {k}: the suite has {} cases", suite.cases.len())
+            })?;
+            (
+                case.draft.context.clone(),
+                case.draft.start.clone(),
+                case.draft.goal.clone(),
+            )
+        }
+        None => {
+            let (Some(s), Some(g)) = (&args.start, &args.goal) else {
+                bail!("give --start and --goal, or --case N");
+            };
+            let c = args
+                .context
+                .as_deref()
+                .map(|c| parse_floats(c, "context"))
+                .transpose()?
+                .unwrap_or_default();
+            (c, parse_floats(s, "start")?, parse_floats(g, "goal")?)
+        }
+    };
+    let mut env = make_env(env_name, layout, 64)?;
+    env.set_context(&context)?;
+    env.set_state(&start).context("--start")?;
+    env.set_state(&goal).context("--goal")?;
+    let mut model = TrueModel::new(env, args.seed)?;
+    let (z_start, z_goal) = (model.latent_of(&start), model.latent_of(&goal));
+    let mut planner = Planner::new(PlannerConfig {
+        n_iter: args.iterations,
+        seed: args.seed,
+        ..PlannerConfig::default()
+    })?;
+    let termination = match args.time_budget {
+        Some(t) if t > 0.0 && t.is_finite() => {
+            Termination::iterations_or_time(args.iterations, std::time::Duration::from_secs_f64(t))
+        }
+        Some(t) => bail!("--time-budget {t} must be a positive number of seconds"),
+        None => Termination::iterations(args.iterations),
+    };
+    let result = planner.solve(&mut model, &z_start, &z_goal, termination)?;
+    let s = &result.stats;
+    println!(
+        "{} path of {} nodes, cost {:.3}, goal distance {:.3}; tree {} nodes after {} iterations \
+         (rejected: {} density, {} uncertainty; {} discarded; {} rewirings) in {:.1} ms",
+        if result.exact { "exact" } else { "APPROXIMATE" },
+        result.path.len(),
+        result.cost,
+        result.goal_distance,
+        s.nodes,
+        s.iterations,
+        s.rejected_density,
+        s.rejected_uncertainty,
+        s.discarded,
+        s.rewirings,
+        s.elapsed.as_secs_f64() * 1e3
+    );
+    let png = args.png.clone().unwrap_or_else(|| {
+        args.json
+            .as_ref()
+            .map(|j| j.with_extension("png"))
+            .unwrap_or_else(|| PathBuf::from("plan.png"))
+    });
+    if let Some(path) = &args.json {
+        let states: Vec<Vec<f32>> = result.path.iter().map(|z| model.state_of(z)).collect();
+        let record = serde_json::json!({
+            "env": env_name, "model": args.model, "context": context, "start": start, "goal": goal,
+            "path_states": states, "result": result,
+        });
+        let text = serde_json::to_string(&record)?;
+        elast_sim::npz::write_atomic(path, |f| std::io::Write::write_all(f, text.as_bytes()))?;
+        println!("result: {}", path.display());
+    }
+    let embedding = model.embedding();
+    let goal_position = model.env().agent_position(&goal);
+    let mut draw_env = make_env(env_name, layout, 512)?;
+    draw_env.set_context(&context)?;
+    let probe = make_env(env_name, layout, 8)?;
+    let position_of = |z: &[f32]| {
+        let mut st = Vec::new();
+        embedding.to_state(z, &mut st);
+        probe.agent_position(&st)
+    };
+    elast_control::picture::draw_plan(
+        draw_env.as_mut(),
+        &start,
+        goal_position,
+        &result,
+        &position_of,
+        512,
+        &png,
+    )?;
+    println!("picture: {}", png.display());
+    Ok(())
+}
+
 fn run_demo(args: &DemoArgs) -> Result<()> {
     let began = Instant::now();
     println!(
@@ -440,6 +610,7 @@ fn main() {
         Command::Collect(a) => run_collect(a).map(|_| ()),
         Command::Testcases(a) => run_testcases(a),
         Command::Oracle(a) => run_oracle(a),
+        Command::Plan(a) => run_plan(a),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");

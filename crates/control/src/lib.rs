@@ -1,0 +1,12 @@
+//! Glue between the simulated environments and the planners.
+//!
+//! [`TrueModel`] presents an environment's true dynamics as a planner
+//! [`elast_plan::LatentModel`]: the "latent" is (an embedding of) the true
+//! state, the expansion is a simulator step, the uncertainty is zero and the
+//! transition density is the env's one-step reachability test. The same
+//! planner code then runs on the learned models and on the truth.
+
+pub mod picture;
+pub mod true_model;
+
+pub use true_model::TrueModel;
