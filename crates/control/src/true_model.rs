@@ -88,7 +88,7 @@ impl TrueModel {
             }
         }
         let r_neigh = (sum / n.max(1) as f64) as f32;
-        if !(r_neigh > 0.0) {
+        if r_neigh.is_nan() || r_neigh <= 0.0 {
             return Err(SimError::Invalid(format!(
                 "{}: random steps do not move the state",
                 env.name()

@@ -2,8 +2,8 @@
 
 use elast_control::TrueModel;
 use elast_plan::{LatentModel, Planner, PlannerConfig};
+use elast_sim::make_env;
 use elast_sim::testcases::generate;
-use elast_sim::{Env, make_env};
 
 fn model(env: &str) -> TrueModel {
     TrueModel::new(make_env(env, None, 32).unwrap(), 0).unwrap()

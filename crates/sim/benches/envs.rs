@@ -3,7 +3,7 @@
 //! `cargo bench -p elast-sim --bench envs`
 
 use elast_sim::dataset::{CollectSize, CollectSpec, collect, random_actions};
-use elast_sim::{Env, make_env};
+use elast_sim::make_env;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 

@@ -52,12 +52,13 @@ pub const SUBSTEPS: usize = 8;
 /// Physics time step. Only the ratio to the damping matters (the motion is
 /// quasi-static); with it the gripper moves at 0.6 length units per second.
 pub const DT: f32 = 1.0 / 60.0;
-/// Linear velocity damping of the segments (1/s): overdamped at this `DT`.
+/// Linear velocity damping of the segments (1/s): a quarter of the velocity
+/// goes per sub-step, so segments move only while they are pulled.
 pub const LINEAR_DAMPING: f32 = 20.0;
 /// Angular velocity damping of the segments (1/s).
 pub const ANGULAR_DAMPING: f32 = 20.0;
-/// Solver iterations per physics sub-step: enough to keep the 16 joints of a
-/// chain pulled at full speed within about 1 % of the segment length.
+/// Solver iterations per physics sub-step: with them the worst joint error seen
+/// in random walks at full speed is about 0.004 (6 % of a segment).
 pub const SOLVER_ITERATIONS: usize = 4;
 /// Radius of the disk drawn at the gripper.
 pub const GRIPPER_DRAW_RADIUS: f32 = 0.035;
@@ -556,11 +557,11 @@ pub fn sample_test_case(env: &mut CableEnv, rng: &mut ChaCha8Rng) -> Option<Test
 
     let v: f32 = if rng.random_bool(0.5) { 1.0 } else { -1.0 };
     // Rise (or sink) near the pole, then head for the far lower (upper)
-    // corner, sliding round the pole if the line passes it. The cable is dragged
-    // over (under) the pole and, once the gripper is that deep, slides off it
-    // and hangs from the gripper entirely on the far side (found by a sweep of
-    // route parameters: a last waypoint above about 0.6 of depth leaves the
-    // cable draped over the pole).
+    // corner, sliding round the pole if the line passes it. The cable is
+    // dragged over (under) the pole; it drapes over it until the gripper is
+    // about 0.6 below (above) the centre line on the far side, then slides off
+    // and hangs from the gripper entirely on the far side (see the ignored
+    // `route_sweep` test for how the ranges were found).
     let waypoints = [
         [
             s * rng.random_range(-0.35..=0.0),
@@ -568,7 +569,7 @@ pub fn sample_test_case(env: &mut CableEnv, rng: &mut ChaCha8Rng) -> Option<Test
         ],
         [
             s * rng.random_range(0.8..=0.95),
-            -v * rng.random_range(0.6..=0.85),
+            -v * rng.random_range(0.65..=0.85),
         ],
     ];
     let mut witness: Vec<[f32; 2]> = Vec::new();
@@ -888,7 +889,7 @@ mod tests {
         let mut rng = ChaCha8Rng::seed_from_u64(0x7E57);
         let mut found = 0;
         let mut sides = Vec::new();
-        for _ in 0..12 {
+        for _ in 0..15 {
             let Some(tc) = sample_test_case(&mut e, &mut rng) else {
                 continue;
             };
@@ -920,12 +921,15 @@ mod tests {
             }
             assert!(replay.is_success(&replay.state(), &tc.goal));
             assert_eq!(replay.state(), tc.goal);
-            if found == 4 {
+            if found == 6 {
                 break;
             }
         }
-        assert_eq!(found, 4, "too many rejected test cases");
-        assert!(sides.contains(&1.0) || sides.contains(&-1.0));
+        assert_eq!(found, 6, "too many rejected test cases");
+        assert!(
+            sides.contains(&1.0) && sides.contains(&-1.0),
+            "one side only: {sides:?}"
+        );
     }
 
     #[test]

@@ -8,9 +8,11 @@
 //! expansion budget, and runs on the simulator itself, so whatever it returns
 //! replays exactly from the state it planned from.
 //!
-//! [`run_closed_loop`] executes a plan in the simulator and replans whenever the
-//! realised state leaves the planned one (which happens where `set_state` does
-//! not restore everything, e.g. the cable's velocities).
+//! [`run_closed_loop`] executes a plan in a second simulator instance and
+//! replans whenever the realised state leaves the planned one or the plan runs
+//! out. Every env here is Markov in its true state (the cable rebuilds its
+//! quasi-static chain from the node positions each step), so in practice a
+//! plan found is a plan executed; the check guards user envs that are not.
 
 use std::cmp::Ordering;
 use std::collections::{BinaryHeap, HashMap};

@@ -1,9 +1,9 @@
 //! Test cases are built as SPEC §2 says, carry witnesses that replay to
 //! success, and the oracle solves them in closed loop.
 
+use elast_sim::make_env;
 use elast_sim::oracle::{SearchConfig, replay, run_closed_loop};
 use elast_sim::testcases::{TestSuite, generate};
-use elast_sim::{Env, make_env};
 
 fn suite(env: &str, level: Option<&str>, n: usize) -> TestSuite {
     generate(env, level, None, n, 1234, &|_| {}).unwrap()
@@ -51,7 +51,7 @@ fn check_witnesses_and_oracle(s: &TestSuite) {
 
 #[test]
 fn block_s_cases_are_in_the_right_lanes() {
-    let lane = |y: f32| {
+    let lane = |y: f32| -> i32 {
         if y < -1.0 / 3.0 {
             0
         } else if y < 1.0 / 3.0 {
@@ -64,11 +64,7 @@ fn block_s_cases_are_in_the_right_lanes() {
     for c in &medium.cases {
         let (s, g) = (&c.draft.start, &c.draft.goal);
         let (ls, lg) = (lane(s[1]), lane(g[1]));
-        assert_eq!(
-            (ls as i32 - lg as i32).abs(),
-            1,
-            "medium: lanes {ls} and {lg}"
-        );
+        assert_eq!((ls - lg).abs(), 1, "medium: lanes {ls} and {lg}");
         // Away from the gap: bottom-middle gap is on the right, middle-top on the left.
         if ls.min(lg) == 0 {
             assert!(s[0] <= 0.0 && g[0] <= 0.0, "{s:?} {g:?}");
