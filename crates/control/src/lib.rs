@@ -6,7 +6,12 @@
 //! transition density is the env's one-step reachability test. The same
 //! planner code then runs on the learned models and on the truth.
 
+pub mod agent;
+pub mod agents;
+pub mod episode;
 pub mod picture;
 pub mod true_model;
 
+pub use agent::{Agent, AgentError, Decision, Encoder, EpisodeSetup, Observation, TargetPolicy};
+pub use episode::{EpisodeRecord, EpisodeTrace, run_episode};
 pub use true_model::TrueModel;

@@ -1,0 +1,123 @@
+//! Agents in closed loop in the simulator: ELAST-MPC with a perfect encoder
+//! and the true model reaches goals; the oracle always does; random rarely.
+
+use elast_control::agents::{ElastAgent, OracleAgent, RandomAgent};
+use elast_control::{AgentError, Encoder, EpisodeTrace, TargetPolicy, TrueModel, run_episode};
+use elast_plan::PlannerConfig;
+use elast_sim::make_env;
+use elast_sim::render::world_to_pixel;
+use elast_sim::testcases::generate;
+
+/// Reads the block's position off the image: the centroid of green pixels,
+/// mapped back to world coordinates. A perfect encoder for block worlds.
+struct CentroidEncoder {
+    resolution: usize,
+}
+
+impl Encoder for CentroidEncoder {
+    fn latent_dim(&self) -> usize {
+        2
+    }
+    fn set_scene(&mut self, _scene: &[u8]) -> Result<(), AgentError> {
+        Ok(())
+    }
+    fn encode(&mut self, images: &[u8], n: usize) -> Result<Vec<f32>, AgentError> {
+        let r = self.resolution;
+        let mut out = Vec::new();
+        for img in images.chunks_exact(r * r * 3).take(n) {
+            let (mut sx, mut sy, mut sw) = (0.0f32, 0.0f32, 0.0f32);
+            for (i, px) in img.chunks_exact(3).enumerate() {
+                let w = (px[1] as f32 - px[0] as f32).max(0.0);
+                sx += w * ((i % r) as f32 + 0.5);
+                sy += w * ((i / r) as f32 + 0.5);
+                sw += w;
+            }
+            if sw == 0.0 {
+                return Err(AgentError::model("no agent in the image"));
+            }
+            let s = r as f32 / 2.0;
+            out.extend([sx / sw / s - 1.0, 1.0 - sy / sw / s]);
+        }
+        Ok(out)
+    }
+}
+
+/// Moves straight at the target (a perfect local policy in free space).
+struct StraightPolicy;
+
+impl TargetPolicy for StraightPolicy {
+    fn act(&mut self, z: &[f32], target: &[f32]) -> Result<Vec<f32>, AgentError> {
+        Ok(z.iter()
+            .zip(target)
+            .map(|(a, b)| ((b - a) / 0.1).clamp(-1.0, 1.0))
+            .collect())
+    }
+}
+
+#[test]
+fn centroid_encoder_is_accurate() {
+    let mut env = make_env("block-s", None, 64).unwrap();
+    let mut enc = CentroidEncoder { resolution: 64 };
+    let mut img = vec![0u8; 64 * 64 * 3];
+    for p in [[0.0f32, 0.0], [-0.8, -0.8], [0.7, 0.6]] {
+        env.set_state(&p).unwrap();
+        env.render(&mut img).unwrap();
+        let z = enc.encode(&img, 1).unwrap();
+        let px = world_to_pixel(p, 64);
+        assert!(
+            (z[0] - p[0]).abs() < 0.01 && (z[1] - p[1]).abs() < 0.01,
+            "{p:?} -> {z:?} ({px:?})"
+        );
+    }
+}
+
+#[test]
+fn elast_mpc_with_a_perfect_encoder_and_the_true_model_reaches_goals() {
+    let suite = generate("block-s", Some("medium"), None, 4, 77, &|_| {}).unwrap();
+    let model = TrueModel::new(make_env("block-s", None, 32).unwrap(), 0).unwrap();
+    let planner = PlannerConfig {
+        n_iter: 20_000,
+        seed: 9,
+        ..PlannerConfig::default()
+    };
+    let mut agent = ElastAgent::new(
+        CentroidEncoder { resolution: 64 },
+        model,
+        StraightPolicy,
+        planner,
+    );
+    agent.replan_every = 5;
+    let mut env = make_env("block-s", None, 64).unwrap();
+    let mut successes = 0;
+    for case in &suite.cases {
+        let mut trace = EpisodeTrace::default();
+        let rec = run_episode(env.as_mut(), &mut agent, case, 1, Some(&mut trace)).unwrap();
+        assert_eq!(trace.states.len(), rec.steps + 1);
+        assert!(!rec.planning_seconds.is_empty());
+        successes += rec.success as usize;
+        assert!(rec.success || rec.final_distance > 0.1);
+    }
+    assert!(
+        successes >= 3,
+        "ELAST-MPC solved only {successes} of 4 medium cases"
+    );
+}
+
+#[test]
+fn oracle_agent_solves_and_random_agent_mostly_fails() {
+    let suite = generate("block-s", Some("hard"), None, 5, 3, &|_| {}).unwrap();
+    let mut env = make_env("block-s", None, 32).unwrap();
+    let mut oracle = OracleAgent::new(make_env("block-s", None, 32).unwrap());
+    let mut random = RandomAgent::default();
+    let (mut o, mut r) = (0, 0);
+    for case in &suite.cases {
+        let rec = run_episode(env.as_mut(), &mut oracle, case, 0, None).unwrap();
+        assert!(rec.steps <= 100);
+        o += rec.success as usize;
+        r += run_episode(env.as_mut(), &mut random, case, 0, None)
+            .unwrap()
+            .success as usize;
+    }
+    assert_eq!(o, 5);
+    assert!(r <= 1, "random solved {r} of 5 hard cases");
+}
