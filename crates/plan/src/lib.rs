@@ -6,6 +6,21 @@
 //! [`LatentModel`] trait, so the same code plans on the learned latent models
 //! ([`MlpLatentModel`]) and on an environment's true model.
 //!
+//! ## Example
+//!
+//! ```
+//! use elast_plan::toy::ToyModel;
+//! use elast_plan::{Planner, PlannerConfig, Termination};
+//!
+//! // The analytic S corridor of block-s; a learned model plans the same way.
+//! let mut model = ToyModel::s_corridor();
+//! let mut planner = Planner::new(PlannerConfig { seed: 1, ..PlannerConfig::default() })?;
+//! let result = planner.solve(&mut model, &[-0.8, -0.8], &[0.8, -0.8], Termination::iterations(5000))?;
+//! assert!(result.exact);
+//! println!("{} nodes, path of {} steps, cost {:.2}", result.tree.len(), result.path.len(), result.cost);
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
+//!
 //! ## The algorithm
 //!
 //! Every query grows a new tree from `z_start`. One iteration:
@@ -55,9 +70,26 @@
 //! `batch_size = 1` is exactly the sequential loop. Results are deterministic
 //! for a seed and a batch size.
 //!
-//! Neighbour queries use a uniform hash grid of cell `r_neigh` over the first
-//! three latent coordinates with exact distance checks (at most 27 cells per
-//! query whatever the tree's size).
+//! Neighbour queries use a uniform hash grid of cell `r_neigh` over (at most)
+//! three principal directions of the tree's nodes, re-fitted as the tree
+//! doubles, with exact full-dimensional distance checks: at most 27 cells
+//! per query whatever the tree's size, and exact for any data.
+//!
+//! ## Choices where the paper is silent
+//!
+//! - The density test of an expansion scores `psi(z_expand, z_new)`, the
+//!   direction of the transition (the paper's text writes the arguments the
+//!   other way round; SPEC §4 and the transition semantics fix this order).
+//! - Discarded samples count towards `n_iter`, like density and uncertainty
+//!   rejections (SPEC §4: "counting rejected samples").
+//! - A node's reachable neighbours are the nodes within `r_neigh` that it
+//!   reaches (see above).
+//! - The uncertainty is the population variance (divide by `k`).
+//! - Ties between candidate parents go to the expanded node, then to the
+//!   earlier neighbour; rewiring needs a strict improvement (by a relative
+//!   `1e-9`), so rounding noise never flips edges.
+//! - The query uses every iteration by default (`stop_at_goal = false`), so
+//!   rewiring keeps shortening the path after the goal is first reached.
 //!
 //! ## Other parts
 //!

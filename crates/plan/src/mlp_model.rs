@@ -302,7 +302,7 @@ impl MlpLatentModel {
     }
 
     fn check_rows(&self, what: &str, len: usize, width: usize) -> Result<usize, ModelError> {
-        if width == 0 || len % width != 0 {
+        if width == 0 || !len.is_multiple_of(width) {
             return Err(
                 format!("{what}: {len} values is not a whole number of rows of {width}").into(),
             );
@@ -364,7 +364,7 @@ impl LatentModel for MlpLatentModel {
         // Mean and population variance over members, in two passes (no
         // cancellation), per row and dimension.
         let kf = k as f32;
-        for i in 0..n {
+        for (i, u) in uncertainty.iter_mut().enumerate() {
             let mut var_sum = 0.0;
             for j in 0..d {
                 let idx = i * d + j;
@@ -385,7 +385,7 @@ impl LatentModel for MlpLatentModel {
                     ForwardOutput::Absolute => mean,
                 };
             }
-            uncertainty[i] = var_sum / d as f32;
+            *u = var_sum / d as f32;
         }
         Ok(())
     }

@@ -12,6 +12,16 @@ use crate::grid::Grid;
 use crate::model::{LatentModel, ModelError, dist, dist2};
 
 const NO_PARENT: u32 = u32::MAX;
+/// Node ids are `u32` (half the memory of `usize` in the hot arrays); a
+/// time-budget query that would outgrow them discards further samples.
+const MAX_NODES: usize = u32::MAX as usize - 1;
+
+/// `a >= b`, false when either is NaN: a NaN density or uncertainty never
+/// passes a test.
+#[inline]
+fn at_least(a: f32, b: f32) -> bool {
+    a >= b
+}
 
 /// Why a query could not be planned.
 #[derive(Debug, thiserror::Error)]
@@ -384,7 +394,7 @@ impl<'a, M: LatentModel + ?Sized> Search<'a, M> {
         self.count.push(0);
         self.weights.push(1.0);
         self.mark.push(0);
-        self.grid.insert(z, id as u32);
+        self.grid.insert(&self.latents, id as u32);
         let d2 = dist2(z, &self.goal);
         if d2 < self.nearest_d2 {
             self.nearest_d2 = d2;
@@ -484,13 +494,16 @@ impl<'a, M: LatentModel + ?Sized> Search<'a, M> {
             self.stats.rejected_invalid += 1;
             return Ok(());
         }
-        // `!(x >= t)` also rejects a NaN density.
-        if !(psi >= self.tau_t) {
+        if !at_least(psi, self.tau_t) {
             self.stats.rejected_density += 1;
             return Ok(());
         }
-        if !(unc <= self.tau_e) {
+        if !at_least(self.tau_e, unc) {
             self.stats.rejected_uncertainty += 1;
+            return Ok(());
+        }
+        if self.len() >= MAX_NODES {
+            self.stats.discarded += 1;
             return Ok(());
         }
         let rd2 = self.r_discard * self.r_discard;
@@ -515,7 +528,9 @@ impl<'a, M: LatentModel + ?Sized> Search<'a, M> {
         let dim = self.dim;
         // Neighbours within r_neigh; both directions of every pair are scored
         // in one density call (rows 0..k: neighbour -> new, k..2k: new ->
-        // neighbour), except expand -> new, which the candidate check scored.
+        // neighbour). expand -> new then takes the candidate check's score, so
+        // that the two tests agree even for a model whose outputs depend on
+        // the batch a row is in.
         self.neigh.clear();
         let neigh = &mut self.neigh;
         self.grid
@@ -610,7 +625,7 @@ impl<'a, M: LatentModel + ?Sized> Search<'a, M> {
             let psi = self.ppsi[k + i];
             let c = cost_new + f64::from(d);
             // A relative margin so rounding noise never flips an edge back and forth.
-            if !(psi >= self.tau_t) || c >= self.cost[v] - 1e-9 * (1.0 + self.cost[v]) {
+            if !at_least(psi, self.tau_t) || c >= self.cost[v] - 1e-9 * (1.0 + self.cost[v]) {
                 continue;
             }
             if self.parent[v] == NO_PARENT {

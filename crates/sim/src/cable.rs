@@ -982,11 +982,9 @@ mod tests {
             for (i, px) in img.chunks_exact(3).enumerate() {
                 let (r, g, b) = (i32::from(px[0]), i32::from(px[1]), i32::from(px[2]));
                 let c = [(i % 64) as f32 + 0.5, (i / 64) as f32 + 0.5];
-                if g > r + 40 && g > b + 40 {
-                    if norm(sub(c, grip)) > exclude {
-                        sum = [sum[0] + c[0], sum[1] + c[1]];
-                        count += 1.0;
-                    }
+                if g > r + 40 && g > b + 40 && norm(sub(c, grip)) > exclude {
+                    sum = [sum[0] + c[0], sum[1] + c[1]];
+                    count += 1.0;
                 }
             }
             assert!(count > 20.0, "only {count} green pixels");
