@@ -317,39 +317,42 @@ impl World {
 }
 
 /// The joint solver leaves small errors (and under a hard pull against the
-/// pole, errors of a third of a segment) between the gripper and the chain.
-/// Since every step rebuilds the chain from the nodes, such an error would be
-/// baked into the state, which `set_state` must accept again. So the read-out
-/// restores segment lengths from the gripper outward (follow-the-leader) and
-/// keeps nodes clear of the pole and inside the walls, alternating a few times; a node pushed to
-/// radius `POLE_RADIUS + 0.01` keeps every segment axis outside the pole.
+/// pole or into a corner, errors of a third of a segment) between the gripper
+/// and the chain. Since every step rebuilds the chain from the nodes, such an
+/// error would be baked into the state, which `set_state` must accept again.
+/// So the read-out walks from the gripper outward and puts each node at
+/// exactly one segment length from its predecessor, in the direction the
+/// physics left it, turned about the predecessor just as far as needed to
+/// stay at `CLEAR` from the pole's centre and inside the workspace: lengths
+/// stay exact and, with both ends of a segment at `CLEAR`, its axis stays
+/// outside the pole.
 fn restore_lengths(nodes: &mut Nodes) {
     const CLEAR: f32 = POLE_RADIUS + 0.01;
-    for _ in 0..4 {
-        for i in 1..NODES {
-            let d = sub(nodes[i], nodes[i - 1]);
-            let l = norm(d);
-            if l > 1e-9 {
-                let s = SEGMENT_LENGTH / l;
-                nodes[i] = [nodes[i - 1][0] + d[0] * s, nodes[i - 1][1] + d[1] * s];
-            }
-        }
-        let mut moved = false;
-        for node in nodes.iter_mut().skip(1) {
-            let r = norm(*node);
-            if r < CLEAR && r > 1e-9 {
-                *node = [node[0] * CLEAR / r, node[1] * CLEAR / r];
-                moved = true;
-            }
-            for v in node.iter_mut() {
-                let c = v.clamp(-GRIPPER_BOUND, GRIPPER_BOUND);
-                moved |= c != *v;
-                *v = c;
-            }
-        }
-        if !moved {
-            break;
-        }
+    const TURNS: usize = 96;
+    let ok = |q: [f32; 2]| norm(q) >= CLEAR && q[0].abs() <= 1.0 && q[1].abs() <= 1.0;
+    for i in 1..NODES {
+        let p = nodes[i - 1];
+        let d = sub(nodes[i], p);
+        let theta = if norm(d) > 1e-9 {
+            d[1].atan2(d[0])
+        } else {
+            p[1].atan2(p[0])
+        };
+        let at = |t: f32| {
+            [
+                p[0] + SEGMENT_LENGTH * t.cos(),
+                p[1] + SEGMENT_LENGTH * t.sin(),
+            ]
+        };
+        // The smallest turn (either way) that satisfies both constraints.
+        let turn = (0..=TURNS)
+            .flat_map(|k| {
+                let dt = k as f32 * std::f32::consts::PI / TURNS as f32;
+                [theta + dt, theta - dt]
+            })
+            .map(at)
+            .find(|&q| ok(q));
+        nodes[i] = turn.unwrap_or_else(|| at(theta));
     }
 }
 
@@ -1025,6 +1028,38 @@ mod tests {
                 norm(sub(got, axis)) < 0.75,
                 "seed {seed}: centroid {got:?}, axis centroid {axis:?}"
             );
+        }
+    }
+
+    /// Pinning the gripper into corners and against the pole strains the
+    /// chain hardest; every state it passes through must still be accepted
+    /// by `set_state` (search and planning restore states all the time).
+    #[test]
+    fn states_driven_into_corners_and_the_pole_restore() {
+        let pushes = [
+            [1.0, 1.0],
+            [-1.0, 1.0],
+            [1.0, -1.0],
+            [-1.0, -1.0],
+            [0.0, 0.0],
+        ];
+        for (seed, target) in pushes.iter().enumerate() {
+            let (mut e, _) = seeded(300 + seed as u64);
+            for t in 0..60 {
+                let g = e.nodes[0];
+                // Into the corner, or (last case) straight at the pole centre.
+                let a = [(target[0] - g[0]).signum(), (target[1] - g[1]).signum()];
+                let a = if t % 7 == 6 { [-a[1], a[0]] } else { a };
+                assert!(e.step(&a).is_ok());
+                let s = e.state();
+                if let Err(err) = e.set_state(&s) {
+                    panic!("seed {seed} step {t}: own state refused: {err}");
+                }
+                for k in 0..SEGMENTS {
+                    let l = norm(sub(e.nodes[k + 1], e.nodes[k]));
+                    assert!((l - SEGMENT_LENGTH).abs() < 1e-4, "segment {k} length {l}");
+                }
+            }
         }
     }
 
