@@ -9,6 +9,7 @@
 pub mod agent;
 pub mod agents;
 pub mod episode;
+pub mod figures;
 pub mod isomap;
 pub mod picture;
 pub mod true_model;
