@@ -12,6 +12,7 @@ pub mod episode;
 pub mod figures;
 pub mod isomap;
 pub mod picture;
+pub mod report;
 pub mod true_model;
 
 pub use agent::{Agent, AgentError, Decision, Encoder, EpisodeSetup, Observation, TargetPolicy};

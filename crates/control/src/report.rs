@@ -1,0 +1,339 @@
+//! Table 1: success rates (mean ± std over seeds) for every suite and method,
+//! beside the paper's numbers, with per-cell steps, planning times and
+//! training times. Markdown and CSV.
+
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+
+use serde::{Deserialize, Serialize};
+
+use crate::episode::EpisodeRecord;
+
+/// Suites in the paper's column order.
+pub const SUITE_ORDER: [&str; 6] = [
+    "block-s-medium",
+    "block-s-hard",
+    "block-asym",
+    "block-param",
+    "planar-robot",
+    "cable",
+];
+/// Methods in the paper's row order (ours first), then the oracle row.
+pub const METHOD_ORDER: [&str; 7] = [
+    "elast",
+    "cpc-cem",
+    "cpc-bc",
+    "htm",
+    "visual-bc",
+    "random",
+    "oracle",
+];
+
+/// The paper's Table 1 (mean, std), by method and suite.
+pub fn paper_value(method: &str, suite: &str) -> Option<(f64, f64)> {
+    let row: [(f64, f64); 6] = match method {
+        "elast" => [
+            (0.97, 0.01),
+            (0.91, 0.04),
+            (0.99, 0.0),
+            (0.81, 0.03),
+            (0.76, 0.0),
+            (0.93, 0.01),
+        ],
+        "cpc-cem" => [
+            (0.39, 0.03),
+            (0.03, 0.02),
+            (0.21, 0.09),
+            (0.13, 0.01),
+            (0.66, 0.0),
+            (0.03, 0.01),
+        ],
+        "cpc-bc" => [
+            (0.18, 0.02),
+            (0.0, 0.0),
+            (0.0, 0.0),
+            (0.42, 0.03),
+            (0.03, 0.02),
+            (0.03, 0.0),
+        ],
+        "htm" => [
+            (0.07, 0.03),
+            (0.0, 0.0),
+            (0.0, 0.0),
+            (0.16, 0.02),
+            (0.19, 0.03),
+            (0.02, 0.0),
+        ],
+        "visual-bc" => [
+            (0.25, 0.08),
+            (0.0, 0.0),
+            (0.04, 0.06),
+            (0.35, 0.02),
+            (0.56, 0.01),
+            (0.02, 0.01),
+        ],
+        "random" => [
+            (0.07, 0.02),
+            (0.0, 0.0),
+            (0.0, 0.0),
+            (0.03, 0.02),
+            (0.04, 0.01),
+            (0.02, 0.01),
+        ],
+        _ => return None,
+    };
+    SUITE_ORDER.iter().position(|s| *s == suite).map(|i| row[i])
+}
+
+/// One evaluated cell: a suite, a method, a seed.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct CellResult {
+    pub suite: String,
+    pub method: String,
+    pub seed: u64,
+    pub episodes: Vec<EpisodeRecord>,
+    /// Seconds spent training the models this cell used (if any).
+    pub train_seconds: Option<f64>,
+}
+
+impl CellResult {
+    pub fn success_rate(&self) -> f64 {
+        self.episodes.iter().filter(|e| e.success).count() as f64
+            / self.episodes.len().max(1) as f64
+    }
+}
+
+/// Aggregates of one (suite, method) over seeds.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct Summary {
+    pub suite: String,
+    pub method: String,
+    pub seeds: usize,
+    pub episodes: usize,
+    pub success_mean: f64,
+    pub success_std: f64,
+    pub mean_steps_successful: Option<f64>,
+    pub planning_median_s: Option<f64>,
+    pub planning_p95_s: Option<f64>,
+    pub train_seconds_mean: Option<f64>,
+    pub paper: Option<(f64, f64)>,
+}
+
+fn quantile(sorted: &[f64], q: f64) -> Option<f64> {
+    if sorted.is_empty() {
+        return None;
+    }
+    let pos = q * (sorted.len() - 1) as f64;
+    let (lo, hi) = (pos.floor() as usize, pos.ceil() as usize);
+    Some(sorted[lo] + (sorted[hi] - sorted[lo]) * (pos - lo as f64))
+}
+
+/// Summaries of every (suite, method) found, in the paper's order.
+pub fn summarize(cells: &[CellResult]) -> Vec<Summary> {
+    let mut groups: BTreeMap<(usize, usize, String, String), Vec<&CellResult>> = BTreeMap::new();
+    for c in cells {
+        let si = SUITE_ORDER
+            .iter()
+            .position(|s| *s == c.suite)
+            .unwrap_or(SUITE_ORDER.len());
+        let mi = METHOD_ORDER
+            .iter()
+            .position(|m| *m == c.method)
+            .unwrap_or(METHOD_ORDER.len());
+        groups
+            .entry((mi, si, c.method.clone(), c.suite.clone()))
+            .or_default()
+            .push(c);
+    }
+    groups
+        .into_iter()
+        .map(|((_, _, method, suite), cs)| {
+            let rates: Vec<f64> = cs.iter().map(|c| c.success_rate()).collect();
+            let mean = rates.iter().sum::<f64>() / rates.len() as f64;
+            // Population std over runs, as "mean ± std over 3 runs" reports.
+            let std =
+                (rates.iter().map(|r| (r - mean).powi(2)).sum::<f64>() / rates.len() as f64).sqrt();
+            let ok: Vec<f64> = cs
+                .iter()
+                .flat_map(|c| {
+                    c.episodes
+                        .iter()
+                        .filter(|e| e.success)
+                        .map(|e| e.steps as f64)
+                })
+                .collect();
+            let mut plan: Vec<f64> = cs
+                .iter()
+                .flat_map(|c| {
+                    c.episodes
+                        .iter()
+                        .flat_map(|e| e.planning_seconds.iter().copied())
+                })
+                .collect();
+            plan.sort_by(f64::total_cmp);
+            let train: Vec<f64> = cs.iter().filter_map(|c| c.train_seconds).collect();
+            Summary {
+                paper: paper_value(&method, &suite),
+                seeds: cs.len(),
+                episodes: cs.iter().map(|c| c.episodes.len()).sum(),
+                success_mean: mean,
+                success_std: std,
+                mean_steps_successful: (!ok.is_empty())
+                    .then(|| ok.iter().sum::<f64>() / ok.len() as f64),
+                planning_median_s: quantile(&plan, 0.5),
+                planning_p95_s: quantile(&plan, 0.95),
+                train_seconds_mean: (!train.is_empty())
+                    .then(|| train.iter().sum::<f64>() / train.len() as f64),
+                suite,
+                method,
+            }
+        })
+        .collect()
+}
+
+fn fmt_opt(v: Option<f64>, f: impl Fn(f64) -> String) -> String {
+    v.map(f).unwrap_or_else(|| "–".into())
+}
+
+/// The Markdown report: Table 1 (ours vs paper), then per-cell details.
+pub fn table1_markdown(summaries: &[Summary]) -> String {
+    let suites: Vec<&str> = SUITE_ORDER
+        .iter()
+        .copied()
+        .filter(|s| summaries.iter().any(|x| x.suite == *s))
+        .collect();
+    let mut methods: Vec<&str> = Vec::new();
+    for s in summaries {
+        if !methods.contains(&s.method.as_str()) {
+            methods.push(&s.method);
+        }
+    }
+    let mut out = String::new();
+    let _ = writeln!(
+        out,
+        "# Table 1: success rates (mean ± std over seeds); paper's value in brackets\n"
+    );
+    let _ = writeln!(out, "| Method | {} |", suites.join(" | "));
+    let _ = writeln!(out, "|---|{}", "---|".repeat(suites.len()));
+    for m in &methods {
+        let mut row = format!("| {m} |");
+        for s in &suites {
+            let cell = summaries.iter().find(|x| x.method == *m && x.suite == *s);
+            let text = match cell {
+                Some(c) => {
+                    let paper = c
+                        .paper
+                        .map(|(pm, ps)| format!(" [{pm:.2} ± {ps:.2}]"))
+                        .unwrap_or_default();
+                    format!(
+                        " {:.2} ± {:.2} (n={}){paper} |",
+                        c.success_mean, c.success_std, c.seeds
+                    )
+                }
+                None => " – |".into(),
+            };
+            row.push_str(&text);
+        }
+        let _ = writeln!(out, "{row}");
+    }
+    let _ = writeln!(out, "\n## Per cell\n");
+    let _ = writeln!(
+        out,
+        "| suite | method | seeds | episodes | success | mean steps (successful) | planning median / p95 (ms) | training (s) |"
+    );
+    let _ = writeln!(out, "|---|---|---|---|---|---|---|---|");
+    for s in summaries {
+        let _ = writeln!(
+            out,
+            "| {} | {} | {} | {} | {:.2} ± {:.2} | {} | {} / {} | {} |",
+            s.suite,
+            s.method,
+            s.seeds,
+            s.episodes,
+            s.success_mean,
+            s.success_std,
+            fmt_opt(s.mean_steps_successful, |v| format!("{v:.1}")),
+            fmt_opt(s.planning_median_s, |v| format!("{:.1}", v * 1e3)),
+            fmt_opt(s.planning_p95_s, |v| format!("{:.1}", v * 1e3)),
+            fmt_opt(s.train_seconds_mean, |v| format!("{v:.0}")),
+        );
+    }
+    out
+}
+
+pub fn table1_csv(summaries: &[Summary]) -> String {
+    let mut out = String::from(
+        "suite,method,seeds,episodes,success_mean,success_std,paper_mean,paper_std,mean_steps_successful,planning_median_s,planning_p95_s,train_seconds_mean\n",
+    );
+    let o = |v: Option<f64>| v.map(|x| format!("{x}")).unwrap_or_default();
+    for s in summaries {
+        let _ = writeln!(
+            out,
+            "{},{},{},{},{},{},{},{},{},{},{},{}",
+            s.suite,
+            s.method,
+            s.seeds,
+            s.episodes,
+            s.success_mean,
+            s.success_std,
+            o(s.paper.map(|p| p.0)),
+            o(s.paper.map(|p| p.1)),
+            o(s.mean_steps_successful),
+            o(s.planning_median_s),
+            o(s.planning_p95_s),
+            o(s.train_seconds_mean)
+        );
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn ep(success: bool, steps: usize, plan: &[f64]) -> EpisodeRecord {
+        EpisodeRecord {
+            case: 0,
+            method: "elast".into(),
+            seed: 0,
+            success,
+            steps,
+            planning_seconds: plan.to_vec(),
+            path_length: 0.0,
+            final_distance: 0.0,
+        }
+    }
+
+    #[test]
+    fn summaries_average_over_seeds_and_sit_beside_the_paper() {
+        let cell = |seed, eps: Vec<EpisodeRecord>| CellResult {
+            suite: "block-s-medium".into(),
+            method: "elast".into(),
+            seed,
+            episodes: eps,
+            train_seconds: Some(10.0 * (seed + 1) as f64),
+        };
+        let cells = vec![
+            cell(
+                0,
+                vec![ep(true, 10, &[0.01, 0.03]), ep(false, 100, &[0.02])],
+            ),
+            cell(1, vec![ep(true, 20, &[0.05]), ep(true, 30, &[0.04])]),
+        ];
+        let s = summarize(&cells);
+        assert_eq!(s.len(), 1);
+        let s = &s[0];
+        assert!((s.success_mean - 0.75).abs() < 1e-12 && (s.success_std - 0.25).abs() < 1e-12);
+        assert_eq!(s.mean_steps_successful, Some(20.0));
+        assert_eq!(s.planning_median_s, Some(0.03));
+        assert_eq!(s.train_seconds_mean, Some(15.0));
+        assert_eq!(s.paper, Some((0.97, 0.01)));
+        let md = table1_markdown(&[s.clone()]);
+        assert!(
+            md.contains("0.75 ± 0.25") && md.contains("[0.97 ± 0.01]"),
+            "{md}"
+        );
+        let csv = table1_csv(&[s.clone()]);
+        assert_eq!(csv.lines().count(), 2);
+    }
+}
