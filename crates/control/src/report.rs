@@ -328,12 +328,12 @@ mod tests {
         assert_eq!(s.planning_median_s, Some(0.03));
         assert_eq!(s.train_seconds_mean, Some(15.0));
         assert_eq!(s.paper, Some((0.97, 0.01)));
-        let md = table1_markdown(&[s.clone()]);
+        let md = table1_markdown(std::slice::from_ref(s));
         assert!(
             md.contains("0.75 ± 0.25") && md.contains("[0.97 ± 0.01]"),
             "{md}"
         );
-        let csv = table1_csv(&[s.clone()]);
+        let csv = table1_csv(std::slice::from_ref(s));
         assert_eq!(csv.lines().count(), 2);
     }
 }
