@@ -46,6 +46,13 @@ pub struct PlannerConfig {
     /// Stop as soon as a node reaches the goal region instead of using every
     /// iteration to improve the path (off, as in the paper's fixed `n_iter`).
     pub stop_at_goal: bool,
+    /// Whether a candidate discarded for lying within `r_discard` of a node
+    /// counts towards `n_iter`. SPEC §4 and the paper's Table 4 count
+    /// *rejected* samples (density, uncertainty) and name discarding as a
+    /// separate step, so by default discards do not count; `true` counts
+    /// every sample. Either way a query stops after `MAX_SAMPLES_PER_ITER *
+    /// n_iter` samples, so a saturated tree cannot loop forever.
+    pub count_discarded: bool,
     /// Seed of the planner's random stream.
     pub seed: u64,
 }
@@ -66,6 +73,7 @@ impl Default for PlannerConfig {
             tau_e: None,
             batch_size: 16,
             stop_at_goal: false,
+            count_discarded: false,
             seed: 0,
         }
     }

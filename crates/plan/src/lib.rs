@@ -116,4 +116,6 @@ pub use mlp_model::{
     ForwardOutput, MlpLatentModel, MlpModelError, calibrate_thresholds, percentile,
 };
 pub use model::{LatentModel, ModelError, ModelThresholds, dist, dist2};
-pub use planner::{PlanError, PlanResult, PlanStats, Planner, StopReason, Tree};
+pub use planner::{
+    MAX_SAMPLES_PER_ITER, PlanError, PlanResult, PlanStats, Planner, StopReason, Tree,
+};

@@ -64,11 +64,19 @@ pub enum StopReason {
     Goal,
 }
 
+/// With `count_discarded` off, the most samples a query draws per counted
+/// iteration (a tree that fills its space discards almost everything).
+pub const MAX_SAMPLES_PER_ITER: usize = 10;
+
 /// Counters of one query.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct PlanStats {
-    /// Candidates sampled, rejected ones included.
+    /// Iterations counted towards `n_iter`: candidates sampled, rejected
+    /// ones included, discarded ones only with `count_discarded`.
     pub iterations: usize,
+    /// Every candidate sampled, discarded ones included.
+    #[serde(default)]
+    pub samples: usize,
     /// Nodes in the tree, the root included.
     pub nodes: usize,
     /// Candidates rejected by the density test `psi(z_expand, z_new) < tau_t`.
@@ -338,6 +346,7 @@ impl<'a, M: LatentModel + ?Sized> Search<'a, M> {
             stamp: 0,
             stats: PlanStats {
                 iterations: 0,
+                samples: 0,
                 nodes: 0,
                 rejected_density: 0,
                 rejected_uncertainty: 0,
@@ -427,8 +436,9 @@ impl<'a, M: LatentModel + ?Sized> Search<'a, M> {
         let (dim, adim) = (self.dim, self.adim);
         let deadline = term.time_budget.map(|d| t0 + d);
         let max_iter = term.max_iterations.unwrap_or(usize::MAX);
+        let max_samples = max_iter.saturating_mul(MAX_SAMPLES_PER_ITER);
         loop {
-            if self.stats.iterations >= max_iter {
+            if self.stats.iterations >= max_iter || self.stats.samples >= max_samples {
                 return Ok(StopReason::Iterations);
             }
             if deadline.is_some_and(|d| Instant::now() >= d) {
@@ -468,13 +478,21 @@ impl<'a, M: LatentModel + ?Sized> Search<'a, M> {
                 if j > 0 && deadline.is_some_and(|d| Instant::now() >= d) {
                     return Ok(StopReason::Time);
                 }
+                if self.stats.iterations >= max_iter {
+                    break;
+                }
+                self.stats.samples += 1;
                 self.stats.iterations += 1;
+                let discarded_before = self.stats.discarded;
                 let mut zn = std::mem::take(&mut self.cand);
                 zn.clear();
                 zn.extend_from_slice(&self.bnext[j * dim..(j + 1) * dim]);
                 let (psi, unc, e) = (self.bpsi[j], self.bunc[j], self.sel[j]);
                 self.consider(e, &zn, psi, unc, t0)?;
                 self.cand = zn;
+                if !self.cfg.count_discarded && self.stats.discarded != discarded_before {
+                    self.stats.iterations -= 1;
+                }
                 if self.cfg.stop_at_goal && self.goal_reached {
                     return Ok(StopReason::Goal);
                 }

@@ -264,13 +264,30 @@ fn counters_add_up() {
     let s = &r.stats;
     assert_eq!(s.iterations, 4000);
     assert_eq!(s.nodes, r.tree.len());
+    // By default discards do not count towards n_iter; every sample is
+    // admitted, rejected or discarded.
     assert_eq!(
-        s.rejected_density + s.rejected_uncertainty + s.rejected_invalid + s.discarded + s.nodes
-            - 1,
+        s.rejected_density + s.rejected_uncertainty + s.rejected_invalid + s.nodes - 1,
         s.iterations
     );
+    assert_eq!(s.iterations + s.discarded, s.samples);
     assert!(s.rejected_density > 0 && s.rejected_uncertainty > 0 && s.discarded > 0);
-    assert_eq!(s.expand_rows, 4000);
+    assert!(s.expand_rows >= s.samples);
+    // Counting discards too: n_iter is then every sample.
+    let mut p = Planner::new(PlannerConfig {
+        seed: 3,
+        n_iter: 4000,
+        count_discarded: true,
+        ..PlannerConfig::default()
+    })
+    .expect("valid config");
+    let c = p
+        .solve_default(&mut model, &BOTTOM_LEFT, &TOP_RIGHT)
+        .expect("plans");
+    assert_eq!(c.stats.samples, 4000);
+    assert_eq!(c.stats.iterations, 4000);
+    assert!(c.stats.nodes < s.nodes, "{} vs {}", c.stats.nodes, s.nodes);
+    assert_eq!(c.stats.expand_rows, 4000);
     assert_eq!(s.stop_reason, StopReason::Iterations);
     assert!(s.elapsed > Duration::ZERO);
 }
@@ -346,7 +363,7 @@ fn batch_size_one_is_valid_and_differs_only_by_batching() {
             .solve_default(&mut model, &BOTTOM_LEFT, &TOP_RIGHT)
             .expect("plans");
         assert_eq!(r.stats.iterations, 2000);
-        assert_eq!(r.stats.expand_rows, 2000);
+        assert!(r.stats.expand_rows >= r.stats.samples);
         assert_is_tree(&r.tree);
         assert_costs_consistent(&r.tree);
         assert_sparse(&r.tree, r.thresholds.model.r_discard);

@@ -51,7 +51,13 @@ fn check_tree<M: LatentModel>(model: &mut M, r: &PlanResult, iterations: usize) 
     assert!(r.tree.uncertainty.iter().all(|&u| u <= t.tau_e));
     assert_sparse(&r.tree, t.r_discard);
     assert_path_in_tree(r);
-    assert_eq!(r.stats.iterations, iterations);
+    // n_iter counted iterations, unless a saturated tree hit the sample cap.
+    assert!(
+        r.stats.iterations == iterations
+            || r.stats.samples >= iterations * elast_plan::MAX_SAMPLES_PER_ITER,
+        "{:?}",
+        r.stats
+    );
     assert_eq!(r.stats.nodes, r.tree.len());
 }
 
