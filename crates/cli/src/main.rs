@@ -29,8 +29,9 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Quick end-to-end demo on block-s: collect a small dataset, build test
-    /// cases, run the oracle, and write pictures under --out.
+    /// Quick end-to-end demo on block-s: collect a small dataset, train every
+    /// model (quick preset), evaluate every method on a few test cases, and
+    /// write the table, figures and an HTML page under --out.
     Demo(DemoArgs),
     /// Collect a random-interaction dataset (.npz) and a montage PNG of its frames.
     Collect(CollectArgs),
@@ -43,6 +44,101 @@ enum Command {
     /// Plan one query with ELAST and write the tree and path (JSON and a PNG
     /// over the scene). `--model oracle` plans on the env's true model.
     Plan(PlanArgs),
+    /// Evaluate one method on one env's test cases with a run folder's trained
+    /// model; writes one JSON record per episode (success, steps, planning time).
+    Eval(EvalArgs),
+    /// Reproduce Table 1: for every env and seed collect data, train every
+    /// model and evaluate every method. Resumable; `--shard i/n` for job arrays.
+    Reproduce(ReproduceArgs),
+    /// Merge every evaluated cell under --out into TABLE1.md, table1.csv and
+    /// report/index.html.
+    Report(ReportArgs),
+    /// Train every learned model (encoder, forward model, ensemble, density,
+    /// policy, context autoencoder) on a dataset; writes the checkpoint,
+    /// metrics.json and training-curves.png under --out.
+    Train(TrainArgs),
+}
+
+#[derive(Args)]
+struct TrainArgs {
+    /// Env the dataset comes from (checked against the dataset).
+    #[arg(long)]
+    env: String,
+    /// Dataset (.npz) written by `elast collect`.
+    #[arg(long)]
+    data: PathBuf,
+    /// Output folder (model.safetensors, metrics.json, training-curves.png).
+    #[arg(long)]
+    out: PathBuf,
+    /// The quick preset (about a minute on a `collect --quick` dataset).
+    #[arg(long)]
+    quick: bool,
+    /// Training config as JSON (a full elast_learn::TrainConfig; replaces the preset).
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Seed of every random choice (default: the config's, 0).
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Encoder convolutions: fp32 or bf16.
+    #[arg(long)]
+    precision: Option<elast_learn::Precision>,
+    /// libtorch threads (default: the cores).
+    #[arg(long)]
+    threads: Option<usize>,
+}
+
+#[derive(Args)]
+struct EvalArgs {
+    #[arg(long, default_value = "block-s")]
+    env: String,
+    /// Level for block-s (medium, hard); without it, every level.
+    #[arg(long)]
+    level: Option<String>,
+    /// elast, cpc-cem, random or oracle.
+    #[arg(long, default_value = "elast")]
+    method: String,
+    /// Run folder holding model/model.safetensors (from `elast reproduce` or
+    /// `elast train --out <run-dir>/model`); results go to <run-dir>/eval/.
+    #[arg(long)]
+    run_dir: PathBuf,
+    /// Folder of the test-case files (generated there when missing).
+    #[arg(long, default_value = "data/testcases")]
+    cases: PathBuf,
+    /// Evaluate only the first N test cases.
+    #[arg(long, default_value_t = 100)]
+    n: usize,
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+}
+
+#[derive(Args)]
+struct ReproduceArgs {
+    /// Envs, comma-separated (default: all five).
+    #[arg(long, value_delimiter = ',')]
+    env: Option<Vec<String>>,
+    /// Methods, comma-separated (default: elast,cpc-cem,random,oracle).
+    #[arg(long, value_delimiter = ',')]
+    methods: Option<Vec<String>>,
+    /// Seeds, comma-separated: each is an independent run (data, training).
+    #[arg(long, value_delimiter = ',', default_value = "0,1,2")]
+    seeds: Vec<u64>,
+    /// Quick presets (small data, short training) for a first look.
+    #[arg(long)]
+    quick: bool,
+    /// Test cases per suite.
+    #[arg(long, default_value_t = 100)]
+    cases: usize,
+    /// Take share i of n of the (env, seed) grid, e.g. 0/4.
+    #[arg(long, default_value = "0/1")]
+    shard: String,
+    #[arg(long, default_value = "results")]
+    out: PathBuf,
+}
+
+#[derive(Args)]
+struct ReportArgs {
+    #[arg(long, default_value = "results")]
+    out: PathBuf,
 }
 
 #[derive(Args)]
@@ -167,6 +263,9 @@ struct DemoArgs {
     out: PathBuf,
     #[arg(long, default_value_t = 0)]
     seed: u64,
+    /// Test cases per block-s level.
+    #[arg(long, default_value_t = 4)]
+    cases: usize,
 }
 
 fn bar(len: usize, what: &str) -> ProgressBar {
@@ -554,47 +653,247 @@ fn run_plan(args: &PlanArgs) -> Result<()> {
     Ok(())
 }
 
-fn run_demo(args: &DemoArgs) -> Result<()> {
-    let began = Instant::now();
-    println!(
-        "elast demo: block-s, quick preset, output in {}",
-        args.out.display()
-    );
-    let data_path = args.out.join("block-s.npz");
-    run_collect(&CollectArgs {
-        env: EnvArgs {
-            env: "block-s".into(),
-            layout: None,
-        },
-        quick: true,
-        episodes: None,
-        contexts: None,
-        episode_len: None,
-        seed: args.seed,
-        resolution: 64,
-        out: Some(data_path.clone()),
-    })?;
-    let data = Dataset::load(&data_path)?;
-    println!(
-        "reloaded {} ({} frames, checked)",
-        data_path.display(),
-        data.len()
-    );
-    let cases_dir = args.out.join("testcases");
-    for level in ["medium", "hard"] {
-        let suite = build_suite("block-s", Some(level), None, 20, TEST_SEED, &cases_dir)?;
-        let eps = run_oracle_suite(&suite, None)?;
-        let ok = eps.iter().filter(|e| e.success).count();
-        println!(
-            "oracle on block-s-{level}: {ok}/{} solved in closed loop",
-            eps.len()
+fn run_eval(a: &EvalArgs) -> Result<()> {
+    use elast_runner::{evaluate, needs_model, suites_of, test_suite};
+    check_env(&a.env, None)?;
+    let levels: Vec<Option<String>> = match &a.level {
+        Some(l) => vec![Some(l.clone())],
+        None => suites_of(&a.env)
+            .into_iter()
+            .map(|l| l.map(str::to_string))
+            .collect(),
+    };
+    let model = a.run_dir.join("model").join(elast_learn::MODEL_FILE);
+    if needs_model(&a.method) && !model.exists() {
+        bail!(
+            "{}: no trained model (run `elast train --data D --out {}`)",
+            model.display(),
+            a.run_dir.join("model").display()
         );
     }
+    for level in levels {
+        let suite = test_suite(&a.cases, &a.env, level.as_deref(), a.n.max(100))?;
+        let suite = TestSuite {
+            cases: suite.cases.into_iter().take(a.n).collect(),
+            ..suite
+        };
+        let name = suite_name(&a.env, level.as_deref());
+        let pb = bar(suite.cases.len(), &a.method);
+        let cell = evaluate(&a.env, &suite, &a.method, Some(&model), a.seed, &|k| {
+            pb.set_position(k as u64)
+        })?;
+        pb.finish_and_clear();
+        let path = a
+            .run_dir
+            .join("eval")
+            .join(&name)
+            .join(format!("{}.json", a.method));
+        let text = serde_json::to_vec_pretty(&cell)?;
+        elast_sim::npz::write_atomic(&path, |f| std::io::Write::write_all(f, &text))?;
+        let ok: Vec<_> = cell.episodes.iter().filter(|e| e.success).collect();
+        println!(
+            "{name} {}: success {:.2} ({} of {}), mean steps {:.1}: {}",
+            a.method,
+            cell.success_rate(),
+            ok.len(),
+            cell.episodes.len(),
+            ok.iter().map(|e| e.steps as f64).sum::<f64>() / ok.len().max(1) as f64,
+            path.display()
+        );
+    }
+    Ok(())
+}
+
+fn run_reproduce(a: &ReproduceArgs) -> Result<()> {
+    let envs = a
+        .env
+        .clone()
+        .unwrap_or_else(|| ENV_NAMES.iter().map(|s| s.to_string()).collect());
+    for e in &envs {
+        check_env(e, None)?;
+    }
+    let shard = a
+        .shard
+        .split_once('/')
+        .and_then(|(i, n)| Some((i.trim().parse().ok()?, n.trim().parse().ok()?)))
+        .with_context(|| format!("--shard '{}': expected i/n, e.g. 0/4", a.shard))?;
+    let grid = elast_runner::Grid {
+        envs,
+        seeds: a.seeds.clone(),
+        methods: a.methods.clone().unwrap_or_else(|| {
+            elast_runner::METHODS
+                .iter()
+                .map(|s| s.to_string())
+                .collect()
+        }),
+        quick: a.quick,
+        cases: a.cases,
+        out: a.out.clone(),
+        shard,
+    };
+    elast_learn::tune_malloc();
+    let began = Instant::now();
+    elast_runner::reproduce(&grid, &|ev| match ev {
+        elast_runner::Event::Stage {
+            env,
+            seed,
+            stage,
+            skipped,
+        } => {
+            println!(
+                "[{:>6.0} s] {env} seed {seed}: {stage} {}",
+                began.elapsed().as_secs_f64(),
+                if skipped { "(done before)" } else { "done" }
+            )
+        }
+        elast_runner::Event::Cell {
+            env,
+            seed,
+            suite,
+            method,
+            success,
+        } => println!(
+            "[{:>6.0} s] {env} seed {seed}: {suite} {method}: success {}",
+            began.elapsed().as_secs_f64(),
+            success
+                .map(|s| format!("{s:.2}"))
+                .unwrap_or_else(|| "?".into())
+        ),
+    })?;
+    let dir = elast_runner::report::write_report(&a.out)?;
     println!(
-        "done in {:.1} s. Look at {} (dataset frames) and {}/block-s-*.png (test cases with witness routes).",
+        "report: {}/TABLE1.md and {}/index.html",
+        dir.display(),
+        dir.display()
+    );
+    Ok(())
+}
+
+fn run_report(a: &ReportArgs) -> Result<()> {
+    let dir = elast_runner::report::write_report(&a.out)?;
+    print!("{}", std::fs::read_to_string(dir.join("TABLE1.md"))?);
+    println!(
+        "\nreport: {}/TABLE1.md, table1.csv and index.html",
+        dir.display()
+    );
+    Ok(())
+}
+
+fn run_demo(args: &DemoArgs) -> Result<()> {
+    elast_learn::tune_malloc();
+    let began = Instant::now();
+    let out = &args.out;
+    println!(
+        "elast demo: block-s, quick preset (small data, short training), output in {}",
+        out.display()
+    );
+    let grid = elast_runner::Grid {
+        envs: vec!["block-s".into()],
+        seeds: vec![args.seed],
+        methods: elast_runner::METHODS
+            .iter()
+            .map(|s| s.to_string())
+            .collect(),
+        quick: true,
+        cases: args.cases,
+        out: out.clone(),
+        shard: (0, 1),
+    };
+    elast_runner::reproduce(&grid, &|ev| match ev {
+        elast_runner::Event::Stage { stage, skipped, .. } => {
+            println!(
+                "[{:>5.0} s] {stage} {}",
+                began.elapsed().as_secs_f64(),
+                if skipped { "(done before)" } else { "done" }
+            )
+        }
+        elast_runner::Event::Cell {
+            suite,
+            method,
+            success,
+            ..
+        } => println!(
+            "[{:>5.0} s] {suite} {method}: success {}",
+            began.elapsed().as_secs_f64(),
+            success
+                .map(|s| format!("{s:.2}"))
+                .unwrap_or_else(|| "?".into())
+        ),
+    })?;
+    let run = elast_runner::run_dir(out, "block-s", args.seed);
+    let figs = out.join("report").join("figures");
+    let data = Dataset::load(&run.join("data.npz"))?;
+    dataset_montage(&data, 64, &figs.join("block-s-dataset-frames.png"))?;
+    for level in ["medium", "hard"] {
+        let suite = elast_runner::test_suite(out, "block-s", Some(level), args.cases)?;
+        testcase_panels(
+            &suite,
+            None,
+            16,
+            160,
+            &figs.join(format!("block-s-{level}-testcases.png")),
+        )?;
+        if level == "medium" {
+            elast_runner::figures::run_figures(out, "block-s", args.seed, &suite, 2)?;
+        }
+    }
+    let report = elast_runner::report::write_report(out)?;
+    print!("{}", std::fs::read_to_string(report.join("TABLE1.md"))?);
+    println!(
+        "\ndone in {:.0} s. Open {}/index.html (table, training curves, Isomap with planned trees, episode GIFs).",
         began.elapsed().as_secs_f64(),
-        data_path.with_extension("png").display(),
-        cases_dir.display()
+        report.display()
+    );
+    Ok(())
+}
+
+fn run_train(a: &TrainArgs) -> Result<()> {
+    elast_learn::tune_malloc();
+    check_env(&a.env, None)?;
+    let ds = Dataset::load(&a.data)?;
+    if ds.meta.env != a.env {
+        bail!(
+            "{}: holds {} data, not {}",
+            a.data.display(),
+            ds.meta.env,
+            a.env
+        );
+    }
+    let mut cfg = match &a.config {
+        Some(path) => {
+            let text = std::fs::read_to_string(path)
+                .with_context(|| format!("reading {}", path.display()))?;
+            serde_json::from_str::<elast_learn::TrainConfig>(&text)
+                .with_context(|| format!("{}: not a training config", path.display()))?
+        }
+        None => elast_learn::TrainConfig::preset(if a.quick { "quick" } else { "full" })?,
+    };
+    if let Some(seed) = a.seed {
+        cfg.seed = seed;
+    }
+    if let Some(p) = a.precision {
+        cfg.encoder.precision = p;
+    }
+    if a.threads.is_some() {
+        cfg.threads = a.threads;
+    }
+    cfg.validate()?;
+    let began = Instant::now();
+    let t = elast_learn::train_to_dir(&ds, &cfg, &a.out, elast_learn::Progress::Bars)?;
+    let m = &t.report.final_metrics;
+    println!(
+        "trained {} in {:.0} s: InfoNCE top-1 {:.3} (chance {:.3}), density AUC vs shuffled {:.3}, NCE accuracy {:.3}; \
+         tau_t {:.3}, tau_e {:.4}, r_neigh {:.4}\nmodel: {}",
+        t.report.env,
+        began.elapsed().as_secs_f64(),
+        m.val_infonce_top1,
+        m.chance_top1,
+        m.val_density_auc_shuffled,
+        m.val_density_nce_accuracy,
+        t.report.thresholds.tau_t,
+        t.report.thresholds.tau_e,
+        t.report.thresholds.r_neigh,
+        a.out.join(elast_learn::MODEL_FILE).display()
     );
     Ok(())
 }
@@ -611,6 +910,10 @@ fn main() {
         Command::Testcases(a) => run_testcases(a),
         Command::Oracle(a) => run_oracle(a),
         Command::Plan(a) => run_plan(a),
+        Command::Eval(a) => run_eval(a),
+        Command::Reproduce(a) => run_reproduce(a),
+        Command::Report(a) => run_report(a),
+        Command::Train(a) => run_train(a),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");

@@ -1,0 +1,293 @@
+//! Training configuration and its two presets.
+//!
+//! The paper gives the architectures (A.3.1) but no optimisation schedule; the
+//! numbers below are ours. `full` is sized so that one env trains in minutes
+//! on a 2-core machine with early stopping doing most of the cutting; `quick`
+//! trains in about a minute on a `CollectSize::quick` dataset for tests and
+//! demos.
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{LearnError, Result};
+
+/// Arithmetic of the encoder's convolutions during training.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Precision {
+    /// Everything in f32.
+    #[default]
+    Fp32,
+    /// Convolutions in bf16 on channels-last tensors; master weights, dense
+    /// layers, forward model and losses in f32.
+    Bf16,
+}
+
+impl std::str::FromStr for Precision {
+    type Err = LearnError;
+    fn from_str(s: &str) -> Result<Self> {
+        match s {
+            "fp32" | "f32" => Ok(Precision::Fp32),
+            "bf16" => Ok(Precision::Bf16),
+            _ => Err(LearnError::Config(format!(
+                "precision `{s}`: expected fp32 or bf16"
+            ))),
+        }
+    }
+}
+
+impl std::fmt::Display for Precision {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Precision::Fp32 => "fp32",
+            Precision::Bf16 => "bf16",
+        })
+    }
+}
+
+/// Optimisation of one network: Adam, mini-batches, early stopping.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct StageConfig {
+    /// Upper bound on epochs (passes over the training split).
+    pub max_epochs: usize,
+    /// Stop when the validation loss has not improved for this many epochs;
+    /// the best epoch's weights are kept.
+    pub patience: usize,
+    /// Mini-batch size.
+    pub batch_size: usize,
+    /// Adam learning rate.
+    pub lr: f64,
+}
+
+/// Encoder `phi` and forward model `h_f` (Eq. 1).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EncoderConfig {
+    /// Optimisation; `batch_size` is the InfoNCE batch (negatives = batch - 1).
+    pub stage: StageConfig,
+    /// Weight of the forward model's MSE beside InfoNCE.
+    pub mse_weight: f64,
+    /// Convolution arithmetic.
+    pub precision: Precision,
+}
+
+/// Dynamics ensemble `H_f`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EnsembleConfig {
+    /// Optimisation (all members step together).
+    pub stage: StageConfig,
+    /// Number of members `k`.
+    pub members: usize,
+    /// Train each member on a bootstrap resample of the training transitions.
+    pub bootstrap: bool,
+}
+
+/// Transition density `psi` (NCE).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct DensityConfig {
+    /// Optimisation.
+    pub stage: StageConfig,
+    /// Per-dimension noise std is `noise_scale * r_neigh / sqrt(d)`, i.e. the
+    /// noise's expected length is about `noise_scale` mean data steps.
+    pub noise_scale: f64,
+    /// Noise samples per data transition (NCE's `nu`).
+    pub noise_samples: usize,
+    /// `tau_t` = this percentile of `psi` over the data transitions.
+    pub percentile: f64,
+}
+
+/// Local policy `pi(z, z_sub)`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PolicyConfig {
+    /// Optimisation.
+    pub stage: StageConfig,
+    /// Subgoals are `z_{t+k}` with `k` uniform in `1..=max_horizon`.
+    pub max_horizon: usize,
+}
+
+/// Context autoencoder (context envs only).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ContextConfig {
+    /// Optimisation.
+    pub stage: StageConfig,
+    /// Width of the context vector `c`.
+    pub dim: usize,
+    /// Scenes rendered from the environment in addition to the dataset's
+    /// context images (scenes are free; 100 images alone overfit). 0: only the
+    /// dataset's.
+    pub extra_scenes: usize,
+}
+
+/// Everything `train` needs besides the data.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TrainConfig {
+    /// Preset name this config started from (for the record).
+    pub preset: String,
+    /// Seed of every random choice (splits, batches, initialisations, noise).
+    pub seed: u64,
+    /// Latent width; `None`: the env's (8 for block-s / block-asym, else 16).
+    pub latent_dim: Option<usize>,
+    /// Fraction of trajectories held out for validation.
+    pub val_fraction: f64,
+    /// Hidden layers of every MLP (paper: 4).
+    pub mlp_layers: usize,
+    /// Width of every MLP hidden layer (paper: 64).
+    pub mlp_width: usize,
+    /// libtorch intra-op threads; `None`: libtorch's default (the cores).
+    pub threads: Option<usize>,
+    /// Encoder and forward model.
+    pub encoder: EncoderConfig,
+    /// Dynamics ensemble.
+    pub ensemble: EnsembleConfig,
+    /// Transition density.
+    pub density: DensityConfig,
+    /// `tau_e` = this percentile of the ensemble uncertainty over the data.
+    pub uncertainty_percentile: f64,
+    /// Local policy.
+    pub policy: PolicyConfig,
+    /// Context autoencoder.
+    pub context: ContextConfig,
+}
+
+impl TrainConfig {
+    /// The full preset: what `elast train` uses and Table 1 is made with.
+    pub fn full() -> Self {
+        TrainConfig {
+            preset: "full".into(),
+            seed: 0,
+            latent_dim: None,
+            val_fraction: 0.1,
+            mlp_layers: 4,
+            mlp_width: 64,
+            threads: None,
+            encoder: EncoderConfig {
+                stage: StageConfig {
+                    max_epochs: 30,
+                    patience: 4,
+                    batch_size: 128,
+                    lr: 1e-3,
+                },
+                mse_weight: 1.0,
+                precision: Precision::Fp32,
+            },
+            ensemble: EnsembleConfig {
+                stage: StageConfig {
+                    max_epochs: 100,
+                    patience: 10,
+                    batch_size: 256,
+                    lr: 1e-3,
+                },
+                members: 5,
+                bootstrap: true,
+            },
+            density: DensityConfig {
+                stage: StageConfig {
+                    max_epochs: 100,
+                    patience: 10,
+                    batch_size: 256,
+                    lr: 1e-3,
+                },
+                noise_scale: 2.0,
+                noise_samples: 4,
+                percentile: 2.0,
+            },
+            uncertainty_percentile: 98.0,
+            policy: PolicyConfig {
+                stage: StageConfig {
+                    max_epochs: 100,
+                    patience: 10,
+                    batch_size: 256,
+                    lr: 1e-3,
+                },
+                max_horizon: 3,
+            },
+            context: ContextConfig {
+                stage: StageConfig {
+                    max_epochs: 60,
+                    patience: 8,
+                    batch_size: 32,
+                    lr: 1e-3,
+                },
+                dim: 8,
+                extra_scenes: 3000,
+            },
+        }
+    }
+
+    /// The quick preset: about a minute on a `CollectSize::quick` dataset.
+    pub fn quick() -> Self {
+        let mut c = TrainConfig::full();
+        c.preset = "quick".into();
+        c.encoder.stage.max_epochs = 8;
+        c.encoder.stage.patience = 3;
+        c.ensemble.stage.max_epochs = 60;
+        c.density.stage.max_epochs = 60;
+        c.policy.stage.max_epochs = 60;
+        c.context.stage.max_epochs = 30;
+        c.context.extra_scenes = 1000;
+        c
+    }
+
+    /// A preset by name (`quick` | `full`).
+    pub fn preset(name: &str) -> Result<Self> {
+        match name {
+            "quick" => Ok(TrainConfig::quick()),
+            "full" => Ok(TrainConfig::full()),
+            _ => Err(LearnError::Config(format!(
+                "preset `{name}`: expected quick or full"
+            ))),
+        }
+    }
+
+    /// Checks every value for range.
+    pub fn validate(&self) -> Result<()> {
+        let bad = |m: String| Err(LearnError::Config(m));
+        if !(self.val_fraction > 0.0 && self.val_fraction < 1.0) {
+            return bad(format!(
+                "val_fraction {} must be in (0, 1)",
+                self.val_fraction
+            ));
+        }
+        if self.mlp_layers == 0 || self.mlp_width == 0 {
+            return bad("MLPs need at least one hidden layer of width > 0".into());
+        }
+        if self.latent_dim == Some(0) {
+            return bad("latent_dim must be positive".into());
+        }
+        for (name, s) in [
+            ("encoder", &self.encoder.stage),
+            ("ensemble", &self.ensemble.stage),
+            ("density", &self.density.stage),
+            ("policy", &self.policy.stage),
+            ("context", &self.context.stage),
+        ] {
+            if s.max_epochs == 0 || s.batch_size < 2 || !(s.lr > 0.0 && s.lr.is_finite()) {
+                return bad(format!(
+                    "{name}: needs max_epochs >= 1, batch_size >= 2, a positive lr (got {s:?})"
+                ));
+            }
+        }
+        if self.ensemble.members < 2 {
+            return bad("the ensemble needs at least 2 members for an uncertainty".into());
+        }
+        if self.density.noise_samples == 0
+            || self.density.noise_scale.is_nan()
+            || self.density.noise_scale <= 0.0
+        {
+            return bad("density: noise_samples >= 1 and noise_scale > 0".into());
+        }
+        for p in [self.density.percentile, self.uncertainty_percentile] {
+            if !(0.0..=100.0).contains(&p) {
+                return bad(format!("percentile {p} outside 0..=100"));
+            }
+        }
+        if self.policy.max_horizon == 0 {
+            return bad("policy.max_horizon must be >= 1".into());
+        }
+        if self.context.dim == 0 {
+            return bad("context.dim must be positive".into());
+        }
+        if self.threads == Some(0) {
+            return bad("threads must be positive".into());
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,153 @@
+//! A dataset seen as training material: the train/validation split by
+//! trajectory, transition indices, and batch tensors.
+
+use elast_sim::dataset::Dataset;
+use rand::seq::SliceRandom;
+use rand_chacha::ChaCha8Rng;
+use tch::{Kind, Tensor};
+
+use crate::error::{LearnError, Result};
+use crate::nets::images_to_tensor;
+
+/// The split of a dataset into training and validation trajectories.
+#[derive(Clone, Debug)]
+pub struct Split {
+    /// Episodes used for training.
+    pub train_episodes: Vec<usize>,
+    /// Episodes held out.
+    pub val_episodes: Vec<usize>,
+    /// Transition indices `t` (frame `t` to `t + 1`) of the training episodes.
+    pub train: Vec<usize>,
+    /// Transition indices of the validation episodes.
+    pub val: Vec<usize>,
+}
+
+/// Checks that `ds` is something this crate can train on.
+pub fn check_dataset(ds: &Dataset) -> Result<()> {
+    let m = &ds.meta;
+    let bad = |s: String| Err(LearnError::Data(s));
+    if m.frames_per_observation != 1 {
+        return bad(format!(
+            "observations of {} stacked frames are not supported (1 frame per observation)",
+            m.frames_per_observation
+        ));
+    }
+    if m.image_size < 16 || !m.image_size.is_multiple_of(16) {
+        return bad(format!(
+            "image size {} is not a multiple of 16 (the encoder's geometry halves it four times)",
+            m.image_size
+        ));
+    }
+    let t = ds.len();
+    let px = m.image_size * m.image_size * 3;
+    if ds.frames.len() != t * px
+        || ds.actions.len() != t * m.action_dim
+        || ds.context_id.len() != t
+        || ds.episode_starts.len() < 2
+    {
+        return bad("array lengths disagree with each other".into());
+    }
+    if m.action_dim == 0 {
+        return bad("actions have zero width".into());
+    }
+    if let Some(i) = ds.actions.iter().position(|a| !a.is_finite()) {
+        return bad(format!("action value {i} is not finite"));
+    }
+    let episodes = ds.episode_starts.len() - 1;
+    if episodes < 2 {
+        return bad(format!(
+            "{episodes} trajectory: need at least 2 (one to train on, one to validate with)"
+        ));
+    }
+    if m.context_dim > 0 {
+        let n_ctx = ds.context_images.len() / px;
+        if n_ctx == 0 {
+            return bad("a context env's dataset without context images".into());
+        }
+        if ds.context_id.iter().any(|&c| c < 0 || c as usize >= n_ctx) {
+            return bad("context_id out of range of context_images".into());
+        }
+    }
+    Ok(())
+}
+
+/// Frame range `[start, end)` of episode `e`.
+pub fn episode_range(ds: &Dataset, e: usize) -> (usize, usize) {
+    (
+        ds.episode_starts[e] as usize,
+        ds.episode_starts[e + 1] as usize,
+    )
+}
+
+/// Splits by trajectory: `val_fraction` of the episodes (at least one) are
+/// held out, chosen by `rng`.
+pub fn split(ds: &Dataset, val_fraction: f64, rng: &mut ChaCha8Rng) -> Result<Split> {
+    let episodes = ds.episode_starts.len() - 1;
+    let mut order: Vec<usize> = (0..episodes).collect();
+    order.shuffle(rng);
+    let n_val = ((episodes as f64 * val_fraction).round() as usize).clamp(1, episodes - 1);
+    let mut val_episodes = order[..n_val].to_vec();
+    let mut train_episodes = order[n_val..].to_vec();
+    val_episodes.sort_unstable();
+    train_episodes.sort_unstable();
+    let transitions = |eps: &[usize]| {
+        eps.iter()
+            .flat_map(|&e| {
+                let (s, end) = episode_range(ds, e);
+                s..end.saturating_sub(1)
+            })
+            .collect::<Vec<_>>()
+    };
+    let train = transitions(&train_episodes);
+    let val = transitions(&val_episodes);
+    if train.is_empty() || val.is_empty() {
+        return Err(LearnError::Data(
+            "no transitions in the training or validation split (episodes of 1 frame?)".into(),
+        ));
+    }
+    Ok(Split {
+        train_episodes,
+        val_episodes,
+        train,
+        val,
+    })
+}
+
+/// Frames `idx` as `[n, 3, H, W]` in `[-1, 1]` (channels-last strides unless
+/// `contiguous`).
+pub fn frames(ds: &Dataset, idx: &[usize], contiguous: bool) -> Result<Tensor> {
+    let px = ds.meta.image_size * ds.meta.image_size * 3;
+    let mut buf = Vec::with_capacity(idx.len() * px);
+    for &t in idx {
+        buf.extend_from_slice(&ds.frames[t * px..(t + 1) * px]);
+    }
+    images_to_tensor(&buf, ds.meta.image_size, contiguous)
+}
+
+/// Index tensor (`int64`) for `index_select`.
+pub fn index_tensor(idx: &[usize]) -> Tensor {
+    let v: Vec<i64> = idx.iter().map(|&i| i as i64).collect();
+    Tensor::from_slice(&v)
+}
+
+/// All actions as `[T, dA]`.
+pub fn actions(ds: &Dataset) -> Tensor {
+    Tensor::from_slice(&ds.actions).view([ds.len() as i64, ds.meta.action_dim as i64])
+}
+
+/// `[T]` context index of each frame.
+pub fn context_ids(ds: &Dataset) -> Tensor {
+    Tensor::from_slice(&ds.context_id).to_kind(Kind::Int64)
+}
+
+/// The last frame index of the episode that frame `t` belongs to.
+pub fn episode_last(ds: &Dataset) -> Vec<usize> {
+    let mut last = vec![0; ds.len()];
+    for e in 0..ds.episode_starts.len() - 1 {
+        let (s, end) = episode_range(ds, e);
+        for l in &mut last[s..end] {
+            *l = end - 1;
+        }
+    }
+    last
+}

@@ -1,0 +1,107 @@
+//! # elast-learn: the learned latent models of ELAST
+//!
+//! The learning half of SPEC §3, trained with PyTorch's kernels through
+//! `tch` (libtorch 2.11, CPU):
+//!
+//! - encoder `phi` (paper Table 3) with forward model `h_f`, trained with
+//!   Eq. 1: InfoNCE with critic `exp(-||h_f(phi(s_t), a_t) - phi(s_{t+1})||^2)`
+//!   (the other successors of the batch as negatives) plus the MSE of `h_f`;
+//! - dynamics ensemble `H_f` (k = 5, bootstrap, on frozen latents);
+//! - transition density `psi(z, z')` by NCE against `N(z_t, sigma^2 I)`;
+//! - local policy `pi(z, z_sub)`, regressed on `(z_t, z_{t+k}) -> a_t`;
+//! - context autoencoder for the context envs (its code is `c`);
+//! - thresholds `tau_t`, `tau_e` and radii `r_neigh`, `r_discard` from data.
+//!
+//! [`train`] runs it all on an `elast_sim` [`Dataset`](elast_sim::dataset::Dataset)
+//! and returns a [`LearnedModel`]: the encoder stays in libtorch, the
+//! ensemble, density, policy and forward model are exported to the
+//! planner's framework-free kernel ([`elast_plan::mlp`]), and the model
+//! implements the planner's [`elast_plan::LatentModel`]. [`train_to_dir`]
+//! also writes the checkpoint, `metrics.json` and training-curve PNGs.
+//!
+//! ## libtorch
+//!
+//! `scripts/provision-libtorch.sh` puts the CPU parts of libtorch 2.11 into
+//! `.libtorch/` (from PyPI's `torch` wheel); `.cargo/config.toml` points
+//! `LIBTORCH` there. This crate's build script embeds the folder as an rpath
+//! in its own test and bench executables and exports it to dependents'
+//! build scripts as `DEP_ELAST_TORCH_LIBTORCH_LIB` (see `crates/cli/build.rs`).
+
+pub mod bench;
+pub mod config;
+pub mod data;
+mod error;
+pub mod model;
+pub mod nets;
+pub mod plot;
+mod progress;
+pub mod stats;
+pub mod train;
+
+use std::path::Path;
+
+pub use config::{Precision, TrainConfig};
+pub use error::{LearnError, Result};
+pub use model::{LearnedModel, ModelMeta, TorchNets};
+pub use progress::Progress;
+pub use train::{TrainReport, Trained, train};
+
+/// Crate version, recorded in checkpoints.
+pub const VERSION: &str = env!("CARGO_PKG_VERSION");
+
+/// File names [`train_to_dir`] writes.
+pub const MODEL_FILE: &str = "model.safetensors";
+/// Training report.
+pub const METRICS_FILE: &str = "metrics.json";
+/// Training curves.
+pub const CURVES_FILE: &str = "training-curves.png";
+
+/// Tunes glibc's allocator for training: call once at start-up (before the
+/// first large allocation; calling it later is safe, it only helps less).
+///
+/// Each training step allocates and frees tens of MB of activations. By
+/// default glibc serves blocks above its (dynamic) mmap threshold with fresh
+/// `mmap`s and returns freed heap tops to the kernel, so every step pays
+/// page faults on memory it just gave back; on the 2-core development VM
+/// that was most of a small step's time. Keeping large blocks on the heap
+/// and never trimming it made the encoder step 1.9x faster there (measured
+/// with PyTorch 2.11 on the same step). The cost: the process keeps its peak
+/// heap for its lifetime. Returns `false` if glibc refused a setting (or on
+/// other C libraries, where it does nothing).
+pub fn tune_malloc() -> bool {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    {
+        // SAFETY: mallopt only changes allocator parameters; it takes plain
+        // integers, touches no memory of ours and is documented safe to call
+        // at any time (glibc takes its own lock), so it cannot race with
+        // allocations on other threads.
+        unsafe {
+            let a = libc::mallopt(libc::M_MMAP_MAX, 0);
+            let b = libc::mallopt(libc::M_TRIM_THRESHOLD, i32::MAX);
+            let c = libc::mallopt(libc::M_TOP_PAD, 64 << 20);
+            a == 1 && b == 1 && c == 1
+        }
+    }
+    #[cfg(not(all(target_os = "linux", target_env = "gnu")))]
+    {
+        false
+    }
+}
+
+/// Trains on `ds` and writes `out_dir/model.safetensors`, `metrics.json`
+/// and `training-curves.png` (each atomically). Returns the report.
+pub fn train_to_dir(
+    ds: &elast_sim::dataset::Dataset,
+    cfg: &TrainConfig,
+    out_dir: &Path,
+    progress: Progress,
+) -> Result<Trained> {
+    std::fs::create_dir_all(out_dir).map_err(|e| LearnError::io(out_dir, e))?;
+    let trained = train(ds, cfg, progress)?;
+    trained.model.save(out_dir.join(MODEL_FILE))?;
+    let json = serde_json::to_vec_pretty(&trained.report)
+        .map_err(|e| LearnError::Config(e.to_string()))?;
+    model::write_atomic(&out_dir.join(METRICS_FILE), &json)?;
+    plot::training_curves(&trained.report, &out_dir.join(CURVES_FILE))?;
+    Ok(trained)
+}

@@ -1,0 +1,777 @@
+//! The learned model: checkpoint format, inference, and the planner's
+//! [`LatentModel`] on the exported networks.
+//!
+//! # Checkpoint
+//!
+//! One safetensors file (f32 tensors, PyTorch layout):
+//! - `encoder.conv.{i}.*`, `encoder.dense.{i}.*`: `phi`;
+//! - `forward.{i}.*`: `h_f` of Eq. 1 (used by the CEM and BC baselines);
+//! - `ensemble.{m}.{i}.*`, `density.{i}.*`: `H_f` and `psi`;
+//! - `policy.{i}.*`: `pi(z, z_sub, c)`;
+//! - `context_ae.*` and `context_codes` `[C, dc]` (context envs only).
+//!
+//! Linear layers are `{prefix}.{i}.weight` `[out, in]` / `.bias`, with
+//! `{prefix}.activations` in the metadata, i.e. the format of
+//! [`elast_plan::mlp`]: the same file loads as an
+//! [`elast_plan::MlpLatentModel`] with `MlpLatentModel::load`. Metadata
+//! (`elast.*`): kind, format version, elast version, env, layout, latent /
+//! action / context dims, image size, frames per observation, ensemble size,
+//! forward output (`delta`), `tau_t`, `tau_e`, `r_neigh`, `r_discard`, noise
+//! sigma and the training config (JSON). Everything is checked on load.
+
+use std::collections::HashMap;
+use std::path::Path;
+
+use elast_plan::mlp::{Mlp, MlpScratch};
+use elast_plan::{ForwardOutput, LatentModel, MlpLatentModel, ModelError, ModelThresholds};
+use elast_sim::Env;
+use elast_sim::dataset::DatasetMeta;
+use rand_chacha::ChaCha8Rng;
+use safetensors::tensor::{Dtype, SafeTensors, TensorView};
+use serde::{Deserialize, Serialize};
+use tch::nn::VarStore;
+use tch::{Device, Tensor};
+
+use crate::config::{Precision, TrainConfig};
+use crate::error::{LearnError, Result};
+use crate::nets::{ContextAe, Encoder, MlpNet, OutAct, images_to_tensor, tensor_to_vec};
+
+/// `elast.kind` of a checkpoint.
+pub const CHECKPOINT_KIND: &str = "elast-learned-model";
+/// `elast.format_version` this crate writes and reads.
+pub const CHECKPOINT_VERSION: u32 = 1;
+
+/// What a checkpoint says about itself.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ModelMeta {
+    /// Env the training data came from.
+    pub env: String,
+    /// Block layout (TOML text) of that env, if a block env.
+    pub layout: Option<String>,
+    /// Latent width.
+    pub latent_dim: usize,
+    /// Action width.
+    pub action_dim: usize,
+    /// Width of the learned context vector (0 without context).
+    pub context_dim: usize,
+    /// Image side in pixels.
+    pub image_size: usize,
+    /// Frames per observation (1).
+    pub frames_per_observation: usize,
+    /// Ensemble members.
+    pub ensemble_size: usize,
+    /// Thresholds and radii from the training data.
+    pub thresholds: ModelThresholds,
+    /// Per-dimension std of the density's NCE noise.
+    pub noise_sigma: f64,
+    /// Training configuration.
+    pub config: TrainConfig,
+    /// elast version that trained it.
+    pub elast_version: String,
+}
+
+const K_KIND: &str = "elast.kind";
+const K_FORMAT: &str = "elast.format_version";
+const K_VERSION: &str = "elast.version";
+const K_ENV: &str = "elast.env";
+const K_LAYOUT: &str = "elast.layout";
+const K_LATENT: &str = "elast.latent_dim";
+const K_ACTION: &str = "elast.action_dim";
+const K_CONTEXT: &str = "elast.context_dim";
+const K_IMAGE: &str = "elast.image_size";
+const K_FRAMES: &str = "elast.frames_per_observation";
+const K_ENSEMBLE: &str = "elast.ensemble_size";
+const K_OUTPUT: &str = "elast.forward_output";
+const K_TAU_T: &str = "elast.tau_t";
+const K_TAU_E: &str = "elast.tau_e";
+const K_R_NEIGH: &str = "elast.r_neigh";
+const K_R_DISCARD: &str = "elast.r_discard";
+const K_SIGMA: &str = "elast.noise_sigma";
+const K_CONFIG: &str = "elast.config";
+
+impl ModelMeta {
+    fn to_metadata(&self) -> Result<HashMap<String, String>> {
+        let t = self.thresholds;
+        let mut m: HashMap<String, String> = [
+            (K_KIND, CHECKPOINT_KIND.to_string()),
+            (K_FORMAT, CHECKPOINT_VERSION.to_string()),
+            (K_VERSION, self.elast_version.clone()),
+            (K_ENV, self.env.clone()),
+            (K_LATENT, self.latent_dim.to_string()),
+            (K_ACTION, self.action_dim.to_string()),
+            (K_CONTEXT, self.context_dim.to_string()),
+            (K_IMAGE, self.image_size.to_string()),
+            (K_FRAMES, self.frames_per_observation.to_string()),
+            (K_ENSEMBLE, self.ensemble_size.to_string()),
+            (K_OUTPUT, "delta".to_string()),
+            // Rust prints the shortest text that parses back to the same
+            // float, so the thresholds round-trip exactly.
+            (K_TAU_T, t.tau_t.to_string()),
+            (K_TAU_E, t.tau_e.to_string()),
+            (K_R_NEIGH, t.r_neigh.to_string()),
+            (K_R_DISCARD, t.r_discard.to_string()),
+            (K_SIGMA, self.noise_sigma.to_string()),
+            (
+                K_CONFIG,
+                serde_json::to_string(&self.config)
+                    .map_err(|e| LearnError::Config(e.to_string()))?,
+            ),
+        ]
+        .into_iter()
+        .map(|(k, v)| (k.to_string(), v))
+        .collect();
+        if let Some(l) = &self.layout {
+            m.insert(K_LAYOUT.into(), l.clone());
+        }
+        Ok(m)
+    }
+
+    fn from_metadata(m: &HashMap<String, String>, path: &str) -> Result<Self> {
+        let bad = |problem: String| LearnError::Checkpoint {
+            path: path.to_string(),
+            problem,
+        };
+        let get = |k: &str| {
+            m.get(k)
+                .ok_or_else(|| bad(format!("metadata `{k}` is missing")))
+        };
+        let kind = get(K_KIND)?;
+        if kind != CHECKPOINT_KIND {
+            return Err(bad(format!(
+                "metadata `{K_KIND}` is `{kind}`, not `{CHECKPOINT_KIND}`"
+            )));
+        }
+        let format: u32 = get(K_FORMAT)?
+            .parse()
+            .map_err(|_| bad(format!("metadata `{K_FORMAT}` is not a number")))?;
+        if format != CHECKPOINT_VERSION {
+            return Err(bad(format!(
+                "checkpoint format {format}; this elast reads format {CHECKPOINT_VERSION}"
+            )));
+        }
+        let count = |k: &str| -> Result<usize> {
+            get(k)?
+                .parse()
+                .map_err(|_| bad(format!("metadata `{k}` is not a count")))
+        };
+        let float = |k: &str| -> Result<f32> {
+            let v: f32 = get(k)?
+                .parse()
+                .map_err(|_| bad(format!("metadata `{k}` is not a number")))?;
+            if v.is_nan() {
+                return Err(bad(format!("metadata `{k}` is NaN")));
+            }
+            Ok(v)
+        };
+        if get(K_OUTPUT)? != "delta" {
+            return Err(bad(format!("metadata `{K_OUTPUT}` must be `delta`")));
+        }
+        let config: TrainConfig = serde_json::from_str(get(K_CONFIG)?)
+            .map_err(|e| bad(format!("metadata `{K_CONFIG}`: {e}")))?;
+        let meta = ModelMeta {
+            env: get(K_ENV)?.clone(),
+            layout: m.get(K_LAYOUT).cloned(),
+            latent_dim: count(K_LATENT)?,
+            action_dim: count(K_ACTION)?,
+            context_dim: count(K_CONTEXT)?,
+            image_size: count(K_IMAGE)?,
+            frames_per_observation: count(K_FRAMES)?,
+            ensemble_size: count(K_ENSEMBLE)?,
+            thresholds: ModelThresholds {
+                tau_t: float(K_TAU_T)?,
+                tau_e: float(K_TAU_E)?,
+                r_neigh: float(K_R_NEIGH)?,
+                r_discard: float(K_R_DISCARD)?,
+            },
+            noise_sigma: get(K_SIGMA)?
+                .parse::<f64>()
+                .ok()
+                .filter(|v| v.is_finite() && *v > 0.0)
+                .ok_or_else(|| bad(format!("metadata `{K_SIGMA}` is not a positive number")))?,
+            config,
+            elast_version: get(K_VERSION)?.clone(),
+        };
+        let ok = meta.latent_dim > 0
+            && meta.action_dim > 0
+            && meta.ensemble_size >= 2
+            && meta.frames_per_observation == 1
+            && meta.image_size >= 16
+            && meta.image_size.is_multiple_of(16);
+        if !ok {
+            return Err(bad(format!(
+                "implausible dims: latent {}, action {}, ensemble {}, frames {}, image {}",
+                meta.latent_dim,
+                meta.action_dim,
+                meta.ensemble_size,
+                meta.frames_per_observation,
+                meta.image_size
+            )));
+        }
+        Ok(meta)
+    }
+}
+
+/// The environment a dataset or checkpoint describes (its recorded layout
+/// for block envs).
+pub fn env_for(meta: &DatasetMeta) -> Result<Box<dyn Env>> {
+    env_named(&meta.env, meta.layout.as_deref(), meta.image_size)
+}
+
+fn env_named(env: &str, layout: Option<&str>, size: usize) -> Result<Box<dyn Env>> {
+    match layout {
+        Some(text) => {
+            let layout = elast_sim::layout::BlockLayout::parse(text, env)?;
+            Ok(Box::new(elast_sim::block::BlockEnv::new(layout, size)?))
+        }
+        None => Ok(elast_sim::make_env(env, None, size)?),
+    }
+}
+
+/// The small networks in libtorch (what training produced; the kernel
+/// versions are exported from these).
+#[derive(Debug)]
+pub struct TorchNets {
+    /// `h_f` of Eq. 1: `[z, a, c] -> delta`.
+    pub forward: MlpNet,
+    /// `H_f`: `k` members `[z, a, c] -> delta`.
+    pub ensemble: MlpNet,
+    /// `psi`: `[z, z', c] -> log p(z' | z)`.
+    pub density: MlpNet,
+    /// `pi`: `[z, z_sub, c] -> a` (tanh).
+    pub policy: MlpNet,
+}
+
+impl TorchNets {
+    fn new(meta: &ModelMeta, vs: &VarStore) -> Self {
+        let cfg = &meta.config;
+        let (d, a, c) = (meta.latent_dim, meta.action_dim, meta.context_dim);
+        let dims = |i: usize, o: usize| {
+            let mut v = vec![i];
+            v.extend(std::iter::repeat_n(cfg.mlp_width, cfg.mlp_layers));
+            v.push(o);
+            v
+        };
+        let root = vs.root();
+        TorchNets {
+            forward: MlpNet::new(
+                &(&root / "forward"),
+                1,
+                &dims(d + a + c, d),
+                OutAct::Identity,
+            ),
+            ensemble: MlpNet::new(
+                &(&root / "ensemble"),
+                meta.ensemble_size,
+                &dims(d + a + c, d),
+                OutAct::Identity,
+            ),
+            density: MlpNet::new(
+                &(&root / "density"),
+                1,
+                &dims(2 * d + c, 1),
+                OutAct::Identity,
+            ),
+            policy: MlpNet::new(&(&root / "policy"), 1, &dims(2 * d + c, a), OutAct::Tanh),
+        }
+    }
+
+    /// The ensemble and density as the planner's model.
+    pub fn latent_model(&self, thresholds: ModelThresholds) -> Result<MlpLatentModel> {
+        let members = (0..self.ensemble.members())
+            .map(|m| self.ensemble.to_kernel(m))
+            .collect::<Result<Vec<_>>>()?;
+        Ok(MlpLatentModel::new(
+            members,
+            self.density.to_kernel(0)?,
+            thresholds,
+            ForwardOutput::Delta,
+        )?)
+    }
+
+    fn named_tensors(&self) -> Vec<(String, Tensor)> {
+        let mut v = self.forward.named_tensors("forward");
+        v.extend(self.ensemble.named_tensors("ensemble"));
+        v.extend(self.density.named_tensors("density"));
+        v.extend(self.policy.named_tensors("policy"));
+        v
+    }
+
+    fn activations(&self) -> Vec<(String, String)> {
+        let acts = |net: &MlpNet| {
+            let n = net_layers(net);
+            let mut v = vec!["leaky_relu:0.01".to_string(); n - 1];
+            v.push(match net.out_act() {
+                OutAct::Identity => "identity".into(),
+                OutAct::Tanh => "tanh".into(),
+            });
+            v.join(",")
+        };
+        let mut out = vec![
+            ("forward.activations".to_string(), acts(&self.forward)),
+            ("density.activations".to_string(), acts(&self.density)),
+            ("policy.activations".to_string(), acts(&self.policy)),
+        ];
+        for m in 0..self.ensemble.members() {
+            out.push((format!("ensemble.{m}.activations"), acts(&self.ensemble)));
+        }
+        out
+    }
+}
+
+fn net_layers(net: &MlpNet) -> usize {
+    net.named_tensors("x").len() / 2 / net.members()
+}
+
+/// A trained ELAST model: the encoder (and context autoencoder) run in
+/// libtorch; the ensemble, density, policy and forward model run in the
+/// planner's framework-free kernel. Implements [`LatentModel`].
+pub struct LearnedModel {
+    meta: ModelMeta,
+    encoder: Encoder,
+    context_ae: Option<ContextAe>,
+    nets: TorchNets,
+    latent: MlpLatentModel,
+    policy: Mlp,
+    forward: Mlp,
+    context_codes: Vec<f32>,
+    context: Vec<f32>,
+    input: Vec<f32>,
+    scratch: MlpScratch,
+}
+
+impl std::fmt::Debug for LearnedModel {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("LearnedModel")
+            .field("meta", &self.meta)
+            .finish_non_exhaustive()
+    }
+}
+
+impl LearnedModel {
+    pub(crate) fn from_parts(
+        meta: ModelMeta,
+        encoder: Encoder,
+        context_ae: Option<ContextAe>,
+        nets: TorchNets,
+        latent: MlpLatentModel,
+        context_codes: Vec<f32>,
+    ) -> Result<Self> {
+        let policy = nets.policy.to_kernel(0)?;
+        let forward = nets.forward.to_kernel(0)?;
+        let mut context = vec![0.0; meta.context_dim];
+        if meta.context_dim > 0 && context_codes.len() >= meta.context_dim {
+            context.copy_from_slice(&context_codes[..meta.context_dim]);
+        }
+        let mut m = LearnedModel {
+            meta,
+            encoder,
+            context_ae,
+            nets,
+            latent,
+            policy,
+            forward,
+            context_codes,
+            context,
+            input: Vec::new(),
+            scratch: MlpScratch::new(),
+        };
+        let c = m.context.clone();
+        m.set_context(&c)?;
+        Ok(m)
+    }
+
+    /// What the model is and where it came from.
+    pub fn meta(&self) -> &ModelMeta {
+        &self.meta
+    }
+
+    /// The libtorch networks (for inspection and for checking the export).
+    pub fn torch_nets(&self) -> &TorchNets {
+        &self.nets
+    }
+
+    /// The libtorch encoder.
+    pub fn encoder(&self) -> &Encoder {
+        &self.encoder
+    }
+
+    /// The planner's model (ensemble and density in the kernel).
+    pub fn latent_model(&self) -> &MlpLatentModel {
+        &self.latent
+    }
+
+    /// As [`LearnedModel::latent_model`], mutable.
+    pub fn latent_model_mut(&mut self) -> &mut MlpLatentModel {
+        &mut self.latent
+    }
+
+    /// The policy in the kernel (`[z, z_sub, c] -> a`).
+    pub fn policy_net(&self) -> &Mlp {
+        &self.policy
+    }
+
+    /// `h_f` in the kernel (`[z, a, c] -> delta`), for the CEM and BC baselines.
+    pub fn forward_net(&self) -> &Mlp {
+        &self.forward
+    }
+
+    /// The context codes of the training contexts, `[C, dc]` row-major.
+    pub fn context_codes(&self) -> &[f32] {
+        &self.context_codes
+    }
+
+    /// The context vector in force (empty without context).
+    pub fn context(&self) -> &[f32] {
+        &self.context
+    }
+
+    /// Sets the context vector fed to every network.
+    pub fn set_context(&mut self, c: &[f32]) -> Result<()> {
+        if c.len() != self.meta.context_dim {
+            return Err(LearnError::Input(format!(
+                "context has {} values, the model takes {}",
+                c.len(),
+                self.meta.context_dim
+            )));
+        }
+        if c.iter().any(|v| !v.is_finite()) {
+            return Err(LearnError::Input("context contains NaN or inf".into()));
+        }
+        self.latent.set_context(c)?;
+        self.context.copy_from_slice(c);
+        Ok(())
+    }
+
+    /// The context code of a scene image (`H * W * 3` bytes, the scene
+    /// without the agent) from the context autoencoder.
+    pub fn scene_code(&self, scene: &[u8]) -> Result<Vec<f32>> {
+        let ae = self.context_ae.as_ref().ok_or_else(|| {
+            LearnError::Input(format!(
+                "{} has no context; there is no scene code",
+                self.meta.env
+            ))
+        })?;
+        let px = self.meta.image_size * self.meta.image_size * 3;
+        if scene.len() != px {
+            return Err(LearnError::Input(format!(
+                "a scene image has {px} bytes, got {}",
+                scene.len()
+            )));
+        }
+        let x = images_to_tensor(scene, self.meta.image_size, true)?;
+        tensor_to_vec(&tch::no_grad(|| ae.encode(&x)))
+    }
+
+    /// Sets the context from a scene image (see [`LearnedModel::scene_code`]).
+    pub fn set_scene(&mut self, scene: &[u8]) -> Result<()> {
+        let c = self.scene_code(scene)?;
+        self.set_context(&c)
+    }
+
+    /// Encodes `n` images (`n * H * W * 3` bytes, RGB, row-major, as the
+    /// environments render them) under the context in force: `n * latent_dim`.
+    pub fn encode(&self, images: &[u8]) -> Result<Vec<f32>> {
+        let s = self.meta.image_size;
+        let px = s * s * 3;
+        if images.is_empty() || !images.len().is_multiple_of(px) {
+            return Err(LearnError::Input(format!(
+                "{} bytes is not a whole number of {s}x{s} RGB images",
+                images.len()
+            )));
+        }
+        let mut out = Vec::with_capacity(images.len() / px * self.meta.latent_dim);
+        for chunk in images.chunks(256 * px) {
+            let x = images_to_tensor(chunk, s, true)?;
+            let n = x.size()[0];
+            let c = (self.meta.context_dim > 0).then(|| {
+                Tensor::from_slice(&self.context)
+                    .unsqueeze(0)
+                    .expand([n, self.meta.context_dim as i64], false)
+            });
+            let z = tch::no_grad(|| self.encoder.forward(&x, c.as_ref(), Precision::Fp32));
+            out.extend(tensor_to_vec(&z)?);
+        }
+        Ok(out)
+    }
+
+    /// The policy's actions for rows of `z` and subgoals `z_sub` (each `n x
+    /// latent_dim`) into `actions` (`n x action_dim`).
+    pub fn act(&mut self, z: &[f32], z_sub: &[f32], actions: &mut [f32]) -> Result<()> {
+        let (d, a) = (self.meta.latent_dim, self.meta.action_dim);
+        let n = z.len() / d;
+        if z.len() != n * d || z_sub.len() != n * d || actions.len() != n * a {
+            return Err(LearnError::Input(format!(
+                "act: {n} rows need {} subgoal values and {} actions, got {} and {}",
+                n * d,
+                n * a,
+                z_sub.len(),
+                actions.len()
+            )));
+        }
+        self.input.clear();
+        for i in 0..n {
+            self.input.extend_from_slice(&z[i * d..(i + 1) * d]);
+            self.input.extend_from_slice(&z_sub[i * d..(i + 1) * d]);
+            self.input.extend_from_slice(&self.context);
+        }
+        self.policy
+            .forward(&self.input, actions, &mut self.scratch)?;
+        Ok(())
+    }
+
+    /// `h_f(z, a)` of Eq. 1 (not the ensemble) for rows of `z` and `a`.
+    pub fn predict_forward(&mut self, z: &[f32], a: &[f32], next: &mut [f32]) -> Result<()> {
+        let (d, da) = (self.meta.latent_dim, self.meta.action_dim);
+        let n = z.len() / d;
+        if z.len() != n * d || a.len() != n * da || next.len() != n * d {
+            return Err(LearnError::Input(format!(
+                "predict_forward: {n} rows need {} actions and {} outputs",
+                n * da,
+                n * d
+            )));
+        }
+        self.input.clear();
+        for i in 0..n {
+            self.input.extend_from_slice(&z[i * d..(i + 1) * d]);
+            self.input.extend_from_slice(&a[i * da..(i + 1) * da]);
+            self.input.extend_from_slice(&self.context);
+        }
+        self.forward.forward(&self.input, next, &mut self.scratch)?;
+        for (o, zi) in next.iter_mut().zip(z) {
+            *o += zi;
+        }
+        Ok(())
+    }
+
+    /// Checks that this model fits data of `meta` (env, layout, image size,
+    /// action width).
+    pub fn check_fits(&self, meta: &DatasetMeta) -> Result<()> {
+        let m = &self.meta;
+        let mut problems = Vec::new();
+        if m.env != meta.env {
+            problems.push(format!("trained on env `{}`, not `{}`", m.env, meta.env));
+        }
+        if m.layout.is_some() && meta.layout.is_some() && m.layout != meta.layout {
+            problems.push("trained on another block layout".to_string());
+        }
+        if m.image_size != meta.image_size {
+            problems.push(format!(
+                "takes {}x{} images, not {}x{}",
+                m.image_size, m.image_size, meta.image_size, meta.image_size
+            ));
+        }
+        if m.action_dim != meta.action_dim {
+            problems.push(format!(
+                "takes {} action dims, not {}",
+                m.action_dim, meta.action_dim
+            ));
+        }
+        if (m.context_dim > 0) != (meta.context_dim > 0) {
+            problems.push("context / no-context mismatch".to_string());
+        }
+        if problems.is_empty() {
+            Ok(())
+        } else {
+            Err(LearnError::Checkpoint {
+                path: String::new(),
+                problem: problems.join("; "),
+            })
+        }
+    }
+
+    /// Writes the checkpoint (atomically: a temporary file, then a rename).
+    pub fn save(&self, path: impl AsRef<Path>) -> Result<()> {
+        let bytes = self.to_bytes()?;
+        write_atomic(path.as_ref(), &bytes)
+    }
+
+    /// The checkpoint as bytes.
+    pub fn to_bytes(&self) -> Result<Vec<u8>> {
+        let mut tensors = self.encoder.named_tensors("encoder");
+        tensors.extend(self.nets.named_tensors());
+        if let Some(ae) = &self.context_ae {
+            tensors.extend(ae.named_tensors("context_ae"));
+            let c = self.context_codes.len() / self.meta.context_dim.max(1);
+            tensors.push((
+                "context_codes".into(),
+                Tensor::from_slice(&self.context_codes)
+                    .view([c as i64, self.meta.context_dim as i64]),
+            ));
+        }
+        let data: Vec<(String, Vec<usize>, Vec<u8>)> = tensors
+            .iter()
+            .map(|(n, t)| {
+                let shape = t.size().iter().map(|&s| s as usize).collect();
+                let bytes = tensor_to_vec(t)?
+                    .iter()
+                    .flat_map(|v| v.to_le_bytes())
+                    .collect();
+                Ok((n.clone(), shape, bytes))
+            })
+            .collect::<Result<_>>()?;
+        let views = data
+            .iter()
+            .map(|(n, s, b)| {
+                TensorView::new(Dtype::F32, s.clone(), b)
+                    .map(|v| (n.clone(), v))
+                    .map_err(|e| LearnError::Checkpoint {
+                        path: String::new(),
+                        problem: e.to_string(),
+                    })
+            })
+            .collect::<Result<Vec<_>>>()?;
+        let mut meta = self.meta.to_metadata()?;
+        meta.extend(self.nets.activations());
+        safetensors::serialize(views, Some(meta)).map_err(|e| LearnError::Checkpoint {
+            path: String::new(),
+            problem: e.to_string(),
+        })
+    }
+
+    /// Reads a checkpoint written by [`LearnedModel::save`].
+    pub fn load(path: impl AsRef<Path>) -> Result<Self> {
+        let path = path.as_ref();
+        let bytes = std::fs::read(path).map_err(|e| LearnError::io(path, e))?;
+        Self::from_bytes(&bytes).map_err(|e| match e {
+            LearnError::Checkpoint { problem, .. } => LearnError::Checkpoint {
+                path: path.display().to_string(),
+                problem,
+            },
+            other => other,
+        })
+    }
+
+    /// Reads a checkpoint and checks that it was trained on `env` with
+    /// `image_size` images.
+    pub fn load_for(path: impl AsRef<Path>, env: &str, image_size: usize) -> Result<Self> {
+        let path = path.as_ref();
+        let m = Self::load(path)?;
+        if m.meta.env != env || m.meta.image_size != image_size {
+            return Err(LearnError::Checkpoint {
+                path: path.display().to_string(),
+                problem: format!(
+                    "trained for env `{}` at {} px, asked for `{env}` at {image_size} px",
+                    m.meta.env, m.meta.image_size
+                ),
+            });
+        }
+        Ok(m)
+    }
+
+    /// As [`LearnedModel::load`], from bytes in memory.
+    pub fn from_bytes(bytes: &[u8]) -> Result<Self> {
+        let bad = |problem: String| LearnError::Checkpoint {
+            path: "<memory>".into(),
+            problem,
+        };
+        let st = SafeTensors::deserialize(bytes)
+            .map_err(|e| bad(format!("not a readable safetensors file (truncated?): {e}")))?;
+        let (_, header) = SafeTensors::read_metadata(bytes)
+            .map_err(|e| bad(format!("unreadable header: {e}")))?;
+        let metadata = header.metadata().clone().unwrap_or_default();
+        let meta = ModelMeta::from_metadata(&metadata, "<memory>")?;
+        let mut tensors = HashMap::new();
+        for (name, view) in st.tensors() {
+            if view.dtype() != Dtype::F32 {
+                return Err(bad(format!(
+                    "tensor `{name}` is {:?}, expected F32",
+                    view.dtype()
+                )));
+            }
+            let values: Vec<f32> = view
+                .data()
+                .chunks_exact(4)
+                .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+                .collect();
+            if let Some(i) = values.iter().position(|v| !v.is_finite()) {
+                return Err(bad(format!("tensor `{name}` value {i} is not finite")));
+            }
+            let shape: Vec<i64> = view.shape().iter().map(|&s| s as i64).collect();
+            tensors.insert(name, Tensor::from_slice(&values).view(shape.as_slice()));
+        }
+        let vs = VarStore::new(Device::Cpu);
+        let root = vs.root();
+        let in_file = |e: LearnError| match e {
+            LearnError::Checkpoint { problem, .. } => bad(problem),
+            other => other,
+        };
+        let mut encoder = Encoder::new(
+            &(&root / "encoder"),
+            meta.image_size,
+            meta.latent_dim,
+            meta.context_dim,
+        )?;
+        encoder.load("encoder", &tensors).map_err(in_file)?;
+        let mut nets = TorchNets::new(&meta, &vs);
+        nets.forward.load("forward", &tensors).map_err(in_file)?;
+        nets.ensemble.load("ensemble", &tensors).map_err(in_file)?;
+        nets.density.load("density", &tensors).map_err(in_file)?;
+        nets.policy.load("policy", &tensors).map_err(in_file)?;
+        let (context_ae, codes) = if meta.context_dim > 0 {
+            let mut ae =
+                ContextAe::new(&(&root / "context_ae"), meta.image_size, meta.context_dim)?;
+            ae.load("context_ae", &tensors).map_err(in_file)?;
+            let codes = tensors
+                .get("context_codes")
+                .ok_or_else(|| bad("missing tensor `context_codes`".into()))?;
+            let s = codes.size();
+            if s.len() != 2 || s[1] != meta.context_dim as i64 {
+                return Err(bad(format!(
+                    "`context_codes` has shape {s:?}, expected [_, {}]",
+                    meta.context_dim
+                )));
+            }
+            (Some(ae), tensor_to_vec(codes)?)
+        } else {
+            (None, Vec::new())
+        };
+        let latent = nets.latent_model(meta.thresholds)?;
+        LearnedModel::from_parts(meta, encoder, context_ae, nets, latent, codes)
+    }
+}
+
+/// Writes `bytes` to `path` through a temporary file in the same folder and
+/// a rename, so that a reader never sees a partial file.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    let mut tmp = path.as_os_str().to_owned();
+    tmp.push(format!(".{}.tmp", std::process::id()));
+    let tmp = std::path::PathBuf::from(tmp);
+    let res = std::fs::write(&tmp, bytes).and_then(|_| std::fs::rename(&tmp, path));
+    if let Err(e) = res {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(LearnError::io(path, e));
+    }
+    Ok(())
+}
+
+impl LatentModel for LearnedModel {
+    fn latent_dim(&self) -> usize {
+        self.meta.latent_dim
+    }
+    fn action_dim(&self) -> usize {
+        self.meta.action_dim
+    }
+    fn thresholds(&self) -> ModelThresholds {
+        self.latent.thresholds()
+    }
+    fn sample_actions(&mut self, rng: &mut ChaCha8Rng, actions: &mut [f32]) {
+        self.latent.sample_actions(rng, actions)
+    }
+    fn expand(
+        &mut self,
+        z: &[f32],
+        a: &[f32],
+        next: &mut [f32],
+        uncertainty: &mut [f32],
+    ) -> std::result::Result<(), ModelError> {
+        self.latent.expand(z, a, next, uncertainty)
+    }
+    fn log_density(
+        &mut self,
+        z: &[f32],
+        z_next: &[f32],
+        out: &mut [f32],
+    ) -> std::result::Result<(), ModelError> {
+        self.latent.log_density(z, z_next, out)
+    }
+}

@@ -1,0 +1,91 @@
+//! The context path (block-param): the autoencoder's code captures the
+//! scene, and the whole pipeline trains, saves and loads with a context.
+
+use elast_learn::{LearnedModel, Progress, TrainConfig};
+use elast_plan::LatentModel;
+use elast_sim::dataset::{CollectSize, CollectSpec, collect};
+use elast_sim::make_env;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+#[test]
+fn context_pipeline_learns_the_scene() {
+    elast_learn::tune_malloc();
+    let ds = collect(
+        &CollectSpec {
+            env: "block-param",
+            layout: None,
+            resolution: 64,
+            size: CollectSize {
+                contexts: 10,
+                episodes_per_context: 4,
+                episode_len: 20,
+            },
+            seed: 2,
+        },
+        &|_| {},
+    )
+    .expect("collect");
+    let mut cfg = TrainConfig::quick();
+    // The encoder's learning is tested on block-s; here it only has to run.
+    cfg.encoder.stage.max_epochs = 2;
+    cfg.ensemble.stage.max_epochs = 5;
+    cfg.density.stage.max_epochs = 5;
+    cfg.policy.stage.max_epochs = 5;
+    let t = std::time::Instant::now();
+    let trained = elast_learn::train(&ds, &cfg, Progress::Lines).expect("train");
+    eprintln!("trained in {:.1} s", t.elapsed().as_secs_f64());
+    let mut model = trained.model;
+    assert_eq!(model.meta().context_dim, cfg.context.dim);
+    assert_eq!(model.context_codes().len(), 10 * cfg.context.dim);
+
+    // Scenes never seen: code distance should follow the distance of the
+    // true wall parameters (each scaled by its range).
+    let mut env = make_env("block-param", None, 64).expect("env");
+    let mut rng = ChaCha8Rng::seed_from_u64(77);
+    let mut scene = vec![0u8; 64 * 64 * 3];
+    let (mut codes, mut params) = (Vec::new(), Vec::new());
+    for _ in 0..120 {
+        env.sample_context(&mut rng);
+        env.render_scene(&mut scene).expect("scene");
+        codes.push(model.scene_code(&scene).expect("code"));
+        let p = env.context();
+        params.push([p[0] / 0.4, p[1] / 0.8, p[2] / 0.6]);
+    }
+    let (mut dc, mut dp) = (Vec::new(), Vec::new());
+    for i in 0..60 {
+        let (a, b) = (2 * i, 2 * i + 1);
+        dc.push(f64::from(elast_plan::dist(&codes[a], &codes[b])));
+        dp.push(f64::from(elast_plan::dist(&params[a], &params[b])));
+    }
+    let rho = elast_learn::stats::spearman(&dp, &dc);
+    eprintln!("Spearman(wall parameter distance, code distance) on 60 new scene pairs: {rho:.3}");
+    assert!(rho > 0.6, "{rho}");
+
+    // With a context: save, load, same codes and predictions.
+    let path = std::env::temp_dir().join(format!(
+        "elast-learn-ctx-{}.safetensors",
+        std::process::id()
+    ));
+    model.set_scene(&scene).expect("scene");
+    model.save(&path).expect("save");
+    let mut back = LearnedModel::load_for(&path, "block-param", 64).expect("load");
+    back.set_scene(&scene).expect("scene");
+    assert_eq!(back.context(), model.context());
+    let frames = &ds.frames[..4 * 64 * 64 * 3];
+    let (za, zb) = (
+        model.encode(frames).expect("a"),
+        back.encode(frames).expect("b"),
+    );
+    assert_eq!(za, zb);
+    let d = model.meta().latent_dim;
+    let (mut pa, mut pb) = (vec![0.0; 3], vec![0.0; 3]);
+    model
+        .log_density(&za[..3 * d], &za[d..], &mut pa)
+        .expect("psi");
+    back.log_density(&zb[..3 * d], &zb[d..], &mut pb)
+        .expect("psi");
+    assert_eq!(pa, pb);
+    assert!(back.set_context(&[0.0; 3]).is_err());
+    std::fs::remove_file(&path).ok();
+}

@@ -1,0 +1,512 @@
+//! Tests that the models learn (not just run): each trains on a small
+//! dataset made in-process with the quick preset and checks a property on
+//! held-out data against a bound that an untrained or broken model misses.
+//!
+//! The block-s and block-asym models are trained once each and shared;
+//! trainings are serialised because libtorch already uses every core.
+
+use std::sync::{LazyLock, Mutex, MutexGuard};
+
+use elast_learn::{LearnedModel, Progress, TrainConfig, Trained};
+use elast_plan::LatentModel;
+use elast_sim::dataset::{CollectSize, CollectSpec, Dataset, collect};
+use elast_sim::{Env, make_env};
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+static TRAINING: Mutex<()> = Mutex::new(());
+
+fn dataset(env: &str, size: CollectSize, seed: u64) -> Dataset {
+    collect(
+        &CollectSpec {
+            env,
+            layout: None,
+            resolution: 64,
+            size,
+            seed,
+        },
+        &|_| {},
+    )
+    .expect("collect")
+}
+
+fn train_quick(env: &str) -> Trained {
+    let _guard = TRAINING.lock().unwrap_or_else(|e| e.into_inner());
+    elast_learn::tune_malloc();
+    let ds = dataset(env, CollectSize::quick(false), 1);
+    let cfg = TrainConfig::quick();
+    let t = std::time::Instant::now();
+    let trained = elast_learn::train(&ds, &cfg, Progress::Lines).expect("training");
+    eprintln!(
+        "{env}: trained in {:.1} s; final {:?}",
+        t.elapsed().as_secs_f64(),
+        trained.report.final_metrics
+    );
+    trained
+}
+
+static BLOCK_S: LazyLock<Mutex<Trained>> = LazyLock::new(|| Mutex::new(train_quick("block-s")));
+static BLOCK_ASYM: LazyLock<Mutex<Trained>> =
+    LazyLock::new(|| Mutex::new(train_quick("block-asym")));
+
+fn lock(m: &'static LazyLock<Mutex<Trained>>) -> MutexGuard<'static, Trained> {
+    m.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+/// Renders the env at each state and encodes the frames.
+fn encode_states(model: &LearnedModel, env: &mut dyn Env, states: &[[f32; 2]]) -> Vec<f32> {
+    let px = 64 * 64 * 3;
+    let mut frames = vec![0u8; states.len() * px];
+    for (s, f) in states.iter().zip(frames.chunks_exact_mut(px)) {
+        env.set_state(s).expect("valid state");
+        env.render(f).expect("render");
+    }
+    model.encode(&frames).expect("encode")
+}
+
+fn row(v: &[f32], i: usize, d: usize) -> &[f32] {
+    &v[i * d..(i + 1) * d]
+}
+
+/// Held-out transitions (another seed than training): (frame t, frame t+1).
+fn held_out(env: &str) -> Dataset {
+    dataset(
+        env,
+        CollectSize {
+            contexts: 1,
+            episodes_per_context: 20,
+            episode_len: 25,
+        },
+        99,
+    )
+}
+
+#[test]
+fn encoder_top1_far_above_chance() {
+    let t = lock(&BLOCK_S);
+    let f = &t.report.final_metrics;
+    eprintln!(
+        "validation InfoNCE top-1 {:.3} (chance {:.4}), loss {:.3}",
+        f.val_infonce_top1, f.chance_top1, f.val_infonce_loss
+    );
+    // Chance is 1/128; 0.25 is 32x chance (measured about 0.5 with the quick preset).
+    assert!(f.chance_top1 < 0.01);
+    assert!(f.val_infonce_top1 > 0.25, "top-1 {}", f.val_infonce_top1);
+    assert!(f.val_infonce_loss < 0.6 * (128f64).ln());
+}
+
+#[test]
+fn latent_distance_grows_with_true_distance() {
+    let t = lock(&BLOCK_S);
+    let mut env = make_env("block-s", None, 64).expect("env");
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    // The three lanes of the S (free y ranges of the block's centre); within
+    // a lane the straight line between two states is free, so the true
+    // distance is the Euclidean one.
+    let lanes = [(-0.92f32, -0.47f32), (-0.20, 0.20), (0.47, 0.92)];
+    let mut states = Vec::new();
+    for _ in 0..300 {
+        let (lo, hi) = lanes[rng.random_range(0..3)];
+        for _ in 0..2 {
+            states.push([rng.random_range(-0.92f32..0.92), rng.random_range(lo..hi)]);
+        }
+    }
+    let z = encode_states(&t.model, env.as_mut(), &states);
+    let d = t.model.meta().latent_dim;
+    let (mut truth, mut latent) = (Vec::new(), Vec::new());
+    for p in 0..states.len() / 2 {
+        let (a, b) = (states[2 * p], states[2 * p + 1]);
+        truth.push(f64::from(
+            ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt(),
+        ));
+        latent.push(f64::from(elast_plan::dist(
+            row(&z, 2 * p, d),
+            row(&z, 2 * p + 1, d),
+        )));
+    }
+    let rho = elast_learn::stats::spearman(&truth, &latent);
+    eprintln!("Spearman(true distance, latent distance) over 300 same-lane pairs: {rho:.3}");
+    assert!(rho > 0.6, "rho {rho}");
+}
+
+#[test]
+fn density_ranks_real_transitions_above_shuffled_pairs() {
+    let mut t = lock(&BLOCK_S);
+    let ho = held_out("block-s");
+    let z = t.model.encode(&ho.frames).expect("encode");
+    let d = t.model.meta().latent_dim;
+    let tr: Vec<usize> = ho.transitions().collect();
+    let mut rng = ChaCha8Rng::seed_from_u64(6);
+    let (mut from, mut real, mut shuffled) = (Vec::new(), Vec::new(), Vec::new());
+    for &i in &tr {
+        from.extend_from_slice(row(&z, i, d));
+        real.extend_from_slice(row(&z, i + 1, d));
+        shuffled.extend_from_slice(row(&z, tr[rng.random_range(0..tr.len())] + 1, d));
+    }
+    let n = tr.len();
+    let (mut pr, mut ps) = (vec![0.0; n], vec![0.0; n]);
+    t.model.log_density(&from, &real, &mut pr).expect("psi");
+    t.model.log_density(&from, &shuffled, &mut ps).expect("psi");
+    let f = |v: &[f32]| v.iter().map(|&x| f64::from(x)).collect::<Vec<_>>();
+    let auc = elast_learn::stats::auc(&f(&pr), &f(&ps));
+    let tau_t = t.model.thresholds().tau_t;
+    let pass_real = pr.iter().filter(|&&v| v >= tau_t).count() as f64 / n as f64;
+    eprintln!(
+        "held-out AUC real vs shuffled {auc:.3}; real transitions passing tau_t: {pass_real:.3}"
+    );
+    assert!(auc > 0.85, "AUC {auc}");
+    // tau_t is the 2nd percentile on training data: most held-out real ones pass.
+    assert!(pass_real > 0.85, "{pass_real}");
+}
+
+#[test]
+fn density_scores_down_the_stream_above_up_it() {
+    let mut t = lock(&BLOCK_ASYM);
+    let mut env = make_env("block-asym", None, 64).expect("env");
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    // Inside the left corridor (the stream: x < -0.45, |y| < 0.5) every step
+    // moves the block 0.15 down plus 0.1 a: down by 0.15 is typical, up by
+    // 0.15 impossible.
+    let step = 0.15f32;
+    let mut states = Vec::new();
+    let n = 100;
+    for _ in 0..n {
+        let s = [
+            rng.random_range(-0.9f32..-0.55),
+            rng.random_range(-0.3f32..0.3),
+        ];
+        states.push(s);
+        states.push([s[0], s[1] - step]);
+        states.push([s[0], s[1] + step]);
+    }
+    let z = encode_states(&t.model, env.as_mut(), &states);
+    let d = t.model.meta().latent_dim;
+    let (mut from, mut down, mut up) = (Vec::new(), Vec::new(), Vec::new());
+    for i in 0..n {
+        from.extend_from_slice(row(&z, 3 * i, d));
+        down.extend_from_slice(row(&z, 3 * i + 1, d));
+        up.extend_from_slice(row(&z, 3 * i + 2, d));
+    }
+    let (mut pd, mut pu) = (vec![0.0; n], vec![0.0; n]);
+    t.model.log_density(&from, &down, &mut pd).expect("psi");
+    t.model.log_density(&from, &up, &mut pu).expect("psi");
+    let wins = pd.iter().zip(&pu).filter(|(a, b)| a > b).count() as f64 / n as f64;
+    let tau_t = t.model.thresholds().tau_t;
+    let up_rejected = pu.iter().filter(|&&v| v < tau_t).count() as f64 / n as f64;
+    eprintln!(
+        "psi(down) > psi(up) in {wins:.2} of cases; up moves rejected by tau_t: {up_rejected:.2}"
+    );
+    assert!(wins > 0.8, "{wins}");
+}
+
+#[test]
+fn ensemble_is_more_uncertain_off_the_data() {
+    let mut t = lock(&BLOCK_S);
+    let ho = held_out("block-s");
+    let z = t.model.encode(&ho.frames).expect("encode");
+    let d = t.model.meta().latent_dim;
+    let tr: Vec<usize> = ho.transitions().collect();
+    let n = tr.len();
+    let (mut zs, mut acts) = (Vec::new(), Vec::new());
+    for &i in &tr {
+        zs.extend_from_slice(row(&z, i, d));
+        acts.extend_from_slice(ho.action(i));
+    }
+    // Off the data: each latent pushed 3 data standard deviations (per
+    // dimension) along a random direction.
+    let mean: Vec<f32> = (0..d)
+        .map(|j| zs.iter().skip(j).step_by(d).sum::<f32>() / n as f32)
+        .collect();
+    let std: Vec<f32> = (0..d)
+        .map(|j| {
+            (zs.iter()
+                .skip(j)
+                .step_by(d)
+                .map(|v| (v - mean[j]).powi(2))
+                .sum::<f32>()
+                / n as f32)
+                .sqrt()
+        })
+        .collect();
+    let mut rng = ChaCha8Rng::seed_from_u64(8);
+    let mut off = zs.clone();
+    for r in off.chunks_exact_mut(d) {
+        let dir: Vec<f32> = (0..d).map(|_| rng.random_range(-1.0f32..1.0)).collect();
+        let norm = dir.iter().map(|v| v * v).sum::<f32>().sqrt().max(1e-6);
+        for j in 0..d {
+            r[j] += 3.0 * std[j] * dir[j] / norm * (d as f32).sqrt();
+        }
+    }
+    let (mut next, mut u_on, mut u_off) = (vec![0.0; n * d], vec![0.0; n], vec![0.0; n]);
+    t.model
+        .expand(&zs, &acts, &mut next, &mut u_on)
+        .expect("expand");
+    t.model
+        .expand(&off, &acts, &mut next, &mut u_off)
+        .expect("expand");
+    let med = |v: &[f32]| {
+        elast_learn::stats::median(&v.iter().map(|&x| f64::from(x)).collect::<Vec<_>>())
+    };
+    let (m_on, m_off) = (med(&u_on), med(&u_off));
+    let tau_e = t.model.thresholds().tau_e;
+    let off_rejected = u_off.iter().filter(|&&u| u > tau_e).count() as f64 / n as f64;
+    let on_rejected = u_on.iter().filter(|&&u| u > tau_e).count() as f64 / n as f64;
+    eprintln!(
+        "median uncertainty on data {m_on:.5}, off data {m_off:.5} (x{:.1}); above tau_e: on {on_rejected:.3}, off {off_rejected:.3}",
+        m_off / m_on
+    );
+    assert!(m_off > 5.0 * m_on, "{m_off} vs {m_on}");
+    assert!(off_rejected > 0.5 && on_rejected < 0.1);
+}
+
+#[test]
+fn policy_moves_towards_the_next_state() {
+    let mut t = lock(&BLOCK_S);
+    let ho = held_out("block-s");
+    let z = t.model.encode(&ho.frames).expect("encode");
+    let d = t.model.meta().latent_dim;
+    let mut env = make_env("block-s", None, 64).expect("env");
+    let dist = |a: &[f32], b: &[f32]| ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt();
+    let (mut closer, mut total) = (0, 0);
+    let mut rng = ChaCha8Rng::seed_from_u64(9);
+    let (mut random_closer, mut a) = (0, vec![0.0f32; 2]);
+    for i in ho.transitions() {
+        let (s, s1) = (ho.state(i), ho.state(i + 1));
+        // A step against a wall may not move at all; "closer" means nothing there.
+        if dist(s, s1) < 0.03 {
+            continue;
+        }
+        t.model
+            .act(row(&z, i, d), row(&z, i + 1, d), &mut a)
+            .expect("act");
+        env.set_state(s).expect("state");
+        env.step(&a).expect("step");
+        closer += usize::from(dist(&env.state(), s1) < dist(s, s1));
+        let r = [
+            rng.random_range(-1.0f32..1.0),
+            rng.random_range(-1.0f32..1.0),
+        ];
+        env.set_state(s).expect("state");
+        env.step(&r).expect("step");
+        random_closer += usize::from(dist(&env.state(), s1) < dist(s, s1));
+        total += 1;
+    }
+    let frac = closer as f64 / total as f64;
+    let random = random_closer as f64 / total as f64;
+    eprintln!(
+        "policy gets closer to the next state in {frac:.3} of {total} held-out steps (random actions: {random:.3})"
+    );
+    assert!(total > 200);
+    assert!(frac > 0.8, "{frac}");
+}
+
+#[test]
+fn kernel_agrees_with_libtorch() {
+    use tch::{Kind, Tensor};
+    let t = lock(&BLOCK_S);
+    let nets = t.model.torch_nets();
+    let lm = t.model.latent_model();
+    let mut rng = ChaCha8Rng::seed_from_u64(10);
+    let rows = 257;
+    let check = |name: &str, torch_out: &Tensor, kernel: &elast_plan::mlp::Mlp, x: &[f32]| {
+        let k = kernel.forward_vec(x).expect("kernel");
+        let tv: Vec<f32> =
+            Vec::try_from(&torch_out.to_kind(Kind::Float).contiguous().view([-1])).expect("values");
+        assert_eq!(k.len(), tv.len(), "{name}");
+        let max = k
+            .iter()
+            .zip(&tv)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0f32, f32::max);
+        let scale = tv.iter().map(|v| v.abs()).fold(0.0f32, f32::max);
+        eprintln!("{name}: max |kernel - libtorch| = {max:.2e} (outputs up to {scale:.2})");
+        assert!(max <= 1e-5 * scale.max(1.0), "{name}: {max}");
+    };
+    let input = |din: usize, rng: &mut ChaCha8Rng| -> Vec<f32> {
+        (0..rows * din)
+            .map(|_| rng.random_range(-3.0f32..3.0))
+            .collect()
+    };
+    let as_tensor = |x: &[f32], din: usize| Tensor::from_slice(x).view([rows as i64, din as i64]);
+    for (m, member) in lm.ensemble().iter().enumerate() {
+        let x = input(member.input_dim(), &mut rng);
+        let out = tch::no_grad(|| {
+            nets.ensemble
+                .forward_shared(&as_tensor(&x, member.input_dim()))
+                .get(m as i64)
+        });
+        check(&format!("ensemble member {m}"), &out, member, &x);
+    }
+    let x = input(lm.density().input_dim(), &mut rng);
+    let out = tch::no_grad(|| {
+        nets.density
+            .forward1(&as_tensor(&x, lm.density().input_dim()))
+    });
+    check("density", &out, lm.density(), &x);
+    let x = input(t.model.policy_net().input_dim(), &mut rng);
+    let out = tch::no_grad(|| {
+        nets.policy
+            .forward1(&as_tensor(&x, t.model.policy_net().input_dim()))
+    });
+    check("policy", &out, t.model.policy_net(), &x);
+    let x = input(t.model.forward_net().input_dim(), &mut rng);
+    let out = tch::no_grad(|| {
+        nets.forward
+            .forward1(&as_tensor(&x, t.model.forward_net().input_dim()))
+    });
+    check("forward", &out, t.model.forward_net(), &x);
+}
+
+#[test]
+fn checkpoint_round_trips_and_loads_in_the_planner() {
+    let mut t = lock(&BLOCK_S);
+    let dir = std::env::temp_dir().join(format!("elast-learn-ckpt-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("dir");
+    let path = dir.join("model.safetensors");
+    t.model.save(&path).expect("save");
+    let mut back = LearnedModel::load_for(&path, "block-s", 64).expect("load");
+    assert_eq!(back.meta(), t.model.meta());
+    // Every tensor and every metadata entry is identical.
+    let a = std::fs::read(&path).expect("read");
+    let b = back.to_bytes().expect("bytes");
+    let (sa, sb) = (
+        safetensors::SafeTensors::deserialize(&a).expect("a"),
+        safetensors::SafeTensors::deserialize(&b).expect("b"),
+    );
+    let mut names = sa.names();
+    names.sort();
+    let mut names_b = sb.names();
+    names_b.sort();
+    assert_eq!(names, names_b);
+    for n in names {
+        let (x, y) = (sa.tensor(n).expect("x"), sb.tensor(n).expect("y"));
+        assert_eq!(x.shape(), y.shape(), "{n}");
+        assert_eq!(x.data(), y.data(), "{n}");
+    }
+    let (_, ha) = safetensors::SafeTensors::read_metadata(&a).expect("ha");
+    let (_, hb) = safetensors::SafeTensors::read_metadata(&b).expect("hb");
+    assert_eq!(ha.metadata(), hb.metadata());
+    // Same outputs, bit for bit.
+    let ho = held_out("block-s");
+    let frames = &ho.frames[..8 * 64 * 64 * 3];
+    let (za, zb) = (
+        t.model.encode(frames).expect("a"),
+        back.encode(frames).expect("b"),
+    );
+    assert_eq!(za, zb);
+    let acts = vec![0.3f32; 16];
+    let (mut na, mut nb, mut ua, mut ub) = (
+        vec![0.0; za.len()],
+        vec![0.0; za.len()],
+        vec![0.0; 8],
+        vec![0.0; 8],
+    );
+    t.model.expand(&za, &acts, &mut na, &mut ua).expect("a");
+    back.expand(&zb, &acts, &mut nb, &mut ub).expect("b");
+    assert_eq!((na, ua), (nb, ub));
+    assert_eq!(back.thresholds(), t.model.thresholds());
+    // The same file is a planner model as it is.
+    let (mut pm, meta) = elast_plan::MlpLatentModel::load(&path).expect("planner load");
+    assert_eq!(meta.get("elast.env").map(String::as_str), Some("block-s"));
+    let (mut pa, mut pb) = (vec![0.0; 7], vec![0.0; 7]);
+    pm.log_density(&za[..7 * 8], &za[8..], &mut pa)
+        .expect("psi");
+    t.model
+        .log_density(&za[..7 * 8], &za[8..], &mut pb)
+        .expect("psi");
+    assert_eq!(pa, pb);
+    assert_eq!(pm.thresholds(), t.model.thresholds());
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn bad_checkpoints_are_errors_not_panics() {
+    let t = lock(&BLOCK_S);
+    let dir = std::env::temp_dir().join(format!("elast-learn-bad-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("dir");
+    let bytes = t.model.to_bytes().expect("bytes");
+    let write = |name: &str, b: &[u8]| {
+        let p = dir.join(name);
+        std::fs::write(&p, b).expect("write");
+        p
+    };
+    let expect_err = |p: &std::path::Path, what: &str| {
+        let e = LearnedModel::load(p).expect_err(what);
+        eprintln!("{what}: {e}");
+        e.to_string()
+    };
+    for cut in [0, 7, 100, bytes.len() / 2, bytes.len() - 1] {
+        expect_err(
+            &write("cut.safetensors", &bytes[..cut]),
+            &format!("truncated at {cut}"),
+        );
+    }
+    expect_err(&dir.join("missing.safetensors"), "missing file");
+    expect_err(&write("garbage.safetensors", &[0xAB; 4096]), "garbage");
+    // Another env asked for.
+    let good = write("good.safetensors", &bytes);
+    let e = LearnedModel::load_for(&good, "block-asym", 64).expect_err("wrong env");
+    assert!(e.to_string().contains("block-s"), "{e}");
+    // Metadata that disagrees with the tensors' shapes.
+    let retag = |key: &str, value: &str| {
+        let st = safetensors::SafeTensors::deserialize(&bytes).expect("st");
+        let (_, h) = safetensors::SafeTensors::read_metadata(&bytes).expect("h");
+        let mut meta = h.metadata().clone().unwrap_or_default();
+        meta.insert(key.to_string(), value.to_string());
+        let views: Vec<(String, safetensors::tensor::TensorView)> =
+            st.tensors().into_iter().collect();
+        safetensors::serialize(views, Some(meta)).expect("serialize")
+    };
+    let msg = expect_err(
+        &write("latent16.safetensors", &retag("elast.latent_dim", "16")),
+        "latent 16",
+    );
+    assert!(msg.contains("shape"), "{msg}");
+    expect_err(
+        &write("ctx.safetensors", &retag("elast.context_dim", "4")),
+        "context 4",
+    );
+    expect_err(
+        &write("kind.safetensors", &retag("elast.kind", "something-else")),
+        "kind",
+    );
+    expect_err(
+        &write("fmt.safetensors", &retag("elast.format_version", "99")),
+        "format",
+    );
+    expect_err(
+        &write("tau.safetensors", &retag("elast.tau_t", "not-a-number")),
+        "tau",
+    );
+    let msg = expect_err(
+        &write("img.safetensors", &retag("elast.image_size", "32")),
+        "image 32",
+    );
+    assert!(msg.contains("shape"), "{msg}");
+    // A planner model file (no encoder) is not a learned model.
+    let plain = dir.join("plain.safetensors");
+    t.model
+        .latent_model()
+        .save(&plain, &Default::default())
+        .expect("plain");
+    expect_err(&plain, "planner-only file");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn the_dataset_must_fit_the_encoder() {
+    let mut ds = dataset(
+        "block-s",
+        CollectSize {
+            contexts: 1,
+            episodes_per_context: 1,
+            episode_len: 5,
+        },
+        3,
+    );
+    let e = elast_learn::train(&ds, &TrainConfig::quick(), Progress::Quiet).expect_err("1 episode");
+    assert!(e.to_string().contains("at least 2"), "{e}");
+    ds.meta.image_size = 40;
+    let e = elast_learn::train(&ds, &TrainConfig::quick(), Progress::Quiet).expect_err("size");
+    assert!(e.to_string().contains("multiple of 16"), "{e}");
+}

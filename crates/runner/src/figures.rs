@@ -1,0 +1,141 @@
+//! The run's pictures for the report: training curves, a Fig.-4-like Isomap
+//! of the encoded data with planned trees and paths, and episode GIFs.
+
+use std::cell::RefCell;
+use std::path::{Path, PathBuf};
+use std::rc::Rc;
+
+use elast_control::agents::ElastAgent;
+use elast_control::figures::{DrawnPlan, episode_gif, isomap_figure};
+use elast_control::isomap::{Isomap, LatentIndex};
+use elast_control::{EpisodeTrace, run_episode};
+use elast_learn::LearnedModel;
+use elast_plan::Planner;
+use elast_sim::dataset::{Dataset, sample_frame_indices};
+use elast_sim::make_env;
+use elast_sim::testcases::{TestSuite, suite_name};
+
+use crate::methods::{Shared, planner_config};
+use crate::{Result, RunError, run_dir};
+
+fn learn(e: elast_learn::LearnError) -> RunError {
+    RunError::Learn(e)
+}
+
+/// Write the figures of one run into `<out>/report/figures/`; returns their paths.
+pub fn run_figures(
+    out: &Path,
+    env: &str,
+    seed: u64,
+    suite: &TestSuite,
+    episodes: usize,
+) -> Result<Vec<PathBuf>> {
+    let dir = run_dir(out, env, seed);
+    let figs = out.join("report").join("figures");
+    std::fs::create_dir_all(&figs).map_err(|e| elast_sim::SimError::io(&figs, e))?;
+    let mut written = Vec::new();
+    let tag = format!("{env}-seed{seed}");
+    let curves = dir.join("model").join(elast_learn::CURVES_FILE);
+    if curves.exists() {
+        let to = figs.join(format!("{tag}-training-curves.png"));
+        std::fs::copy(&curves, &to).map_err(|e| elast_sim::SimError::io(&to, e))?;
+        written.push(to);
+    }
+    let model_path = dir.join("model").join(elast_learn::MODEL_FILE);
+    let data_path = dir.join("data.npz");
+    if !model_path.exists() || !data_path.exists() {
+        return Ok(written);
+    }
+    let data = Dataset::load(&data_path)?;
+    let model = Rc::new(RefCell::new(
+        LearnedModel::load(&model_path).map_err(learn)?,
+    ));
+    // Encode a sample of the data (per context, under its own scene code).
+    let idx = sample_frame_indices(data.len(), 700, seed);
+    let (mut latents, mut positions) = (Vec::new(), Vec::new());
+    let probe = make_env(env, None, data.meta.image_size)?;
+    let per_context = data.meta.context_dim > 0;
+    for &t in &idx {
+        if per_context {
+            let c = data.context_id[t] as usize;
+            let px = data.meta.image_size * data.meta.image_size * 3;
+            model
+                .borrow_mut()
+                .set_scene(&data.context_images[c * px..(c + 1) * px])
+                .map_err(learn)?;
+        }
+        latents.extend(model.borrow().encode(data.frame(t)).map_err(learn)?);
+        positions.push(probe.agent_position(data.state(t)));
+    }
+    let dz = model.borrow().meta().latent_dim;
+    let name = suite_name(env, suite.level.as_deref());
+    // Trees and paths of a few test cases, planned on the learned model.
+    let mut env_r = make_env(env, None, data.meta.image_size)?;
+    let mut plans = Vec::new();
+    let px = data.meta.image_size * data.meta.image_size * 3;
+    for case in suite.cases.iter().take(3) {
+        let d = &case.draft;
+        env_r.set_context(&d.context)?;
+        let mut scene = vec![0u8; px];
+        env_r.render_scene(&mut scene)?;
+        if per_context {
+            model.borrow_mut().set_scene(&scene).map_err(learn)?;
+        }
+        let mut img = vec![0u8; px];
+        env_r.set_state(&d.start)?;
+        env_r.render(&mut img)?;
+        let zs = model.borrow().encode(&img).map_err(learn)?;
+        env_r.set_state(&d.goal)?;
+        env_r.render(&mut img)?;
+        let zg = model.borrow().encode(&img).map_err(learn)?;
+        let mut planner =
+            Planner::new(planner_config(env)).map_err(|e| RunError::Invalid(e.to_string()))?;
+        let mut shared = Shared(model.clone());
+        let r = planner
+            .solve_default(&mut shared, &zs, &zg)
+            .map_err(|e| RunError::Invalid(e.to_string()))?;
+        plans.push((r, zg));
+    }
+    if !per_context {
+        // One Isomap per scene makes sense only without context (the latent
+        // of a context env depends on its scene).
+        let iso = Isomap::fit(&latents, dz, 10).map_err(RunError::Invalid)?;
+        let drawn: Vec<DrawnPlan> = plans
+            .iter()
+            .map(|(r, g)| DrawnPlan {
+                tree: &r.tree,
+                path: &r.path,
+                goal: g,
+            })
+            .collect();
+        let to = figs.join(format!("{tag}-{name}-isomap.png"));
+        isomap_figure(&iso, &positions, &drawn, 700, &to)?;
+        written.push(to);
+    }
+    // Episode animations with the plan drawn over the true scene.
+    let index = LatentIndex::new(dz, latents, positions);
+    let shared = Shared(model.clone());
+    let mut agent = ElastAgent::new(shared.clone(), shared.clone(), shared, planner_config(env));
+    let mut world = make_env(env, None, data.meta.image_size)?;
+    let mut draw = make_env(env, None, 192)?;
+    for case in suite.cases.iter().take(episodes) {
+        let mut trace = EpisodeTrace::default();
+        let rec = run_episode(world.as_mut(), &mut agent, case, seed, Some(&mut trace))
+            .map_err(|e| RunError::Invalid(e.to_string()))?;
+        let verdict = if rec.success { "success" } else { "failure" };
+        let to = figs.join(format!("{tag}-{name}-case{}-{verdict}.gif", case.id));
+        // The index maps latents of the episode's own scene only without context.
+        let index = (!per_context).then_some(&index);
+        episode_gif(
+            draw.as_mut(),
+            &case.draft.context,
+            &case.draft.goal,
+            &trace,
+            index,
+            192,
+            &to,
+        )?;
+        written.push(to);
+    }
+    Ok(written)
+}

@@ -1,0 +1,91 @@
+//! `elast report`: merge every cell under `<out>/runs` into Table 1 and a
+//! static HTML page that shows the table and the figures.
+
+use std::path::{Path, PathBuf};
+
+use elast_control::report::{summarize, table1_csv, table1_markdown};
+
+use crate::{Result, load_cells};
+
+/// Write `<out>/report/TABLE1.md`, `table1.csv` and `index.html`; returns the
+/// report folder. Figures already under `<out>/report/figures` are linked.
+pub fn write_report(out: &Path) -> Result<PathBuf> {
+    let cells = load_cells(out)?;
+    let summaries = summarize(&cells);
+    let dir = out.join("report");
+    let md = table1_markdown(&summaries);
+    let write = |name: &str, text: &str| {
+        elast_sim::npz::write_atomic(&dir.join(name), |f| {
+            std::io::Write::write_all(f, text.as_bytes())
+        })
+    };
+    write("TABLE1.md", &md)?;
+    write("table1.csv", &table1_csv(&summaries))?;
+    let mut figures: Vec<String> = std::fs::read_dir(dir.join("figures"))
+        .into_iter()
+        .flatten()
+        .flatten()
+        .filter_map(|e| e.file_name().into_string().ok())
+        .filter(|n| n.ends_with(".png") || n.ends_with(".gif"))
+        .collect();
+    figures.sort();
+    let mut html = String::from(
+        "<!doctype html><meta charset=utf-8><title>elast: Table 1</title>\
+         <style>body{font-family:sans-serif;max-width:1100px;margin:auto}table{border-collapse:collapse}\
+         td,th{border:1px solid #ccc;padding:3px 6px}img{max-width:100%;margin:6px;border:1px solid #ddd}</style>\n<h1>elast: Table 1</h1>\n",
+    );
+    html.push_str(&markdown_tables_to_html(&md));
+    if !figures.is_empty() {
+        html.push_str("<h2>Figures</h2>\n");
+        for f in &figures {
+            html.push_str(&format!("<figure><img src=\"figures/{f}\" alt=\"{f}\"><figcaption>{f}</figcaption></figure>\n"));
+        }
+    }
+    write("index.html", &html)?;
+    Ok(dir)
+}
+
+/// Just enough Markdown for our own tables and headings.
+fn markdown_tables_to_html(md: &str) -> String {
+    let mut out = String::new();
+    let mut in_table = false;
+    for line in md.lines() {
+        if let Some(h) = line.strip_prefix("## ") {
+            out.push_str(&format!("<h2>{}</h2>\n", escape(h)));
+        } else if let Some(h) = line.strip_prefix("# ") {
+            out.push_str(&format!("<h2>{}</h2>\n", escape(h)));
+        } else if line.starts_with('|') {
+            if line.starts_with("|---") {
+                continue;
+            }
+            if !in_table {
+                out.push_str("<table>\n");
+                in_table = true;
+            }
+            let cells: Vec<&str> = line.trim_matches('|').split('|').map(str::trim).collect();
+            out.push_str("<tr>");
+            for c in cells {
+                out.push_str(&format!("<td>{}</td>", escape(c)));
+            }
+            out.push_str("</tr>\n");
+        } else {
+            if in_table {
+                out.push_str("</table>\n");
+                in_table = false;
+            }
+            if !line.trim().is_empty() {
+                out.push_str(&format!("<p>{}</p>\n", escape(line)));
+            }
+        }
+    }
+    if in_table {
+        out.push_str("</table>\n");
+    }
+    out
+}
+
+fn escape(s: &str) -> String {
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+}

@@ -1,0 +1,100 @@
+//! A tiny end-to-end run: quick data and training on block-s, two test cases,
+//! every method; the runner writes the records and the table, and a rerun
+//! resumes instead of redoing.
+
+use std::time::SystemTime;
+
+use elast_runner::report::write_report;
+use elast_runner::{Grid, METHODS, load_cells, reproduce, run_dir};
+
+fn mtime(p: &std::path::Path) -> SystemTime {
+    std::fs::metadata(p).and_then(|m| m.modified()).unwrap()
+}
+
+#[test]
+fn quick_grid_produces_records_table_and_resumes() {
+    let out = std::env::temp_dir().join(format!("elast-e2e-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&out);
+    let grid = Grid {
+        envs: vec!["block-s".into()],
+        seeds: vec![0],
+        methods: METHODS.iter().map(|m| m.to_string()).collect(),
+        quick: true,
+        cases: 2,
+        out: out.clone(),
+        shard: (0, 1),
+    };
+    reproduce(&grid, &|_| {}).unwrap();
+    let dir = run_dir(&out, "block-s", 0);
+    let model = dir.join("model").join(elast_learn::MODEL_FILE);
+    assert!(dir.join("data.npz").exists() && model.exists());
+    let cells = load_cells(&out).unwrap();
+    // Two suites (medium, hard) x every method, two episodes each.
+    assert_eq!(cells.len(), 2 * METHODS.len());
+    for c in &cells {
+        assert_eq!(c.episodes.len(), 2, "{} {}", c.suite, c.method);
+        for e in &c.episodes {
+            assert!(e.steps <= 100 && (e.success || e.steps == 100));
+        }
+    }
+    // The oracle solves everything; model-based methods recorded planning times.
+    assert!(
+        cells
+            .iter()
+            .filter(|c| c.method == "oracle")
+            .all(|c| c.success_rate() == 1.0)
+    );
+    assert!(
+        cells
+            .iter()
+            .filter(|c| c.method == "elast")
+            .all(|c| c.episodes.iter().all(|e| !e.planning_seconds.is_empty()))
+    );
+    assert!(
+        cells
+            .iter()
+            .filter(|c| c.method == "elast")
+            .all(|c| c.train_seconds.is_some())
+    );
+    let report = write_report(&out).unwrap();
+    let table = std::fs::read_to_string(report.join("TABLE1.md")).unwrap();
+    for m in METHODS {
+        assert!(
+            table.contains(&format!("| {m} |")),
+            "{m} missing from\n{table}"
+        );
+    }
+    assert!(
+        table.contains("[0.97 ± 0.01]"),
+        "paper numbers missing:\n{table}"
+    );
+    assert!(report.join("index.html").exists() && report.join("table1.csv").exists());
+    // A rerun finds every stage done: nothing is rewritten.
+    let cell = dir.join("eval").join("block-s-medium").join("elast.json");
+    let (m0, c0) = (mtime(&model), mtime(&cell));
+    let began = std::time::Instant::now();
+    reproduce(&grid, &|_| {}).unwrap();
+    assert!(
+        began.elapsed().as_secs_f64() < 5.0,
+        "rerun took {:?}",
+        began.elapsed()
+    );
+    assert_eq!((mtime(&model), mtime(&cell)), (m0, c0));
+    // No temporary files were left behind anywhere.
+    let mut stack = vec![out.clone()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).unwrap().flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                stack.push(p);
+            } else {
+                assert!(
+                    !p.to_string_lossy().ends_with(".tmp"),
+                    "left behind: {}",
+                    p.display()
+                );
+            }
+        }
+    }
+    let _ = std::fs::remove_dir_all(&out);
+}
