@@ -27,7 +27,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let cl = match std::env::var("ELAST_CHANNELS_LAST").as_deref() {
             Ok("1") => true,
             Ok("0") => false,
-            _ => p == elast_learn::Precision::Bf16,
+            _ => true,
         };
         let r = elast_learn::bench::encoder_step_layout(p, cl, 128, 8, 3, steps)?;
         if args.iter().any(|a| a == "--json") {

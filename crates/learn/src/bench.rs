@@ -31,7 +31,8 @@ pub struct StepBench {
     pub threads: i32,
 }
 
-/// Times `steps` full training steps of Eq. 1 (image bytes to tensors, the
+/// Times `steps` full training steps of Eq. 1 (channels-last images, as
+/// training uses them) (image bytes to tensors, the
 /// encoder on `2 * batch` images, forward model, InfoNCE + MSE, backward,
 /// Adam) after `warmup` untimed ones, on random 64x64 images.
 pub fn encoder_step(
@@ -41,14 +42,7 @@ pub fn encoder_step(
     warmup: usize,
     steps: usize,
 ) -> Result<StepBench> {
-    encoder_step_layout(
-        precision,
-        precision == Precision::Bf16,
-        batch,
-        latent_dim,
-        warmup,
-        steps,
-    )
+    encoder_step_layout(precision, true, batch, latent_dim, warmup, steps)
 }
 
 /// As [`encoder_step`], choosing the images' memory layout (channels-last

@@ -1,10 +1,21 @@
 //! Training configuration and its two presets.
 //!
 //! The paper gives the architectures (A.3.1) but no optimisation schedule; the
-//! numbers below are ours. `full` is sized so that one env trains in minutes
-//! on a 2-core machine with early stopping doing most of the cutting; `quick`
-//! trains in about a minute on a `CollectSize::quick` dataset for tests and
-//! demos.
+//! numbers below are ours. Every stage is Adam (lr 1e-3) with early stopping
+//! on its validation loss (the best epoch's weights are kept).
+//!
+//! | stage | full: epochs / patience / batch | quick |
+//! |---|---|---|
+//! | encoder + `h_f` (Eq. 1) | 30 / 4 / 128, at most 3000 steps (384k pairs) | 8 / 3 / 128 |
+//! | ensemble (k = 5, bootstrap) | 100 / 10 / 256 | 60 / 10 / 256 |
+//! | density (NCE, 4 noise samples, scale 2) | 100 / 10 / 256 | 60 / 10 / 256 |
+//! | policy (k in 1..=3) | 100 / 10 / 256 | 60 / 10 / 256 |
+//! | context AE (dim 8, + 3000 / 1000 rendered scenes) | 60 / 8 / 32 | 30 / 8 / 32 |
+//!
+//! The step cap bounds the encoder, which is nearly all of the time: on the
+//! paper's datasets it is about 18 epochs of block-s and 9 of a context env.
+//! `quick` trains in about a minute on a `CollectSize::quick` dataset, for
+//! tests and demos.
 
 use serde::{Deserialize, Serialize};
 
@@ -56,6 +67,23 @@ pub struct StageConfig {
     pub batch_size: usize,
     /// Adam learning rate.
     pub lr: f64,
+    /// Optional cap on optimiser steps: the epochs are cut to
+    /// `ceil(max_steps / steps per epoch)` where that is fewer, so that a
+    /// large dataset costs a bounded time.
+    #[serde(default)]
+    pub max_steps: Option<usize>,
+}
+
+impl StageConfig {
+    /// Epochs to run at `steps_per_epoch` steps each.
+    pub fn epochs(&self, steps_per_epoch: usize) -> usize {
+        match self.max_steps {
+            Some(cap) if steps_per_epoch > 0 => {
+                self.max_epochs.min(cap.div_ceil(steps_per_epoch).max(1))
+            }
+            _ => self.max_epochs,
+        }
+    }
 }
 
 /// Encoder `phi` and forward model `h_f` (Eq. 1).
@@ -164,6 +192,7 @@ impl TrainConfig {
                     patience: 4,
                     batch_size: 128,
                     lr: 1e-3,
+                    max_steps: Some(3000),
                 },
                 mse_weight: 1.0,
                 precision: Precision::Fp32,
@@ -174,6 +203,7 @@ impl TrainConfig {
                     patience: 10,
                     batch_size: 256,
                     lr: 1e-3,
+                    max_steps: None,
                 },
                 members: 5,
                 bootstrap: true,
@@ -184,6 +214,7 @@ impl TrainConfig {
                     patience: 10,
                     batch_size: 256,
                     lr: 1e-3,
+                    max_steps: None,
                 },
                 noise_scale: 2.0,
                 noise_samples: 4,
@@ -196,6 +227,7 @@ impl TrainConfig {
                     patience: 10,
                     batch_size: 256,
                     lr: 1e-3,
+                    max_steps: None,
                 },
                 max_horizon: 3,
             },
@@ -205,6 +237,7 @@ impl TrainConfig {
                     patience: 8,
                     batch_size: 32,
                     lr: 1e-3,
+                    max_steps: None,
                 },
                 dim: 8,
                 extra_scenes: 3000,
@@ -289,5 +322,38 @@ impl TrainConfig {
             return bad("threads must be positive".into());
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn presets_are_valid_and_round_trip_as_json() {
+        for name in ["quick", "full"] {
+            let c = TrainConfig::preset(name).expect("preset");
+            c.validate().expect("valid");
+            let back: TrainConfig =
+                serde_json::from_str(&serde_json::to_string(&c).expect("json")).expect("parse");
+            assert_eq!(back, c);
+        }
+        assert!(TrainConfig::preset("slow").is_err());
+        let mut c = TrainConfig::quick();
+        c.ensemble.members = 1;
+        assert!(c.validate().is_err());
+        let mut c = TrainConfig::quick();
+        c.density.noise_scale = f64::NAN;
+        assert!(c.validate().is_err());
+        assert_eq!("bf16".parse::<Precision>().ok(), Some(Precision::Bf16));
+        assert!("fp16".parse::<Precision>().is_err());
+    }
+
+    #[test]
+    fn step_cap_cuts_epochs() {
+        let s = TrainConfig::full().encoder.stage;
+        assert_eq!(s.epochs(168), 18);
+        assert_eq!(s.epochs(10), 30);
+        assert_eq!(s.epochs(10_000), 1);
     }
 }

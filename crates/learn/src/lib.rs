@@ -64,9 +64,10 @@ pub const CURVES_FILE: &str = "training-curves.png";
 /// `mmap`s and returns freed heap tops to the kernel, so every step pays
 /// page faults on memory it just gave back; on the 2-core development VM
 /// that was most of a small step's time. Keeping large blocks on the heap
-/// and never trimming it made the encoder step 1.9x faster there (measured
-/// with PyTorch 2.11 on the same step). The cost: the process keeps its peak
-/// heap for its lifetime. Returns `false` if glibc refused a setting (or on
+/// and never trimming it made the encoder step (batch 128, `cargo bench -p
+/// elast-learn --bench train_step`) 1.5x faster there: 624 -> 930 pairs/s
+/// (1.9x, 392 -> 748, with NCHW images; PyTorch 2.11 gained the same 1.9x).
+/// The cost: the process keeps its peak heap for its lifetime. Returns `false` if glibc refused a setting (or on
 /// other C libraries, where it does nothing).
 pub fn tune_malloc() -> bool {
     #[cfg(all(target_os = "linux", target_env = "gnu"))]

@@ -191,20 +191,31 @@ impl ModelMeta {
             config,
             elast_version: get(K_VERSION)?.clone(),
         };
-        let ok = meta.latent_dim > 0
-            && meta.action_dim > 0
-            && meta.ensemble_size >= 2
+        // Upper bounds too: the networks are allocated from these numbers
+        // before any tensor is compared, and a corrupt header must not make
+        // that allocation take the machine's memory.
+        let c = &meta.config;
+        let ok = (1..=4096).contains(&meta.latent_dim)
+            && (1..=4096).contains(&meta.action_dim)
+            && meta.context_dim <= 4096
+            && (2..=1024).contains(&meta.ensemble_size)
             && meta.frames_per_observation == 1
-            && meta.image_size >= 16
-            && meta.image_size.is_multiple_of(16);
+            && (16..=1024).contains(&meta.image_size)
+            && meta.image_size.is_multiple_of(16)
+            && (1..=64).contains(&c.mlp_layers)
+            && (1..=4096).contains(&c.mlp_width);
         if !ok {
             return Err(bad(format!(
-                "implausible dims: latent {}, action {}, ensemble {}, frames {}, image {}",
+                "implausible dims: latent {}, action {}, context {}, ensemble {}, frames {}, \
+                 image {}, MLPs {} x {}",
                 meta.latent_dim,
                 meta.action_dim,
+                meta.context_dim,
                 meta.ensemble_size,
                 meta.frames_per_observation,
-                meta.image_size
+                meta.image_size,
+                c.mlp_layers,
+                c.mlp_width
             )));
         }
         Ok(meta)
@@ -460,6 +471,20 @@ impl LearnedModel {
         }
         let x = images_to_tensor(scene, self.meta.image_size, true)?;
         tensor_to_vec(&tch::no_grad(|| ae.encode(&x)))
+    }
+
+    /// The context autoencoder's reconstruction of a scene image (what the
+    /// code `c` retains of it), as `H * W * 3` RGB bytes.
+    pub fn reconstruct_scene(&self, scene: &[u8]) -> Result<Vec<u8>> {
+        let ae = self.context_ae.as_ref().ok_or_else(|| {
+            LearnError::Input(format!("{} has no context autoencoder", self.meta.env))
+        })?;
+        let c = Tensor::from_slice(&self.scene_code(scene)?).unsqueeze(0);
+        let img = tch::no_grad(|| ae.decode(&c));
+        Ok(tensor_to_vec(&img.squeeze_dim(0).permute([1, 2, 0]))?
+            .iter()
+            .map(|v| ((v + 1.0) * 127.5).round().clamp(0.0, 255.0) as u8)
+            .collect())
     }
 
     /// Sets the context from a scene image (see [`LearnedModel::scene_code`]).

@@ -537,8 +537,7 @@ impl Encoder {
     }
 
     /// Data-dependent initialisation of the last layer: rescales it so that
-    /// the latents of the images `x` are centred with unit variance per
-    /// dimension. Consecutive frames differ in a few pixels only, so with
+    /// the latents of the images `x` are centred with std 0.3 per dimension. Consecutive frames differ in a few pixels only, so with
     /// any input-independent init all latents start within a small fraction
     /// of a unit of each other, InfoNCE starts at `ln B` with tiny
     /// gradients, and the MSE term of Eq. 1 pulls towards the collapsed
@@ -548,7 +547,11 @@ impl Encoder {
         tch::no_grad(|| {
             let z = self.forward(x, c, Precision::Fp32);
             let (std, mean) = z.std_mean_dim(0, true, false);
-            let inv = std.clamp_min(1e-8).reciprocal();
+            // 0.3 rather than 1: large enough that InfoNCE starts off its
+            // ln B plateau, small enough that the MSE term does not dominate
+            // the first epochs (quick-preset validation top-1 on block-s /
+            // block-asym: 0.38 / 0.62 at 0.3, 0.38 / 0.42 at 1, 0.22 / 0.21 at 3).
+            let inv = std.clamp_min(1e-8).reciprocal() * 0.3;
             if let Some((w, b)) = self.dense.last_mut() {
                 let nw = &*w * inv.unsqueeze(1);
                 let nb = (&*b - &mean) * &inv;
@@ -602,8 +605,15 @@ fn copy_named(dst: &[(String, Tensor)], tensors: &HashMap<String, Tensor>) -> Re
 
 /// Context autoencoder: 64x64 scene image (no agent) -> `c` in `[-1, 1]^dim`
 /// -> image. Its code is the context vector of SPEC §2.
+///
+/// Scenes of one env differ in a few percent of their pixels (the wall, the
+/// disk), so the autoencoder works on the difference from the mean training
+/// scene: otherwise it settles on reproducing the mean and its code carries
+/// nothing.
 #[derive(Debug)]
 pub struct ContextAe {
+    /// `[1, 3, H, W]` mean training scene (in `[-1, 1]`), subtracted from inputs.
+    mean: Tensor,
     enc_convs: Vec<Conv>,
     enc_dense: Vec<(Tensor, Tensor)>,
     dec_dense: Vec<(Tensor, Tensor)>,
@@ -670,7 +680,9 @@ impl ContextAe {
                 )
             })
             .collect();
+        let s = image_size as i64;
         Ok(ContextAe {
+            mean: Tensor::zeros([1, 3, s, s], (Kind::Float, Device::Cpu)),
             enc_convs,
             enc_dense,
             dec_dense,
@@ -689,23 +701,56 @@ impl ContextAe {
         self.image_size
     }
 
-    /// `[B, 3, H, W]` in `[-1, 1]` -> `[B, dim]` in `[-1, 1]`.
-    pub fn encode(&self, x: &Tensor) -> Tensor {
-        let mut h = x.shallow_clone();
+    /// Sets the mean scene from training images `[B, 3, H, W]`.
+    pub fn set_mean(&mut self, x: &Tensor) {
+        self.mean = x.mean_dim(0, true, Kind::Float).detach();
+    }
+
+    fn pre_code(&self, x: &Tensor) -> Tensor {
+        let mut h = x - &self.mean;
         for c in &self.enc_convs {
             h = c.forward(&h, Kind::Float).leaky_relu();
         }
         let h = h.flatten(1, -1);
         let (w0, b0) = &self.enc_dense[0];
         let (w1, b1) = &self.enc_dense[1];
-        h.linear(w0, Some(b0))
-            .leaky_relu()
-            .linear(w1, Some(b1))
-            .tanh()
+        h.linear(w0, Some(b0)).leaky_relu().linear(w1, Some(b1))
     }
 
-    /// `[B, dim]` -> `[B, 3, H, W]` in `[0, 1]`.
+    /// Data-dependent initialisation: rescales the code layer so that the
+    /// pre-`tanh` codes of `x` have zero mean and unit variance per dimension
+    /// (spread, not saturated), for the same reason as
+    /// [`Encoder::spread_latents`].
+    pub fn spread_codes(&mut self, x: &Tensor) {
+        tch::no_grad(|| {
+            let (std, mean) = self.pre_code(x).std_mean_dim(0, true, false);
+            let inv = std.clamp_min(1e-8).reciprocal();
+            let (w, b) = &mut self.enc_dense[1];
+            let nw = &*w * inv.unsqueeze(1);
+            let nb = (&*b - &mean) * &inv;
+            w.copy_(&nw);
+            b.copy_(&nb);
+        });
+    }
+
+    /// `[B, 3, H, W]` in `[-1, 1]` -> `[B, dim]` in `[-1, 1]`.
+    pub fn encode(&self, x: &Tensor) -> Tensor {
+        self.pre_code(x).tanh()
+    }
+
+    /// Mean squared reconstruction error of `x` (in units of `[-1, 1]` images).
+    pub fn reconstruction_loss(&self, x: &Tensor) -> Tensor {
+        self.decode_residual(&self.encode(x))
+            .mse_loss(&(x - &self.mean), tch::Reduction::Mean)
+    }
+
+    /// `[B, dim]` -> `[B, 3, H, W]` images in `[-1, 1]`.
     pub fn decode(&self, c: &Tensor) -> Tensor {
+        (self.decode_residual(c) + &self.mean).clamp(-1.0, 1.0)
+    }
+
+    /// `[B, dim]` -> difference from the mean scene.
+    fn decode_residual(&self, c: &Tensor) -> Tensor {
         let (w0, b0) = &self.dec_dense[0];
         let (w1, b1) = &self.dec_dense[1];
         let s = (self.image_size / 16) as i64;
@@ -718,11 +763,9 @@ impl ContextAe {
         let n = self.dec_convs.len();
         for (i, (w, b)) in self.dec_convs.iter().enumerate() {
             h = h.conv_transpose2d(w, Some(b), [2, 2], [1, 1], [0, 0], 1, [1, 1]);
-            h = if i + 1 < n {
-                h.leaky_relu()
-            } else {
-                h.sigmoid()
-            };
+            if i + 1 < n {
+                h = h.leaky_relu();
+            }
         }
         h
     }
@@ -731,13 +774,14 @@ impl ContextAe {
     pub fn parameters(&self) -> Vec<Tensor> {
         self.named_tensors("")
             .into_iter()
-            .map(|(_, t)| t.shallow_clone())
+            .skip(1)
+            .map(|(_, t)| t)
             .collect()
     }
 
     /// Checkpoint names and tensors.
     pub fn named_tensors(&self, prefix: &str) -> Vec<(String, Tensor)> {
-        let mut v = Vec::new();
+        let mut v = vec![(format!("{prefix}.mean"), self.mean.shallow_clone())];
         for (i, c) in self.enc_convs.iter().enumerate() {
             v.push((format!("{prefix}.enc_conv.{i}.weight"), c.w.shallow_clone()));
             v.push((format!("{prefix}.enc_conv.{i}.bias"), c.b.shallow_clone()));

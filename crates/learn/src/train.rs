@@ -180,13 +180,14 @@ fn run_stage(
     let t0 = Instant::now();
     let mut opt = nn::Adam::default().build(vs, cfg.lr)?;
     let params = vs.trainable_variables();
-    let bar = progress.bar(name, (cfg.max_epochs * steps_per_epoch) as u64);
+    let max_epochs = cfg.epochs(steps_per_epoch);
+    let bar = progress.bar(name, (max_epochs * steps_per_epoch) as u64);
     let mut best: Option<(f64, usize, Vec<Tensor>)> = None;
     let mut epochs = Vec::new();
     let mut stopped_early = false;
-    for epoch in 1..=cfg.max_epochs {
+    for epoch in 1..=max_epochs {
         let te = Instant::now();
-        bar.set_message(format!("epoch {epoch}/{}", cfg.max_epochs));
+        bar.set_message(format!("epoch {epoch}/{max_epochs}"));
         let train = train_epoch(&mut opt, &bar)?;
         let val = tch::no_grad(|| validate(epoch))?;
         let loss = val.get("loss").copied().unwrap_or(f64::INFINITY);
@@ -205,7 +206,7 @@ fn run_stage(
             &bar,
             &format!(
                 "{name:>10} epoch {epoch:>3}/{}  train: {} | val: {}{}  ({seconds:.1} s)",
-                cfg.max_epochs,
+                max_epochs,
                 fmt_metrics(&train),
                 fmt_metrics(&val),
                 if improved { " *" } else { "" }
@@ -218,7 +219,7 @@ fn run_stage(
             seconds,
         });
         let best_epoch = best.as_ref().map_or(epoch, |b| b.1);
-        if epoch - best_epoch >= cfg.patience && epoch < cfg.max_epochs {
+        if epoch - best_epoch >= cfg.patience && epoch < max_epochs {
             stopped_early = true;
             break;
         }
@@ -307,7 +308,10 @@ impl EncoderData<'_> {
         let b = idx.len() as i64;
         let mut all = idx.to_vec();
         all.extend(idx.iter().map(|t| t + 1));
-        let x = data::frames(self.ds, &all, self.precision == Precision::Fp32)?;
+        // Channels-last (the dataset's own NHWC layout) is what oneDNN's
+        // convolutions are fastest on, in f32 too: 930 against 730 pairs/s
+        // for NCHW on the 2-core development machine.
+        let x = data::frames(self.ds, &all, false)?;
         let c = self
             .frame_c
             .as_ref()
@@ -533,7 +537,11 @@ pub fn train_context(
     let mut train_idx: Vec<usize> = order[n_val..].to_vec();
     torch_seed(cfg.seed, 1);
     let vs = VarStore::new(Device::Cpu);
-    let ae = ContextAe::new(&(vs.root() / "context_ae"), size, cfg.context.dim)?;
+    let mut ae = ContextAe::new(&(vs.root() / "context_ae"), size, cfg.context.dim)?;
+    let x_train = x_all.index_select(0, &data::index_tensor(&train_idx));
+    ae.set_mean(&x_train);
+    ae.spread_codes(&x_train.narrow(0, 0, x_train.size()[0].min(512)));
+    drop(x_train);
     let st = &cfg.context.stage;
     let steps = batches(&train_idx, st.batch_size).len();
     let x_val = x_all.index_select(0, &val_idx);
@@ -548,9 +556,7 @@ pub fn train_context(
             let mut mean = Mean::default();
             for b in batches(&train_idx, st.batch_size) {
                 let x = x_all.index_select(0, &data::index_tensor(b));
-                let loss = ae
-                    .decode(&ae.encode(&x))
-                    .mse_loss(&((&x + 1.0) * 0.5), tch::Reduction::Mean);
+                let loss = ae.reconstruction_loss(&x);
                 opt.backward_step(&loss);
                 mean.add(&[("loss", scalar(&loss))]);
                 bar.inc(1);
@@ -558,9 +564,7 @@ pub fn train_context(
             Ok(mean.finish())
         },
         |_| {
-            let loss = ae
-                .decode(&ae.encode(&x_val))
-                .mse_loss(&((&x_val + 1.0) * 0.5), tch::Reduction::Mean);
+            let loss = ae.reconstruction_loss(&x_val);
             Ok(Metrics::from([("loss".to_string(), scalar(&loss))]))
         },
     )?;
@@ -963,7 +967,16 @@ fn train_density(
     );
     let in_mean = Tensor::cat(&[&lat.z_mean, &lat.z_mean, &lat.c_mean], 0);
     let in_std = Tensor::cat(&[&lat.z_std, &lat.z_std, &lat.c_std.ones_like()], 0);
-    net.set_normalization(&in_mean, &in_std, None);
+    // psi has to produce log-densities on the noise's scale (for d = 16 and a
+    // small sigma that is +10 or more); starting its output there, at the
+    // noise's mean log-density of the data steps, spares the first epochs of
+    // only moving the bias.
+    let (_, dz) = lat.forward_io(&lat.train);
+    let norm = 0.5 * d as f64 * (2.0 * std::f64::consts::PI * sigma * sigma).ln();
+    let log_pn_data =
+        -dz.square().sum_dim_intlist(-1, false, Kind::Float) / (2.0 * sigma * sigma) - norm;
+    let (pn_std, pn_mean) = log_pn_data.std_mean_dim(0, true, true);
+    net.set_normalization(&in_mean, &in_std, Some((&pn_mean, &pn_std.clamp_min(1.0))));
     let nu = dcfg.noise_samples as i64;
     let pieces = |idx: &[usize]| {
         let next: Vec<usize> = idx.iter().map(|t| t + 1).collect();
@@ -1174,4 +1187,33 @@ fn calibrate(
         ..FinalMetrics::default()
     };
     Ok((ModelThresholds::new(tau_t, tau_e, r_neigh), fm))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn collapse_is_detected_after_the_grace_epochs() {
+        let ln_b = (128f64).ln();
+        assert!(check_collapse(1, 0.999 * ln_b, 1.0 / 128.0, 128).is_ok());
+        let e = check_collapse(2, 0.999 * ln_b, 1.0 / 128.0, 128).expect_err("collapsed");
+        assert!(matches!(e, LearnError::Collapsed(_)));
+        assert!(e.to_string().contains("same latent"));
+        assert!(check_collapse(usize::MAX, 0.99 * ln_b, 0.0, 128).is_err());
+        // Slow but learning: loss still high, accuracy well above chance.
+        assert!(check_collapse(3, 0.98 * ln_b, 0.1, 128).is_ok());
+        assert!(check_collapse(3, 2.0, 0.5, 128).is_ok());
+    }
+
+    #[test]
+    fn infonce_of_perfect_and_collapsed_predictions() {
+        let t = Tensor::from_slice(&[0.0f32, 0.0, 10.0, 0.0, 0.0, 10.0, 10.0, 10.0]).view([4, 2]);
+        let (loss, top1) = infonce(&t, &t);
+        assert!(scalar(&loss) < 1e-6);
+        assert_eq!(scalar(&top1), 1.0);
+        let z = Tensor::zeros([4, 2], (Kind::Float, Device::Cpu));
+        let (loss, _) = infonce(&z, &z);
+        assert!((scalar(&loss) - (4f64).ln()).abs() < 1e-6);
+    }
 }

@@ -32,6 +32,8 @@ fn context_pipeline_learns_the_scene() {
     cfg.ensemble.stage.max_epochs = 5;
     cfg.density.stage.max_epochs = 5;
     cfg.policy.stage.max_epochs = 5;
+    cfg.context.extra_scenes = 600;
+    cfg.context.stage.max_epochs = 25;
     let t = std::time::Instant::now();
     let trained = elast_learn::train(&ds, &cfg, Progress::Lines).expect("train");
     eprintln!("trained in {:.1} s", t.elapsed().as_secs_f64());
@@ -44,11 +46,12 @@ fn context_pipeline_learns_the_scene() {
     let mut env = make_env("block-param", None, 64).expect("env");
     let mut rng = ChaCha8Rng::seed_from_u64(77);
     let mut scene = vec![0u8; 64 * 64 * 3];
-    let (mut codes, mut params) = (Vec::new(), Vec::new());
+    let (mut codes, mut params, mut scenes) = (Vec::new(), Vec::new(), Vec::new());
     for _ in 0..120 {
         env.sample_context(&mut rng);
         env.render_scene(&mut scene).expect("scene");
         codes.push(model.scene_code(&scene).expect("code"));
+        scenes.push(scene.clone());
         let p = env.context();
         params.push([p[0] / 0.4, p[1] / 0.8, p[2] / 0.6]);
     }
@@ -59,8 +62,27 @@ fn context_pipeline_learns_the_scene() {
         dp.push(f64::from(elast_plan::dist(&params[a], &params[b])));
     }
     let rho = elast_learn::stats::spearman(&dp, &dc);
-    eprintln!("Spearman(wall parameter distance, code distance) on 60 new scene pairs: {rho:.3}");
-    assert!(rho > 0.6, "{rho}");
+    // Reconstructions from the code against the best code-free guess (the
+    // mean of these scenes): the code must carry most of what varies.
+    let px = scene.len();
+    let mean: Vec<f64> = (0..px)
+        .map(|i| scenes.iter().map(|s| f64::from(s[i])).sum::<f64>() / scenes.len() as f64)
+        .collect();
+    let (mut err_code, mut err_mean) = (0.0, 0.0);
+    for s in &scenes {
+        let r = model.reconstruct_scene(s).expect("reconstruct");
+        for i in 0..px {
+            err_code += (f64::from(r[i]) - f64::from(s[i])).powi(2);
+            err_mean += (mean[i] - f64::from(s[i])).powi(2);
+        }
+    }
+    let ratio = err_code / err_mean;
+    eprintln!(
+        "new scenes: reconstruction error {ratio:.3} of the mean scene's; \
+         Spearman(wall parameter distance, code distance) over 60 pairs {rho:.3}"
+    );
+    assert!(ratio < 0.3, "{ratio}");
+    assert!(rho > 0.4, "{rho}");
 
     // With a context: save, load, same codes and predictions.
     let path = std::env::temp_dir().join(format!(

@@ -478,6 +478,10 @@ fn bad_checkpoints_are_errors_not_panics() {
         &write("tau.safetensors", &retag("elast.tau_t", "not-a-number")),
         "tau",
     );
+    expect_err(
+        &write("huge.safetensors", &retag("elast.image_size", "1048576")),
+        "image 1048576",
+    );
     let msg = expect_err(
         &write("img.safetensors", &retag("elast.image_size", "32")),
         "image 32",
@@ -509,4 +513,53 @@ fn the_dataset_must_fit_the_encoder() {
     ds.meta.image_size = 40;
     let e = elast_learn::train(&ds, &TrainConfig::quick(), Progress::Quiet).expect_err("size");
     assert!(e.to_string().contains("multiple of 16"), "{e}");
+}
+
+#[test]
+fn the_planner_plans_on_the_learned_model() {
+    let mut t = lock(&BLOCK_S);
+    let mut env = make_env("block-s", None, 64).expect("env");
+    // Along the middle lane, where the straight way is free: a near goal
+    // (0.4 away, 4 full steps) and a far one (1.4 away).
+    let z = encode_states(
+        &t.model,
+        env.as_mut(),
+        &[[-0.7, 0.0], [-0.3, 0.0], [0.7, 0.0]],
+    );
+    let d = t.model.meta().latent_dim;
+    let (start, near, far) = (&z[..d], &z[d..2 * d], &z[2 * d..]);
+    let mut planner = elast_plan::Planner::new(elast_plan::PlannerConfig {
+        n_iter: 3000,
+        ..Default::default()
+    })
+    .expect("planner");
+    let r = planner
+        .solve_default(&mut t.model, start, near)
+        .expect("plan");
+    eprintln!(
+        "near goal: exact {}, goal distance {:.2} of {:.2}, {} path nodes, {} tree nodes, {:?}; {:?}",
+        r.exact,
+        r.goal_distance,
+        elast_plan::dist(start, near),
+        r.path.len(),
+        r.tree.len(),
+        r.stats.elapsed,
+        r.stats
+    );
+    // The quick model is a small one: its tree must grow and head for the
+    // goal; reaching it is the full preset's job (a full block-s model
+    // reaches both goals exactly: `examples/plan_probe.rs`).
+    assert!(r.tree.len() > 500, "{} nodes", r.tree.len());
+    assert!(r.goal_distance < 0.9 * elast_plan::dist(start, near));
+    let r = planner
+        .solve_default(&mut t.model, start, far)
+        .expect("plan");
+    let d0 = elast_plan::dist(start, far);
+    eprintln!(
+        "far goal: exact {}, goal distance {:.2} of {d0:.2} at the start, {} tree nodes",
+        r.exact,
+        r.goal_distance,
+        r.tree.len()
+    );
+    assert!(r.goal_distance < d0);
 }
