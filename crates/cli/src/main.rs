@@ -704,6 +704,34 @@ fn run_eval(a: &EvalArgs) -> Result<()> {
     Ok(())
 }
 
+/// One progress line of the runner.
+fn show_event(began: Instant, ev: elast_runner::Event) {
+    let t = began.elapsed().as_secs_f64();
+    match ev {
+        elast_runner::Event::Stage {
+            env,
+            seed,
+            stage,
+            skipped,
+        } => {
+            let how = if skipped { "(done before)" } else { "done" };
+            println!("[{t:>6.0} s] {env} seed {seed}: {stage} {how}");
+        }
+        elast_runner::Event::Cell {
+            env,
+            seed,
+            suite,
+            method,
+            success,
+        } => {
+            let rate = success
+                .map(|s| format!("{s:.2}"))
+                .unwrap_or_else(|| "?".into());
+            println!("[{t:>6.0} s] {env} seed {seed}: {suite} {method}: success {rate}");
+        }
+    }
+}
+
 fn run_reproduce(a: &ReproduceArgs) -> Result<()> {
     let envs = a
         .env
@@ -733,33 +761,7 @@ fn run_reproduce(a: &ReproduceArgs) -> Result<()> {
     };
     elast_learn::tune_malloc();
     let began = Instant::now();
-    elast_runner::reproduce(&grid, &|ev| match ev {
-        elast_runner::Event::Stage {
-            env,
-            seed,
-            stage,
-            skipped,
-        } => {
-            println!(
-                "[{:>6.0} s] {env} seed {seed}: {stage} {}",
-                began.elapsed().as_secs_f64(),
-                if skipped { "(done before)" } else { "done" }
-            )
-        }
-        elast_runner::Event::Cell {
-            env,
-            seed,
-            suite,
-            method,
-            success,
-        } => println!(
-            "[{:>6.0} s] {env} seed {seed}: {suite} {method}: success {}",
-            began.elapsed().as_secs_f64(),
-            success
-                .map(|s| format!("{s:.2}"))
-                .unwrap_or_else(|| "?".into())
-        ),
-    })?;
+    elast_runner::reproduce(&grid, &|ev| show_event(began, ev))?;
     let dir = elast_runner::report::write_report(&a.out)?;
     println!(
         "report: {}/TABLE1.md and {}/index.html",
@@ -799,27 +801,7 @@ fn run_demo(args: &DemoArgs) -> Result<()> {
         out: out.clone(),
         shard: (0, 1),
     };
-    elast_runner::reproduce(&grid, &|ev| match ev {
-        elast_runner::Event::Stage { stage, skipped, .. } => {
-            println!(
-                "[{:>5.0} s] {stage} {}",
-                began.elapsed().as_secs_f64(),
-                if skipped { "(done before)" } else { "done" }
-            )
-        }
-        elast_runner::Event::Cell {
-            suite,
-            method,
-            success,
-            ..
-        } => println!(
-            "[{:>5.0} s] {suite} {method}: success {}",
-            began.elapsed().as_secs_f64(),
-            success
-                .map(|s| format!("{s:.2}"))
-                .unwrap_or_else(|| "?".into())
-        ),
-    })?;
+    elast_runner::reproduce(&grid, &|ev| show_event(began, ev))?;
     let run = elast_runner::run_dir(out, "block-s", args.seed);
     let figs = out.join("report").join("figures");
     let data = Dataset::load(&run.join("data.npz"))?;
