@@ -35,6 +35,10 @@ pub struct PlannerConfig {
     pub r_neigh: Option<f32>,
     /// Override of the model's `r_discard`.
     pub r_discard: Option<f32>,
+    /// `r_discard` as this multiple of the (effective) `r_neigh`, where
+    /// `r_discard` itself is not given. The paper's Table 4 gives 0.25; on
+    /// our learned block-s latents 0.75 plans far better (see the README).
+    pub r_discard_factor: Option<f32>,
     /// Override of the model's `tau_t`.
     pub tau_t: Option<f32>,
     /// Override of the model's `tau_e`.
@@ -69,6 +73,7 @@ impl Default for PlannerConfig {
             goal_radius: None,
             r_neigh: None,
             r_discard: None,
+            r_discard_factor: None,
             tau_t: None,
             tau_e: None,
             batch_size: 16,
@@ -153,6 +158,7 @@ impl PlannerConfig {
             ("goal_radius", self.goal_radius),
             ("r_neigh", self.r_neigh),
             ("r_discard", self.r_discard),
+            ("r_discard_factor", self.r_discard_factor),
         ] {
             if let Some(v) = value {
                 check_radius(name, v)?;
@@ -171,11 +177,17 @@ impl PlannerConfig {
 
     /// The model's thresholds with this config's overrides applied, checked.
     pub fn effective(&self, model: ModelThresholds) -> Result<EffectiveThresholds, ConfigError> {
+        let r_neigh = self.r_neigh.unwrap_or(model.r_neigh);
+        let r_discard = match (self.r_discard, self.r_discard_factor) {
+            (Some(r), _) => r,
+            (None, Some(f)) => f * r_neigh,
+            (None, None) => model.r_discard,
+        };
         let m = ModelThresholds {
             tau_t: self.tau_t.unwrap_or(model.tau_t),
             tau_e: self.tau_e.unwrap_or(model.tau_e),
-            r_neigh: self.r_neigh.unwrap_or(model.r_neigh),
-            r_discard: self.r_discard.unwrap_or(model.r_discard),
+            r_neigh,
+            r_discard,
         };
         check_radius("r_neigh", m.r_neigh)?;
         if m.r_neigh <= 0.0 {

@@ -584,4 +584,27 @@ fn config_validation() {
     assert_eq!(e.model.tau_e, 3.0);
     assert_eq!(e.model.tau_t, -1.0);
     assert_eq!(e.goal_radius, 0.2, "goal radius defaults to r_neigh");
+    // r_discard_factor scales the effective r_neigh; an absolute r_discard wins.
+    let model = ModelThresholds::new(-1.0, 0.5, 0.1);
+    assert_eq!(model.r_discard, 0.025, "the model's own is 0.25 r_neigh");
+    let c = PlannerConfig {
+        r_neigh: Some(0.2),
+        r_discard_factor: Some(0.75),
+        ..PlannerConfig::default()
+    };
+    let e = c.effective(model).expect("valid");
+    assert!(
+        (e.model.r_discard - 0.15).abs() < 1e-6,
+        "{}",
+        e.model.r_discard
+    );
+    let c = PlannerConfig {
+        r_discard: Some(0.01),
+        ..c
+    };
+    assert_eq!(c.effective(model).expect("valid").model.r_discard, 0.01);
+    assert!(matches!(
+        with(&|c| c.r_discard_factor = Some(-1.0)),
+        Err(ConfigError::NegativeRadius { .. })
+    ));
 }
