@@ -24,9 +24,22 @@ pub struct ElastAgent<E, M, P> {
     /// A path node closer than this to the current latent counts as reached
     /// (default: the model's `r_neigh`).
     pub reach_radius: Option<f32>,
+    /// When a replan only finds an approximate path (no node reached the
+    /// goal region) but the plan being followed reached it, keep following
+    /// the old plan. Not in the paper, which is silent on it; the nearest
+    /// node of an approximate tree often lies across a wall from the goal,
+    /// and switching to it strands the agent there (measured in the README).
+    pub keep_exact_plan: bool,
+    /// Iteration budget of a query made while the agent follows no exact
+    /// plan (the first query, and after approximate ones): the tree grows
+    /// until a node reaches the goal region or this many iterations pass.
+    /// `None`: `n_iter`, like every query. Not in the paper; far goals need
+    /// deeper trees than 5000 iterations grow on learned latents (README).
+    pub unsolved_iterations: Option<usize>,
     name: String,
     goal: Vec<f32>,
     path: Vec<Vec<f32>>,
+    path_exact: bool,
     /// Index of the path node being pursued.
     cursor: usize,
     since_plan: usize,
@@ -44,9 +57,12 @@ impl<E: Encoder, M: LatentModel, P: TargetPolicy> ElastAgent<E, M, P> {
             termination,
             replan_every: 1,
             reach_radius: None,
+            keep_exact_plan: true,
+            unsolved_iterations: None,
             name: "elast".into(),
             goal: Vec::new(),
             path: Vec::new(),
+            path_exact: false,
             cursor: 0,
             since_plan: 0,
             episode_seed: 0,
@@ -80,6 +96,7 @@ impl<E: Encoder, M: LatentModel, P: TargetPolicy> Agent for ElastAgent<E, M, P> 
         self.encoder.set_scene(setup.scene_image)?;
         self.goal = self.encoder.encode(setup.goal_image, 1)?;
         self.path.clear();
+        self.path_exact = false;
         self.since_plan = 0;
         self.episode_seed = setup.seed;
         Ok(())
@@ -89,18 +106,28 @@ impl<E: Encoder, M: LatentModel, P: TargetPolicy> Agent for ElastAgent<E, M, P> 
         let mut planning_seconds = None;
         if self.path.is_empty() || self.since_plan >= self.replan_every {
             let began = Instant::now();
-            let cfg = PlannerConfig {
+            let mut cfg = PlannerConfig {
                 seed: self
                     .episode_seed
                     .wrapping_mul(1_000_003)
                     .wrapping_add(obs.step as u64),
                 ..self.planner.clone()
             };
+            let mut termination = self.termination;
+            if let Some(n) = self.unsolved_iterations.filter(|_| !self.path_exact) {
+                cfg.n_iter = n;
+                cfg.stop_at_goal = true;
+                termination.max_iterations = Some(n);
+            }
             let mut planner = Planner::new(cfg).map_err(AgentError::model)?;
-            let result = planner.solve(&mut self.model, &z, &self.goal, self.termination)?;
-            self.path = result.path;
-            // The path starts at the tree's root, the current latent.
-            self.cursor = 1.min(self.path.len().saturating_sub(1));
+            let result = planner.solve(&mut self.model, &z, &self.goal, termination)?;
+            let keep_old = self.keep_exact_plan && self.path_exact && !result.exact;
+            if !keep_old {
+                self.path = result.path;
+                self.path_exact = result.exact;
+                // The path starts at the tree's root, the current latent.
+                self.cursor = 1.min(self.path.len().saturating_sub(1));
+            }
             self.since_plan = 0;
             planning_seconds = Some(began.elapsed().as_secs_f64());
         }

@@ -188,3 +188,183 @@ fn episode_animation_and_isomap_figure_are_written() {
     assert!(std::fs::read(&png).unwrap().starts_with(b"\x89PNG"));
     let _ = std::fs::remove_dir_all(dir);
 }
+
+/// A latent model whose transitions can all be switched off between steps.
+struct Switchable {
+    inner: elast_plan::toy::ToyModel,
+    open: std::rc::Rc<std::cell::Cell<bool>>,
+}
+
+impl elast_plan::LatentModel for Switchable {
+    fn latent_dim(&self) -> usize {
+        self.inner.latent_dim()
+    }
+    fn action_dim(&self) -> usize {
+        self.inner.action_dim()
+    }
+    fn thresholds(&self) -> elast_plan::ModelThresholds {
+        self.inner.thresholds()
+    }
+    fn expand(
+        &mut self,
+        z: &[f32],
+        a: &[f32],
+        next: &mut [f32],
+        u: &mut [f32],
+    ) -> Result<(), elast_plan::ModelError> {
+        self.inner.expand(z, a, next, u)
+    }
+    fn log_density(
+        &mut self,
+        z: &[f32],
+        z_next: &[f32],
+        out: &mut [f32],
+    ) -> Result<(), elast_plan::ModelError> {
+        self.inner.log_density(z, z_next, out)?;
+        if !self.open.get() {
+            out.fill(elast_plan::toy::ToyModel::IMPOSSIBLE);
+        }
+        Ok(())
+    }
+}
+
+/// Reads the latent from the first two little-endian f32s of the "image".
+struct BytesEncoder;
+
+impl Encoder for BytesEncoder {
+    fn latent_dim(&self) -> usize {
+        2
+    }
+    fn set_scene(&mut self, _scene: &[u8]) -> Result<(), AgentError> {
+        Ok(())
+    }
+    fn encode(&mut self, images: &[u8], _n: usize) -> Result<Vec<f32>, AgentError> {
+        Ok(images[..8]
+            .chunks_exact(4)
+            .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+            .collect())
+    }
+}
+
+fn latent_image(z: [f32; 2]) -> Vec<u8> {
+    z.iter().flat_map(|v| v.to_le_bytes()).collect()
+}
+
+/// After an exact plan, a replan that only finds an approximate path keeps
+/// the exact plan (and switching the option off takes the new one).
+#[test]
+fn elast_agent_keeps_an_exact_plan_over_an_approximate_replan() {
+    use elast_control::{Agent, EpisodeSetup, Observation};
+    for keep in [true, false] {
+        let open = std::rc::Rc::new(std::cell::Cell::new(true));
+        let model = Switchable {
+            inner: elast_plan::toy::ToyModel::open(),
+            open: open.clone(),
+        };
+        let mut agent = ElastAgent::new(
+            BytesEncoder,
+            model,
+            StraightPolicy,
+            PlannerConfig {
+                n_iter: 2000,
+                ..PlannerConfig::default()
+            },
+        );
+        agent.keep_exact_plan = keep;
+        let goal = latent_image([0.6, 0.6]);
+        agent
+            .begin(&EpisodeSetup {
+                env: "toy",
+                context: &[],
+                scene_image: &[],
+                goal_image: &goal,
+                goal_state: &[0.6, 0.6],
+                resolution: 0,
+                action_dim: 2,
+                max_steps: 10,
+                seed: 3,
+            })
+            .unwrap();
+        let here = latent_image([-0.6, -0.6]);
+        let first = agent
+            .act(&Observation {
+                image: &here,
+                state: &[],
+                step: 0,
+            })
+            .unwrap();
+        let first_plan = first.plan.unwrap();
+        let end = first_plan.last().unwrap();
+        assert!(
+            elast_plan::dist(end, &[0.6, 0.6]) <= 0.1,
+            "the open box is solved exactly: ends at {end:?}"
+        );
+        open.set(false);
+        let moved = latent_image([-0.55, -0.55]);
+        let second = agent
+            .act(&Observation {
+                image: &moved,
+                state: &[],
+                step: 1,
+            })
+            .unwrap();
+        let second_plan = second.plan.unwrap();
+        if keep {
+            assert_eq!(second_plan, first_plan, "kept the exact plan");
+            assert!(second.action[0] > 0.0 && second.action[1] > 0.0);
+        } else {
+            assert_eq!(second_plan.len(), 1, "only the root: {second_plan:?}");
+        }
+    }
+}
+
+/// With a budget too small to cross the box, the first query only reaches
+/// the goal when the agent may search longer while it has no exact plan.
+#[test]
+fn elast_agent_searches_longer_while_it_has_no_exact_plan() {
+    use elast_control::{Agent, EpisodeSetup, Observation};
+    for unsolved in [None, Some(20_000)] {
+        let mut agent = ElastAgent::new(
+            BytesEncoder,
+            elast_plan::toy::ToyModel::s_corridor(),
+            StraightPolicy,
+            PlannerConfig {
+                n_iter: 100,
+                ..PlannerConfig::default()
+            },
+        );
+        agent.unsolved_iterations = unsolved;
+        let goal = latent_image([0.7, 0.7]);
+        agent
+            .begin(&EpisodeSetup {
+                env: "toy",
+                context: &[],
+                scene_image: &[],
+                goal_image: &goal,
+                goal_state: &[0.7, 0.7],
+                resolution: 0,
+                action_dim: 2,
+                max_steps: 10,
+                seed: 5,
+            })
+            .unwrap();
+        let here = latent_image([-0.7, -0.7]);
+        let plan = agent
+            .act(&Observation {
+                image: &here,
+                state: &[],
+                step: 0,
+            })
+            .unwrap()
+            .plan
+            .unwrap();
+        let reached = elast_plan::dist(plan.last().unwrap(), &[0.7, 0.7]) <= 0.1;
+        assert_eq!(
+            reached,
+            unsolved.is_some(),
+            "unsolved budget {unsolved:?}: path of {} nodes ends at {:?}",
+            plan.len(),
+            plan.last()
+        );
+    }
+}
