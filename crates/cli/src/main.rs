@@ -85,6 +85,11 @@ struct TrainArgs {
     /// libtorch threads (default: the cores).
     #[arg(long)]
     threads: Option<usize>,
+    /// Keep this checkpoint's encoder, forward model and context autoencoder
+    /// and retrain only the networks on frozen latents (ensemble, density,
+    /// policy) and the thresholds: for tuning those in minutes.
+    #[arg(long, value_name = "MODEL")]
+    reuse_encoder: Option<PathBuf>,
 }
 
 #[derive(Args)]
@@ -94,11 +99,13 @@ struct EvalArgs {
     /// Level for block-s (medium, hard); without it, every level.
     #[arg(long)]
     level: Option<String>,
-    /// elast, cpc-cem, random or oracle.
+    /// elast, cpc-cem, cpc-bc, htm, visual-bc, random or oracle.
     #[arg(long, default_value = "elast")]
     method: String,
     /// Run folder holding model/model.safetensors (from `elast reproduce` or
-    /// `elast train --out <run-dir>/model`); results go to <run-dir>/eval/.
+    /// `elast train --out <run-dir>/model`; visual-bc: visual-bc/model.safetensors
+    /// from `elast reproduce --methods visual-bc`; htm: htm/htm.safetensors from
+    /// `elast reproduce --methods htm`); results go to <run-dir>/eval/.
     #[arg(long)]
     run_dir: PathBuf,
     /// Folder of the test-case files (generated there when missing).
@@ -116,7 +123,8 @@ struct ReproduceArgs {
     /// Envs, comma-separated (default: all five).
     #[arg(long, value_delimiter = ',')]
     env: Option<Vec<String>>,
-    /// Methods, comma-separated (default: elast,cpc-cem,random,oracle).
+    /// Methods, comma-separated (default: every method of Table 1 the runner
+    /// knows: elast,cpc-cem,cpc-bc,htm,visual-bc,random,oracle).
     #[arg(long, value_delimiter = ',')]
     methods: Option<Vec<String>>,
     /// Seeds, comma-separated: each is an independent run (data, training).
@@ -663,8 +671,20 @@ fn run_eval(a: &EvalArgs) -> Result<()> {
             .map(|l| l.map(str::to_string))
             .collect(),
     };
-    let model = a.run_dir.join("model").join(elast_learn::MODEL_FILE);
+    let model = elast_runner::model_file(&a.run_dir, &a.method);
     if needs_model(&a.method) && !model.exists() {
+        if a.method == "visual-bc" {
+            bail!(
+                "{}: no trained Visual-BC model (run `elast reproduce --methods visual-bc`)",
+                model.display()
+            );
+        }
+        if a.method == "htm" {
+            bail!(
+                "{}: no trained HTM model (run `elast reproduce --methods htm`)",
+                model.display()
+            );
+        }
         bail!(
             "{}: no trained model (run `elast train --data D --out {}`)",
             model.display(),
@@ -861,7 +881,13 @@ fn run_train(a: &TrainArgs) -> Result<()> {
     }
     cfg.validate()?;
     let began = Instant::now();
-    let t = elast_learn::train_to_dir(&ds, &cfg, &a.out, elast_learn::Progress::Bars)?;
+    let t = match &a.reuse_encoder {
+        Some(base) => {
+            let base = elast_learn::LearnedModel::load(base)?;
+            elast_learn::retrain_heads_to_dir(base, &ds, &cfg, &a.out, elast_learn::Progress::Bars)?
+        }
+        None => elast_learn::train_to_dir(&ds, &cfg, &a.out, elast_learn::Progress::Bars)?,
+    };
     let m = &t.report.final_metrics;
     println!(
         "trained {} in {:.0} s: InfoNCE top-1 {:.3} (chance {:.3}), density AUC vs shuffled {:.3}, NCE accuracy {:.3}; \

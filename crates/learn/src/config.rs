@@ -10,6 +10,7 @@
 //! | ensemble (k = 5, bootstrap) | 100 / 10 / 256 | 60 / 10 / 256 |
 //! | density (NCE, 4 noise samples, scale 2) | 100 / 10 / 256 | 60 / 10 / 256 |
 //! | policy (k in 1..=3) | 100 / 10 / 256 | 60 / 10 / 256 |
+//! | CPC-BC goal policy (hindsight goals) | 100 / 10 / 256 | 60 / 10 / 256 |
 //! | context AE (dim 8, + 3000 / 1000 rendered scenes) | 60 / 8 / 32 | 30 / 8 / 32 |
 //!
 //! The step cap bounds the encoder, which is nearly all of the time: on the
@@ -171,8 +172,17 @@ pub struct TrainConfig {
     pub uncertainty_percentile: f64,
     /// Local policy.
     pub policy: PolicyConfig,
+    /// The CPC-BC baseline's goal-conditioned policy `pi_bc(z, z_goal, c)`
+    /// (hindsight goals anywhere later in the trajectory). Configs written
+    /// before it existed parse with the full preset's value.
+    #[serde(default = "default_bc_policy")]
+    pub bc_policy: StageConfig,
     /// Context autoencoder.
     pub context: ContextConfig,
+}
+
+fn default_bc_policy() -> StageConfig {
+    TrainConfig::full().bc_policy
 }
 
 impl TrainConfig {
@@ -197,10 +207,12 @@ impl TrainConfig {
                 mse_weight: 1.0,
                 precision: Precision::Fp32,
             },
+            // Still improving at 100 epochs on block-s (validation MSE
+            // 0.075 -> 0.065 by 400); an epoch costs about 0.1 s.
             ensemble: EnsembleConfig {
                 stage: StageConfig {
-                    max_epochs: 100,
-                    patience: 10,
+                    max_epochs: 400,
+                    patience: 30,
                     batch_size: 256,
                     lr: 1e-3,
                     max_steps: None,
@@ -231,6 +243,13 @@ impl TrainConfig {
                 },
                 max_horizon: 3,
             },
+            bc_policy: StageConfig {
+                max_epochs: 100,
+                patience: 10,
+                batch_size: 256,
+                lr: 1e-3,
+                max_steps: None,
+            },
             context: ContextConfig {
                 stage: StageConfig {
                     max_epochs: 60,
@@ -254,6 +273,7 @@ impl TrainConfig {
         c.ensemble.stage.max_epochs = 60;
         c.density.stage.max_epochs = 60;
         c.policy.stage.max_epochs = 60;
+        c.bc_policy.max_epochs = 60;
         c.context.stage.max_epochs = 30;
         c.context.extra_scenes = 1000;
         c
@@ -290,6 +310,7 @@ impl TrainConfig {
             ("ensemble", &self.ensemble.stage),
             ("density", &self.density.stage),
             ("policy", &self.policy.stage),
+            ("bc_policy", &self.bc_policy),
             ("context", &self.context.stage),
         ] {
             if s.max_epochs == 0 || s.batch_size < 2 || !(s.lr > 0.0 && s.lr.is_finite()) {
@@ -347,6 +368,15 @@ mod tests {
         assert!(c.validate().is_err());
         assert_eq!("bf16".parse::<Precision>().ok(), Some(Precision::Bf16));
         assert!("fp16".parse::<Precision>().is_err());
+    }
+
+    #[test]
+    fn configs_without_bc_policy_still_parse() {
+        let mut v = serde_json::to_value(TrainConfig::quick()).expect("json");
+        v.as_object_mut().expect("object").remove("bc_policy");
+        let back: TrainConfig = serde_json::from_value(v).expect("parse");
+        assert_eq!(back.bc_policy, TrainConfig::full().bc_policy);
+        assert_eq!(back.policy, TrainConfig::quick().policy);
     }
 
     #[test]

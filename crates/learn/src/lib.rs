@@ -9,6 +9,9 @@
 //! - dynamics ensemble `H_f` (k = 5, bootstrap, on frozen latents);
 //! - transition density `psi(z, z')` by NCE against `N(z_t, sigma^2 I)`;
 //! - local policy `pi(z, z_sub)`, regressed on `(z_t, z_{t+k}) -> a_t`;
+//! - the CPC-BC baseline's goal policy `pi_bc(z, z_goal)` on hindsight goals
+//!   ([`LearnedModel::act_goal`]), and the Visual-BC baseline, the same
+//!   end to end from images in a model of its own ([`visual_bc`]);
 //! - context autoencoder for the context envs (its code is `c`);
 //! - thresholds `tau_t`, `tau_e` and radii `r_neigh`, `r_discard` from data.
 //!
@@ -31,12 +34,14 @@ pub mod bench;
 pub mod config;
 pub mod data;
 mod error;
+pub mod htm;
 pub mod model;
 pub mod nets;
 pub mod plot;
 mod progress;
 pub mod stats;
 pub mod train;
+pub mod visual_bc;
 
 use std::path::Path;
 
@@ -44,7 +49,8 @@ pub use config::{Precision, TrainConfig};
 pub use error::{LearnError, Result};
 pub use model::{LearnedModel, ModelMeta, TorchNets};
 pub use progress::Progress;
-pub use train::{TrainReport, Trained, train};
+pub use train::{TrainReport, Trained, retrain_heads, train};
+pub use visual_bc::{VisualBcConfig, VisualBcModel, train_visual_bc, train_visual_bc_to_dir};
 
 /// Crate version, recorded in checkpoints.
 pub const VERSION: &str = env!("CARGO_PKG_VERSION");
@@ -99,6 +105,23 @@ pub fn train_to_dir(
 ) -> Result<Trained> {
     std::fs::create_dir_all(out_dir).map_err(|e| LearnError::io(out_dir, e))?;
     let trained = train(ds, cfg, progress)?;
+    save_trained(trained, out_dir)
+}
+
+/// [`retrain_heads`] on `base`, written to `out_dir` like [`train_to_dir`].
+pub fn retrain_heads_to_dir(
+    base: LearnedModel,
+    ds: &elast_sim::dataset::Dataset,
+    cfg: &TrainConfig,
+    out_dir: &Path,
+    progress: Progress,
+) -> Result<Trained> {
+    std::fs::create_dir_all(out_dir).map_err(|e| LearnError::io(out_dir, e))?;
+    let trained = retrain_heads(base, ds, cfg, progress)?;
+    save_trained(trained, out_dir)
+}
+
+fn save_trained(trained: Trained, out_dir: &Path) -> Result<Trained> {
     trained.model.save(out_dir.join(MODEL_FILE))?;
     let json = serde_json::to_vec_pretty(&trained.report)
         .map_err(|e| LearnError::Config(e.to_string()))?;

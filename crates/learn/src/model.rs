@@ -8,6 +8,8 @@
 //! - `forward.{i}.*`: `h_f` of Eq. 1 (used by the CEM and BC baselines);
 //! - `ensemble.{m}.{i}.*`, `density.{i}.*`: `H_f` and `psi`;
 //! - `policy.{i}.*`: `pi(z, z_sub, c)`;
+//! - `bc_policy.{i}.*`: the CPC-BC baseline's goal policy `pi_bc(z, z_goal, c)`
+//!   (optional: checkpoints from before it load without it);
 //! - `context_ae.*` and `context_codes` `[C, dc]` (context envs only).
 //!
 //! Linear layers are `{prefix}.{i}.weight` `[out, in]` / `.bias`, with
@@ -35,6 +37,9 @@ use tch::{Device, Tensor};
 use crate::config::{Precision, TrainConfig};
 use crate::error::{LearnError, Result};
 use crate::nets::{ContextAe, Encoder, MlpNet, OutAct, images_to_tensor, tensor_to_vec};
+
+mod goal;
+pub use goal::GOAL_POLICY_PREFIX;
 
 /// `elast.kind` of a checkpoint.
 pub const CHECKPOINT_KIND: &str = "elast-learned-model";
@@ -348,6 +353,8 @@ pub struct LearnedModel {
     context: Vec<f32>,
     input: Vec<f32>,
     scratch: MlpScratch,
+    /// The CPC-BC goal policy (see `model/goal.rs`), if trained.
+    goal_policy: Option<goal::GoalPolicy>,
 }
 
 impl std::fmt::Debug for LearnedModel {
@@ -385,10 +392,23 @@ impl LearnedModel {
             context,
             input: Vec::new(),
             scratch: MlpScratch::new(),
+            goal_policy: None,
         };
         let c = m.context.clone();
         m.set_context(&c)?;
         Ok(m)
+    }
+
+    /// The parts a retraining of the small networks starts from: metadata,
+    /// encoder, context autoencoder, the networks, the context codes.
+    pub(crate) fn into_parts(self) -> (ModelMeta, Encoder, Option<ContextAe>, TorchNets, Vec<f32>) {
+        (
+            self.meta,
+            self.encoder,
+            self.context_ae,
+            self.nets,
+            self.context_codes,
+        )
     }
 
     /// What the model is and where it came from.
@@ -404,6 +424,11 @@ impl LearnedModel {
     /// The libtorch encoder.
     pub fn encoder(&self) -> &Encoder {
         &self.encoder
+    }
+
+    /// The context autoencoder (context envs only).
+    pub fn context_autoencoder(&self) -> Option<&ContextAe> {
+        self.context_ae.as_ref()
     }
 
     /// The planner's model (ensemble and density in the kernel).
@@ -614,6 +639,7 @@ impl LearnedModel {
     pub fn to_bytes(&self) -> Result<Vec<u8>> {
         let mut tensors = self.encoder.named_tensors("encoder");
         tensors.extend(self.nets.named_tensors());
+        tensors.extend(self.goal_policy_tensors());
         if let Some(ae) = &self.context_ae {
             tensors.extend(ae.named_tensors("context_ae"));
             let c = self.context_codes.len() / self.meta.context_dim.max(1);
@@ -647,6 +673,7 @@ impl LearnedModel {
             .collect::<Result<Vec<_>>>()?;
         let mut meta = self.meta.to_metadata()?;
         meta.extend(self.nets.activations());
+        meta.extend(self.goal_policy_activations());
         safetensors::serialize(views, Some(meta)).map_err(|e| LearnError::Checkpoint {
             path: String::new(),
             problem: e.to_string(),
@@ -751,7 +778,9 @@ impl LearnedModel {
             (None, Vec::new())
         };
         let latent = nets.latent_model(meta.thresholds)?;
-        LearnedModel::from_parts(meta, encoder, context_ae, nets, latent, codes)
+        let mut model = LearnedModel::from_parts(meta, encoder, context_ae, nets, latent, codes)?;
+        model.load_goal_policy(&tensors).map_err(in_file)?;
+        Ok(model)
     }
 }
 

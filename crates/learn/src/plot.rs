@@ -68,6 +68,7 @@ fn panels(report: &TrainReport) -> Vec<Panel> {
     add("density", "loss", "density: NCE loss");
     add("density", "nce_acc", "density: NCE accuracy");
     add("policy", "loss", "policy: action MSE");
+    add("bc_policy", "loss", "CPC-BC goal policy: action MSE");
     out
 }
 

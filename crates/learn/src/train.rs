@@ -22,6 +22,10 @@ use crate::nets::{ContextAe, Encoder, MlpNet, OutAct, images_to_tensor, tensor_t
 use crate::progress::Progress;
 use crate::stats;
 
+mod bc;
+pub use bc::add_goal_policy;
+pub(crate) use bc::{VisualOutcome, train_visual, visual_split_rng};
+
 /// Metric name -> value for one epoch of one split.
 pub type Metrics = BTreeMap<String, f64>;
 
@@ -82,6 +86,9 @@ pub struct FinalMetrics {
     pub val_ensemble_uncertainty: f64,
     /// MSE of the policy's actions on validation.
     pub val_policy_mse: f64,
+    /// MSE of the CPC-BC goal policy's actions on validation (hindsight goals).
+    #[serde(default)]
+    pub val_bc_policy_mse: f64,
 }
 
 /// What `train` did, for `metrics.json`.
@@ -401,9 +408,126 @@ pub fn train(ds: &Dataset, cfg: &TrainConfig, progress: Progress) -> Result<Trai
     );
     stages.push(enc_report);
 
+    let encoder_part = EncoderPart {
+        encoder,
+        forward,
+        context_ae,
+        codes,
+        top1_nce_chance: enc_final,
+        pairs_per_s,
+    };
+    train_heads(
+        ds,
+        cfg,
+        &split,
+        latent_dim,
+        encoder_part,
+        stages,
+        t0,
+        progress,
+    )
+}
+
+/// What the small networks are trained on top of: a trained encoder and
+/// forward model (and context autoencoder), with how the encoder fared.
+struct EncoderPart {
+    encoder: Encoder,
+    forward: MlpNet,
+    context_ae: Option<ContextAe>,
+    codes: Option<Tensor>,
+    top1_nce_chance: (f64, f64, f64),
+    pairs_per_s: f64,
+}
+
+/// Retrain the networks that work on frozen latents (ensemble, density,
+/// policy) and the thresholds, keeping `base`'s encoder, forward model and
+/// context autoencoder. `ds` must be the dataset `base` was trained on (or
+/// one of the same env and contexts); `cfg`'s encoder settings are unused.
+/// Minutes instead of the encoder's hours, for tuning the small networks.
+pub fn retrain_heads(
+    base: LearnedModel,
+    ds: &Dataset,
+    cfg: &TrainConfig,
+    progress: Progress,
+) -> Result<Trained> {
+    cfg.validate()?;
+    data::check_dataset(ds)?;
+    base.check_fits(&ds.meta)?;
+    if let Some(n) = cfg.threads {
+        tch::set_num_threads(n as i32);
+    }
+    let t0 = Instant::now();
+    let (meta, encoder, context_ae, nets, context_codes) = base.into_parts();
+    let codes = if meta.context_dim > 0 {
+        let n_ctx = context_codes
+            .len()
+            .checked_div(meta.context_dim)
+            .unwrap_or(0);
+        let want = ds
+            .contexts
+            .len()
+            .checked_div(ds.meta.context_dim)
+            .unwrap_or(0);
+        if n_ctx != want {
+            return Err(LearnError::Data(format!(
+                "the model holds codes of {n_ctx} contexts but the dataset has {want}: \
+                 retrain the heads on the dataset the model was trained on"
+            )));
+        }
+        Some(Tensor::from_slice(&context_codes).view([n_ctx as i64, meta.context_dim as i64]))
+    } else {
+        None
+    };
+    let split = data::split(ds, cfg.val_fraction, &mut seed_stream(cfg.seed, 0))?;
+    let encoder_part = EncoderPart {
+        encoder,
+        forward: nets.forward,
+        context_ae,
+        codes,
+        top1_nce_chance: (0.0, 0.0, 0.0),
+        pairs_per_s: 0.0,
+    };
+    train_heads(
+        ds,
+        cfg,
+        &split,
+        meta.latent_dim,
+        encoder_part,
+        Vec::new(),
+        t0,
+        progress,
+    )
+}
+
+#[allow(clippy::too_many_arguments)]
+fn train_heads(
+    ds: &Dataset,
+    cfg: &TrainConfig,
+    split: &Split,
+    latent_dim: usize,
+    part: EncoderPart,
+    mut stages: Vec<StageReport>,
+    t0: Instant,
+    progress: Progress,
+) -> Result<Trained> {
+    let meta = &ds.meta;
+    let EncoderPart {
+        encoder,
+        forward,
+        context_ae,
+        codes,
+        top1_nce_chance: enc_final,
+        pairs_per_s,
+    } = part;
+    let dc = codes.as_ref().map_or(0, |c| c.size()[1] as usize);
+    let frame_c = codes
+        .as_ref()
+        .map(|c| c.index_select(0, &data::context_ids(ds)));
+    let actions = data::actions(ds);
+
     // Frozen latents for everything downstream.
     let z_all = encode_frames(&encoder, ds, frame_c.as_ref())?;
-    let lat = Latents::new(ds, &z_all, &actions, frame_c.as_ref(), &split);
+    let lat = Latents::new(ds, &z_all, &actions, frame_c.as_ref(), split);
 
     let (ensemble, ens_report) = train_ensemble(cfg, &lat, progress)?;
     stages.push(ens_report);
@@ -411,6 +535,9 @@ pub fn train(ds: &Dataset, cfg: &TrainConfig, progress: Progress) -> Result<Trai
     stages.push(den_report);
     let (policy, pol_report) = train_policy(cfg, &lat, progress)?;
     stages.push(pol_report);
+    // The CPC-BC baseline's goal policy (train/bc.rs).
+    let (bc_policy, bc_report) = bc::train_bc_policy(cfg, &lat, progress)?;
+    stages.push(bc_report);
 
     // Export to the planner's kernel and derive the thresholds with it, so
     // that they are exactly what the planner will compare against.
@@ -443,7 +570,7 @@ pub fn train(ds: &Dataset, cfg: &TrainConfig, progress: Progress) -> Result<Trai
         .map(tensor_to_vec)
         .transpose()?
         .unwrap_or_default();
-    let model = LearnedModel::from_parts(
+    let mut model = LearnedModel::from_parts(
         model_meta,
         encoder,
         context_ae,
@@ -451,6 +578,7 @@ pub fn train(ds: &Dataset, cfg: &TrainConfig, progress: Progress) -> Result<Trai
         latent_model,
         context_codes,
     )?;
+    model.set_goal_policy(bc_policy)?;
     let mut final_metrics = final_part;
     final_metrics.val_infonce_top1 = enc_final.0;
     final_metrics.val_infonce_loss = enc_final.1;
@@ -467,6 +595,7 @@ pub fn train(ds: &Dataset, cfg: &TrainConfig, progress: Progress) -> Result<Trai
     final_metrics.val_density_nce_accuracy = get("density", "nce_acc");
     final_metrics.val_ensemble_mse = get("ensemble", "mean_mse");
     final_metrics.val_policy_mse = get("policy", "loss");
+    final_metrics.val_bc_policy_mse = get(bc::STAGE, "loss");
     let report = TrainReport {
         env: meta.env.clone(),
         elast_version: crate::VERSION.to_string(),

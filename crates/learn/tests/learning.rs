@@ -563,3 +563,225 @@ fn the_planner_plans_on_the_learned_model() {
     );
     assert!(r.goal_distance < d0);
 }
+
+/// The CPC-BC goal policy (stage `bc_policy`): from held-out states, its
+/// first action towards a goal 3 to 8 steps later in the same trajectory
+/// brings the true state closer to the goal's more often than random actions.
+#[test]
+fn cpc_bc_policy_moves_towards_later_goals() {
+    let mut t = lock(&BLOCK_S);
+    assert!(t.model.has_goal_policy());
+    let bc = t
+        .report
+        .stages
+        .iter()
+        .find(|s| s.name == "bc_policy")
+        .expect("bc_policy stage");
+    let best = bc.best().expect("best epoch");
+    eprintln!(
+        "bc_policy: {} epochs in {:.1} s, validation MSE {:.4} (zero actions {:.4})",
+        bc.epochs.len(),
+        bc.seconds,
+        best["loss"],
+        best["zero_action_mse"]
+    );
+    assert!(best["loss"] < 0.8 * best["zero_action_mse"]);
+    let ho = held_out("block-s");
+    let z = t.model.encode(&ho.frames).expect("encode");
+    let d = t.model.meta().latent_dim;
+    let mut env = make_env("block-s", None, 64).expect("env");
+    let dist = |a: &[f32], b: &[f32]| ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt();
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    let (mut closer, mut random_closer, mut total) = (0, 0, 0);
+    let mut a = vec![0.0f32; 2];
+    let last = |i: usize| {
+        let e = ho.episode_starts.partition_point(|&s| s as usize <= i);
+        ho.episode_starts[e] as usize - 1
+    };
+    for i in ho.transitions() {
+        let g = i + 3 + (i % 6);
+        if g > last(i) {
+            continue;
+        }
+        let (s, sg) = (ho.state(i), ho.state(g));
+        // Goals about where the agent is already say nothing about direction.
+        if dist(s, sg) < 0.15 {
+            continue;
+        }
+        t.model
+            .act_goal(row(&z, i, d), row(&z, g, d), &mut a)
+            .expect("act_goal");
+        env.set_state(s).expect("state");
+        env.step(&a).expect("step");
+        closer += usize::from(dist(&env.state(), sg) < dist(s, sg));
+        let r = [
+            rng.random_range(-1.0f32..1.0),
+            rng.random_range(-1.0f32..1.0),
+        ];
+        env.set_state(s).expect("state");
+        env.step(&r).expect("step");
+        random_closer += usize::from(dist(&env.state(), sg) < dist(s, sg));
+        total += 1;
+    }
+    let frac = closer as f64 / total as f64;
+    let random = random_closer as f64 / total as f64;
+    eprintln!(
+        "CPC-BC first action gets closer to a goal 3-8 steps ahead in {frac:.3} of {total} \
+         held-out cases (random actions: {random:.3})"
+    );
+    assert!(total > 100, "{total}");
+    assert!(
+        frac > 0.7 && frac > random + 0.2,
+        "{frac} vs random {random}"
+    );
+}
+
+/// The goal policy survives the checkpoint, agrees with libtorch in the
+/// kernel, and a checkpoint without it (from before the stage) still loads,
+/// refuses `act_goal` clearly, and gets the same policy back from
+/// `add_goal_policy` on the training data.
+#[test]
+fn cpc_bc_checkpoint_round_trips_and_old_checkpoints_load() {
+    use tch::{Kind, Tensor};
+    let mut t = lock(&BLOCK_S);
+    let bytes = t.model.to_bytes().expect("bytes");
+    let mut back = LearnedModel::from_bytes(&bytes).expect("load");
+    assert!(back.has_goal_policy());
+    let ho = held_out("block-s");
+    let z = t
+        .model
+        .encode(&ho.frames[..16 * 64 * 64 * 3])
+        .expect("encode");
+    let d = t.model.meta().latent_dim;
+    let (zs, zg) = (&z[..8 * d], &z[8 * d..]);
+    let (mut aa, mut ab) = (vec![0.0f32; 16], vec![0.0f32; 16]);
+    t.model.act_goal(zs, zg, &mut aa).expect("a");
+    back.act_goal(zs, zg, &mut ab).expect("b");
+    assert_eq!(aa, ab);
+    assert!(aa.iter().all(|v| v.abs() <= 1.0));
+    // Kernel against libtorch.
+    let x: Vec<f32> = (0..8)
+        .flat_map(|i| [row(zs, i, d), row(zg, i, d)].concat())
+        .collect();
+    let torch = tch::no_grad(|| {
+        t.model
+            .goal_policy_torch()
+            .expect("torch")
+            .forward1(&Tensor::from_slice(&x).view([8, 2 * d as i64]))
+    });
+    let tv: Vec<f32> =
+        Vec::try_from(&torch.to_kind(Kind::Float).contiguous().view([-1])).expect("v");
+    let max = tv
+        .iter()
+        .zip(&aa)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0f32, f32::max);
+    assert!(max < 1e-5, "kernel vs libtorch {max}");
+    assert!(back.act_goal(zs, &zg[..d], &mut ab).is_err());
+    // An old checkpoint: the same file without the bc_policy tensors.
+    let st = safetensors::SafeTensors::deserialize(&bytes).expect("st");
+    let (_, h) = safetensors::SafeTensors::read_metadata(&bytes).expect("h");
+    let mut meta = h.metadata().clone().unwrap_or_default();
+    meta.retain(|k, _| !k.starts_with("bc_policy"));
+    let views: Vec<(String, safetensors::tensor::TensorView)> = st
+        .tensors()
+        .into_iter()
+        .filter(|(n, _)| !n.starts_with("bc_policy"))
+        .collect();
+    assert!(views.len() < st.len());
+    let old_bytes = safetensors::serialize(views, Some(meta)).expect("serialize");
+    let mut old = LearnedModel::from_bytes(&old_bytes).expect("old checkpoints load");
+    assert!(!old.has_goal_policy());
+    let e = old.act_goal(zs, zg, &mut ab).expect_err("no goal policy");
+    eprintln!("act_goal on an old checkpoint: {e}");
+    assert!(e.to_string().contains("no goal-conditioned"), "{e}");
+    let mut a2 = vec![0.0f32; 16];
+    old.act(zs, zg, &mut a2)
+        .expect("the local policy still works");
+    // A checkpoint whose goal policy is cut short is an error, not a panic.
+    let st = safetensors::SafeTensors::deserialize(&bytes).expect("st");
+    let views: Vec<(String, safetensors::tensor::TensorView)> = st
+        .tensors()
+        .into_iter()
+        .filter(|(n, _)| n != "bc_policy.4.bias")
+        .collect();
+    let cut = safetensors::serialize(views, Some(h.metadata().clone().unwrap_or_default()))
+        .expect("serialize");
+    let e = LearnedModel::from_bytes(&cut).expect_err("partial goal policy");
+    assert!(e.to_string().contains("bc_policy.4.bias"), "{e}");
+    // Adding it back on the training data gives the same policy.
+    let ds = dataset("block-s", CollectSize::quick(false), 1);
+    let began = std::time::Instant::now();
+    let report = elast_learn::train::add_goal_policy(&mut old, &ds, Progress::Quiet).expect("add");
+    eprintln!(
+        "add_goal_policy: {:.1} s, {} epochs",
+        began.elapsed().as_secs_f64(),
+        report.epochs.len()
+    );
+    old.act_goal(zs, zg, &mut ab).expect("now it has one");
+    let diff = aa
+        .iter()
+        .zip(&ab)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0f32, f32::max);
+    eprintln!("retrofitted vs trained goal policy: max action difference {diff:.2e}");
+    assert!(diff < 1e-3, "{diff}");
+}
+
+#[test]
+fn retraining_the_heads_keeps_the_encoder_and_refits_the_rest() {
+    let (bytes, frames) = {
+        let t = lock(&BLOCK_S);
+        let ds = dataset("block-s", CollectSize::quick(false), 1);
+        let px = 64 * 64 * 3;
+        (
+            t.model.to_bytes().expect("bytes"),
+            ds.frames[..8 * px].to_vec(),
+        )
+    };
+    let base = LearnedModel::from_bytes(&bytes).expect("base");
+    let z_base = base.encode(&frames).expect("encode");
+    let r_neigh = base.meta().thresholds.r_neigh;
+    let mut cfg = TrainConfig::quick();
+    cfg.seed = 7;
+    let ds = dataset("block-s", CollectSize::quick(false), 1);
+    let _guard = TRAINING.lock().unwrap_or_else(|e| e.into_inner());
+    let mut re = elast_learn::retrain_heads(base, &ds, &cfg, Progress::Lines).expect("retrain");
+    let names: Vec<&str> = re.report.stages.iter().map(|s| s.name.as_str()).collect();
+    assert!(
+        !names.contains(&"encoder"),
+        "the encoder is not retrained: {names:?}"
+    );
+    assert!(
+        names.contains(&"ensemble") && names.contains(&"density"),
+        "{names:?}"
+    );
+    assert_eq!(
+        re.model.encode(&frames).expect("encode"),
+        z_base,
+        "same encoder"
+    );
+    let th = re.model.meta().thresholds;
+    assert!(
+        (th.r_neigh - r_neigh).abs() <= 1e-4 * r_neigh,
+        "r_neigh comes from the same latents: {} vs {r_neigh}",
+        th.r_neigh
+    );
+    // A new seed gives a different ensemble.
+    let base = LearnedModel::from_bytes(&bytes).expect("base");
+    let d = base.meta().latent_dim;
+    let (mut a, mut b) = (vec![0.0; d], vec![0.0; d]);
+    let (mut ua, mut ub) = (vec![0.0; 1], vec![0.0; 1]);
+    let mut base = base;
+    base.expand(&z_base[..d], &[0.5, -0.5], &mut a, &mut ua)
+        .expect("expand");
+    re.model
+        .expand(&z_base[..d], &[0.5, -0.5], &mut b, &mut ub)
+        .expect("expand");
+    assert_ne!(a, b, "the ensemble was retrained");
+    // Another env's data does not fit.
+    let other = dataset("block-asym", CollectSize::quick(false), 1);
+    let err = elast_learn::retrain_heads(base, &other, &cfg, Progress::Lines)
+        .expect_err("block-asym data on a block-s model");
+    assert!(err.to_string().contains("block"), "{err}");
+}

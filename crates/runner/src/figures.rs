@@ -41,6 +41,8 @@ pub fn run_figures(
         std::fs::copy(&curves, &to).map_err(|e| elast_sim::SimError::io(&to, e))?;
         written.push(to);
     }
+    // HTM's graph and path for the suite's first case (if HTM was trained).
+    written.extend(crate::htm::run_htm_figure(out, env, seed, suite)?);
     let model_path = dir.join("model").join(elast_learn::MODEL_FILE);
     let data_path = dir.join("data.npz");
     if !model_path.exists() || !data_path.exists() {

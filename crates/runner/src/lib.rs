@@ -14,11 +14,15 @@
 //! <out>/testcases/<suite>.json            fixed test cases (shared by all runs)
 //! <out>/runs/<env>/seed<k>/data.npz       the run's dataset
 //! <out>/runs/<env>/seed<k>/model/         checkpoint, metrics.json, curves, timing.json
+//! <out>/runs/<env>/seed<k>/visual-bc/     Visual-BC model, metrics.json, timing.json (if asked for)
+//! <out>/runs/<env>/seed<k>/htm/           HTM model htm.safetensors, htm-metrics.json, timing.json (if asked for)
 //! <out>/runs/<env>/seed<k>/eval/<suite>/<method>.json   one cell (CellResult)
 //! <out>/report/                           TABLE1.md, table1.csv, index.html, figures
 //! ```
 
+pub mod bc;
 pub mod figures;
+pub mod htm;
 pub mod methods;
 pub mod report;
 
@@ -36,7 +40,8 @@ use elast_sim::dataset::{CollectSize, CollectSpec, Dataset, collect};
 use elast_sim::testcases::{TEST_SEED, TestSuite, generate, levels, suite_name};
 use elast_sim::{SimError, make_env};
 
-pub use methods::{METHODS, make_agent, needs_model};
+pub use bc::{ensure_goal_policy, ensure_visual_bc, model_file};
+pub use methods::{METHODS, make_agent, needs_model, uses_elast_model};
 
 #[derive(Debug, thiserror::Error)]
 pub enum RunError {
@@ -300,13 +305,56 @@ pub fn reproduce(grid: &Grid, on: &dyn Fn(Event)) -> Result<()> {
             stage: "collect",
             skipped: had,
         });
-        let model = if grid.methods.iter().any(|m| needs_model(m)) {
+        let model = if grid.methods.iter().any(|m| uses_elast_model(m)) {
             let had = dir.join("model").join(MODEL_FILE).exists();
             let p = ensure_model(&dir, &data, seed, grid.quick, Progress::Bars)?;
             on(Event::Stage {
                 env,
                 seed,
                 stage: "train",
+                skipped: had,
+            });
+            if grid.methods.iter().any(|m| m == "cpc-bc") {
+                // Checkpoints from before the bc_policy stage get it added.
+                let added = ensure_goal_policy(&p, &data, Progress::Bars)?;
+                on(Event::Stage {
+                    env,
+                    seed,
+                    stage: "train cpc-bc policy",
+                    skipped: !added,
+                });
+            }
+            Some(p)
+        } else {
+            None
+        };
+        let visual_bc = if grid.methods.iter().any(|m| m == "visual-bc") {
+            let had = model_file(&dir, "visual-bc").exists();
+            let p = ensure_visual_bc(
+                &dir,
+                &data,
+                seed,
+                grid.quick,
+                model.as_deref(),
+                Progress::Bars,
+            )?;
+            on(Event::Stage {
+                env,
+                seed,
+                stage: "train visual-bc",
+                skipped: had,
+            });
+            Some(p)
+        } else {
+            None
+        };
+        let htm = if grid.methods.iter().any(|m| m == "htm") {
+            let had = htm::htm_model_path(&dir).exists();
+            let p = htm::ensure_htm_model(&dir, &data, seed, grid.quick, Progress::Bars)?;
+            on(Event::Stage {
+                env,
+                seed,
+                stage: "train htm",
                 skipped: had,
             });
             Some(p)
@@ -321,7 +369,14 @@ pub fn reproduce(grid: &Grid, on: &dyn Fn(Event)) -> Result<()> {
             };
             let name = suite_name(env, level);
             for method in &grid.methods {
-                let path = ensure_cell(&dir, &suite, method, model.as_deref(), seed)?;
+                let uses = if method == "visual-bc" {
+                    visual_bc.as_deref()
+                } else if method == "htm" {
+                    htm.as_deref()
+                } else {
+                    model.as_deref()
+                };
+                let path = ensure_cell(&dir, &suite, method, uses, seed)?;
                 let success = std::fs::read_to_string(&path)
                     .ok()
                     .and_then(|t| serde_json::from_str::<CellResult>(&t).ok())

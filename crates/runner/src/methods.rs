@@ -3,21 +3,38 @@
 use std::cell::RefCell;
 use std::rc::Rc;
 
-use elast_control::agents::{CemAgent, ElastAgent, OracleAgent, RandomAgent};
+use elast_control::agents::{CemAgent, ElastAgent, GoalPolicyAgent, OracleAgent, RandomAgent};
 use elast_control::{Agent, AgentError, Encoder, TargetPolicy};
-use elast_learn::LearnedModel;
+use elast_learn::{LearnedModel, VisualBcModel};
 use elast_plan::{CemConfig, LatentModel, ModelError, ModelThresholds, PlannerConfig};
 use elast_sim::make_env;
 
 /// Methods the runner knows, in Table 1's order.
-pub const METHODS: [&str; 4] = ["elast", "cpc-cem", "random", "oracle"];
+pub const METHODS: [&str; 7] = [
+    "elast",
+    "cpc-cem",
+    "cpc-bc",
+    "htm",
+    "visual-bc",
+    "random",
+    "oracle",
+];
 
-/// Methods that need the trained models.
+/// Methods that need a trained model (which file: [`crate::bc::model_file`]).
 pub fn needs_model(method: &str) -> bool {
-    matches!(method, "elast" | "cpc-cem")
+    uses_elast_model(method) || method == "visual-bc" || method == "htm"
+}
+
+/// Methods that run on the ELAST checkpoint (encoder `phi` and its heads).
+pub fn uses_elast_model(method: &str) -> bool {
+    matches!(method, "elast" | "cpc-cem" | "cpc-bc")
 }
 
 /// Paper A.3.2: 2500 iterations for block-param, planar-robot and cable.
+/// `r_discard` is 0.75 `r_neigh` instead of Table 4's 0.25: on the learned
+/// block-s latents the paper's value fills the lanes with nodes that differ
+/// only off the data manifold, and the tree rarely reaches a goal past a wall
+/// (README, "Design choices", has the measurements).
 pub fn planner_config(env: &str) -> PlannerConfig {
     let n_iter = if matches!(env, "block-param" | "planar-robot" | "cable") {
         2500
@@ -26,9 +43,18 @@ pub fn planner_config(env: &str) -> PlannerConfig {
     };
     PlannerConfig {
         n_iter,
+        r_discard_factor: Some(ELAST_DISCARD_FACTOR),
         ..PlannerConfig::default()
     }
 }
+
+/// `r_discard / r_neigh` of the runner's ELAST (the paper's is 0.25).
+pub const ELAST_DISCARD_FACTOR: f32 = 0.75;
+
+/// While ELAST-MPC follows no exact plan, a query may grow its tree up to
+/// this many times `n_iter` iterations, stopping at the first node in the
+/// goal region (`ElastAgent::unsolved_iterations`).
+pub const ELAST_UNSOLVED_ITERATIONS_FACTOR: usize = 4;
 
 /// One trained model shared by an agent's encoder, latent model and policy
 /// (they are one object in three roles; an agent lives on one thread).
@@ -129,7 +155,8 @@ impl LatentModel for ForwardModel {
 }
 
 /// Build a method's agent. `model` is the trained checkpoint's bytes (each
-/// worker thread decodes its own copy).
+/// worker thread decodes its own copy): the ELAST checkpoint, or for
+/// `visual-bc` its own model.
 pub fn make_agent(method: &str, env: &str, model: Option<&[u8]>) -> Result<Box<dyn Agent>, String> {
     let learned = || -> Result<Shared, String> {
         let bytes = model.ok_or_else(|| format!("method {method} needs a trained model"))?;
@@ -139,12 +166,10 @@ pub fn make_agent(method: &str, env: &str, model: Option<&[u8]>) -> Result<Box<d
     Ok(match method {
         "elast" => {
             let m = learned()?;
-            Box::new(ElastAgent::new(
-                m.clone(),
-                m.clone(),
-                m,
-                planner_config(env),
-            ))
+            let cfg = planner_config(env);
+            let mut agent = ElastAgent::new(m.clone(), m.clone(), m, cfg.clone());
+            agent.unsolved_iterations = Some(ELAST_UNSOLVED_ITERATIONS_FACTOR * cfg.n_iter);
+            Box::new(agent)
         }
         "cpc-cem" => {
             let m = learned()?;
@@ -152,6 +177,35 @@ pub fn make_agent(method: &str, env: &str, model: Option<&[u8]>) -> Result<Box<d
                 m.clone(),
                 ForwardModel(m),
                 CemConfig::default(),
+            ))
+        }
+        "cpc-bc" => {
+            let m = learned()?;
+            if !m.0.borrow().has_goal_policy() {
+                return Err(
+                    "method cpc-bc: the checkpoint has no goal-conditioned policy \
+                            (trained before the bc_policy stage); `elast reproduce --methods \
+                            cpc-bc` adds it"
+                        .into(),
+                );
+            }
+            Box::new(GoalPolicyAgent::new(
+                m.clone(),
+                crate::bc::GoalPolicy(m),
+                "cpc-bc",
+            ))
+        }
+        "visual-bc" => {
+            let bytes = model.ok_or("method visual-bc needs its trained model")?;
+            let m = VisualBcModel::from_bytes(bytes).map_err(|e| e.to_string())?;
+            Box::new(crate::bc::VisualBcAgent::new(m))
+        }
+        "htm" => {
+            let bytes = model.ok_or("method htm needs its trained model")?;
+            let m = elast_learn::htm::HtmModel::from_bytes(bytes).map_err(|e| e.to_string())?;
+            Box::new(crate::htm::HtmAgent::new(
+                m,
+                crate::htm::HtmAgentConfig::default(),
             ))
         }
         "random" => Box::new(RandomAgent::default()),

@@ -28,6 +28,8 @@ fn quick_grid_produces_records_table_and_resumes() {
     let dir = run_dir(&out, "block-s", 0);
     let model = dir.join("model").join(elast_learn::MODEL_FILE);
     assert!(dir.join("data.npz").exists() && model.exists());
+    // Visual-BC has its own model; both BC baselines record training times.
+    assert!(elast_runner::model_file(&dir, "visual-bc").exists());
     let cells = load_cells(&out).unwrap();
     // Two suites (medium, hard) x every method, two episodes each.
     assert_eq!(cells.len(), 2 * METHODS.len());
@@ -53,7 +55,7 @@ fn quick_grid_produces_records_table_and_resumes() {
     assert!(
         cells
             .iter()
-            .filter(|c| c.method == "elast")
+            .filter(|c| matches!(c.method.as_str(), "elast" | "cpc-bc" | "visual-bc"))
             .all(|c| c.train_seconds.is_some())
     );
     let report = write_report(&out).unwrap();

@@ -1,0 +1,528 @@
+//! The trained HTM model: checkpoint format and inference.
+//!
+//! # Checkpoint
+//!
+//! One safetensors file of f32 tensors, named as the networks' `VarStore`s
+//! name them: `cvae.encoder.*`, `cvae.prior.*` (context envs only),
+//! `cvae.decoder.*`, `energy.encoder.*`, `energy.w`, `actor.{i}.weight`
+//! (`[1, out, in]`) / `.bias`; batch-norm layers store `weight`, `bias`,
+//! `running_mean` and `running_var`. Metadata (`elast.*`): kind
+//! (`elast-htm-model`), format version, elast version, env, layout, image
+//! size, action and latent widths, whether it conditions on a context image,
+//! and the training config (JSON). On load the metadata is checked, every
+//! tensor the networks need must be present with its shape and finite
+//! values, and no other tensor may be.
+
+use std::collections::HashMap;
+use std::path::Path;
+
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, StandardNormal};
+use safetensors::tensor::{Dtype, SafeTensors, TensorView};
+use serde::{Deserialize, Serialize};
+use tch::nn::VarStore;
+use tch::{Device, Tensor};
+
+use super::HtmConfig;
+use super::nets::{Cvae, Energy, image_bytes, unit_images};
+use crate::error::{LearnError, Result};
+use crate::nets::{MlpNet, OutAct, tensor_to_vec};
+
+/// `elast.kind` of an HTM checkpoint.
+pub const HTM_KIND: &str = "elast-htm-model";
+/// `elast.format_version` this crate writes and reads.
+pub const HTM_FORMAT: u32 = 1;
+
+/// Images per libtorch call at inference (bounds the activations' memory).
+const CHUNK: usize = 250;
+
+/// What an HTM checkpoint says about itself.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct HtmMeta {
+    /// Env the training data came from.
+    pub env: String,
+    /// Block layout (TOML text) of that env, if a block env.
+    pub layout: Option<String>,
+    /// Image side in pixels.
+    pub image_size: usize,
+    /// Action width.
+    pub action_dim: usize,
+    /// Latent width of the CVAE and the energy model.
+    pub latent_dim: usize,
+    /// Conditions on a context image (the scene without the agent).
+    pub context: bool,
+    /// Training configuration (architecture included).
+    pub config: HtmConfig,
+    /// elast version that trained it.
+    pub elast_version: String,
+}
+
+const K_KIND: &str = "elast.kind";
+const K_FORMAT: &str = "elast.format_version";
+const K_VERSION: &str = "elast.version";
+const K_ENV: &str = "elast.env";
+const K_LAYOUT: &str = "elast.layout";
+const K_IMAGE: &str = "elast.image_size";
+const K_ACTION: &str = "elast.action_dim";
+const K_LATENT: &str = "elast.latent_dim";
+const K_CONTEXT: &str = "elast.context";
+const K_CONFIG: &str = "elast.config";
+
+impl HtmMeta {
+    fn to_metadata(&self) -> Result<HashMap<String, String>> {
+        let mut m: HashMap<String, String> = [
+            (K_KIND, HTM_KIND.to_string()),
+            (K_FORMAT, HTM_FORMAT.to_string()),
+            (K_VERSION, self.elast_version.clone()),
+            (K_ENV, self.env.clone()),
+            (K_IMAGE, self.image_size.to_string()),
+            (K_ACTION, self.action_dim.to_string()),
+            (K_LATENT, self.latent_dim.to_string()),
+            (K_CONTEXT, self.context.to_string()),
+            (
+                K_CONFIG,
+                serde_json::to_string(&self.config)
+                    .map_err(|e| LearnError::Config(e.to_string()))?,
+            ),
+        ]
+        .into_iter()
+        .map(|(k, v)| (k.to_string(), v))
+        .collect();
+        if let Some(l) = &self.layout {
+            m.insert(K_LAYOUT.into(), l.clone());
+        }
+        Ok(m)
+    }
+
+    fn from_metadata(m: &HashMap<String, String>) -> std::result::Result<Self, String> {
+        let get = |k: &str| m.get(k).ok_or_else(|| format!("metadata `{k}` is missing"));
+        let kind = get(K_KIND)?;
+        if kind != HTM_KIND {
+            return Err(format!(
+                "metadata `{K_KIND}` is `{kind}`, not `{HTM_KIND}` (not an HTM checkpoint)"
+            ));
+        }
+        let format: u32 = get(K_FORMAT)?
+            .parse()
+            .map_err(|_| format!("metadata `{K_FORMAT}` is not a number"))?;
+        if format != HTM_FORMAT {
+            return Err(format!(
+                "HTM checkpoint format {format}; this elast reads format {HTM_FORMAT}"
+            ));
+        }
+        let count = |k: &str| -> std::result::Result<usize, String> {
+            let v = get(k)?;
+            v.parse()
+                .map_err(|_| format!("metadata `{k}` is `{v}`, not a count"))
+        };
+        let context = match get(K_CONTEXT)?.as_str() {
+            "true" => true,
+            "false" => false,
+            other => {
+                return Err(format!(
+                    "metadata `{K_CONTEXT}` is `{other}`, not a boolean"
+                ));
+            }
+        };
+        let config: HtmConfig = serde_json::from_str(get(K_CONFIG)?)
+            .map_err(|e| format!("metadata `{K_CONFIG}`: {e}"))?;
+        config.validate().map_err(|e| e.to_string())?;
+        let meta = HtmMeta {
+            env: get(K_ENV)?.clone(),
+            layout: m.get(K_LAYOUT).cloned(),
+            image_size: count(K_IMAGE)?,
+            action_dim: count(K_ACTION)?,
+            latent_dim: count(K_LATENT)?,
+            context,
+            config,
+            elast_version: get(K_VERSION)?.clone(),
+        };
+        // Upper bounds too: the networks are allocated from these numbers
+        // before any tensor is compared.
+        if !(16..=1024).contains(&meta.image_size)
+            || !(1..=64).contains(&meta.action_dim)
+            || meta.latent_dim != meta.config.latent_dim
+            || meta.config.actor_layers > 64
+            || meta.config.actor_width > 4096
+        {
+            return Err(format!(
+                "implausible dims: image {}, action {}, latent {} (config {}), actor {} x {}",
+                meta.image_size,
+                meta.action_dim,
+                meta.latent_dim,
+                meta.config.latent_dim,
+                meta.config.actor_layers,
+                meta.config.actor_width
+            ));
+        }
+        meta.config
+            .check_image_size(meta.image_size)
+            .map_err(|e| e.to_string())?;
+        Ok(meta)
+    }
+}
+
+/// The networks of HTM, each in its own `VarStore` (trained separately).
+pub(crate) struct HtmNets {
+    pub cvae_vs: VarStore,
+    pub cvae: Cvae,
+    pub energy_vs: VarStore,
+    pub energy: Energy,
+    pub actor_vs: VarStore,
+    pub actor: MlpNet,
+}
+
+impl HtmNets {
+    /// Fresh (randomly initialised) networks for `meta`.
+    pub fn new(meta: &HtmMeta) -> Self {
+        let c = &meta.config;
+        let cvae_vs = VarStore::new(Device::Cpu);
+        let cvae = Cvae::new(
+            &(cvae_vs.root() / "cvae"),
+            &c.channels,
+            meta.image_size,
+            c.latent_dim,
+            meta.context,
+        );
+        let energy_vs = VarStore::new(Device::Cpu);
+        let energy = Energy::new(
+            &(energy_vs.root() / "energy"),
+            &c.channels,
+            meta.image_size,
+            c.latent_dim,
+            meta.context,
+        );
+        let actor_vs = VarStore::new(Device::Cpu);
+        let mut dims = vec![2 * c.latent_dim];
+        dims.extend(std::iter::repeat_n(c.actor_width, c.actor_layers));
+        dims.push(meta.action_dim);
+        let actor = MlpNet::new(&(actor_vs.root() / "actor"), 1, &dims, OutAct::Tanh);
+        HtmNets {
+            cvae_vs,
+            cvae,
+            energy_vs,
+            energy,
+            actor_vs,
+            actor,
+        }
+    }
+
+    /// Every parameter and statistic by checkpoint name.
+    pub fn variables(&self) -> HashMap<String, Tensor> {
+        let mut v = self.cvae_vs.variables();
+        v.extend(self.energy_vs.variables());
+        v.extend(self.actor_vs.variables());
+        v
+    }
+}
+
+/// A trained HTM model: hallucinates observations for a context, embeds
+/// observations and samples, scores pairs, and acts towards waypoints.
+pub struct HtmModel {
+    meta: HtmMeta,
+    nets: HtmNets,
+    /// The context image in force, `[1, 3, H, W]` in `[0, 1]` (context envs).
+    scene: Option<Tensor>,
+}
+
+impl std::fmt::Debug for HtmModel {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("HtmModel")
+            .field("meta", &self.meta)
+            .finish_non_exhaustive()
+    }
+}
+
+impl HtmModel {
+    pub(crate) fn from_nets(meta: HtmMeta, nets: HtmNets) -> Self {
+        HtmModel {
+            meta,
+            nets,
+            scene: None,
+        }
+    }
+
+    /// What the model is and where it came from.
+    pub fn meta(&self) -> &HtmMeta {
+        &self.meta
+    }
+
+    /// Latent width (of the energy model's embeddings, the actor's inputs).
+    pub fn latent_dim(&self) -> usize {
+        self.meta.latent_dim
+    }
+
+    /// The CVAE (libtorch).
+    pub fn cvae(&self) -> &Cvae {
+        &self.nets.cvae
+    }
+
+    /// The energy model (libtorch).
+    pub fn energy(&self) -> &Energy {
+        &self.nets.energy
+    }
+
+    fn image_count(&self, images: &[u8], what: &str) -> Result<usize> {
+        let s = self.meta.image_size;
+        let px = s * s * 3;
+        if images.is_empty() || !images.len().is_multiple_of(px) {
+            return Err(LearnError::Input(format!(
+                "{what}: {} bytes is not a whole number of {s}x{s} RGB images",
+                images.len()
+            )));
+        }
+        Ok(images.len() / px)
+    }
+
+    /// Sets the context image (the scene without the agent, `H * W * 3`
+    /// bytes) that conditions every network; ignored by models without
+    /// context.
+    pub fn set_scene(&mut self, scene: &[u8]) -> Result<()> {
+        if !self.meta.context {
+            return Ok(());
+        }
+        if self.image_count(scene, "scene image")? != 1 {
+            return Err(LearnError::Input(format!(
+                "a scene is one {s}x{s} image, got {} bytes",
+                scene.len(),
+                s = self.meta.image_size
+            )));
+        }
+        self.scene = Some(unit_images(scene, self.meta.image_size)?);
+        Ok(())
+    }
+
+    fn scene(&self) -> Result<Option<&Tensor>> {
+        match (&self.scene, self.meta.context) {
+            (_, false) => Ok(None),
+            (Some(s), true) => Ok(Some(s)),
+            (None, true) => Err(LearnError::Input(format!(
+                "{} conditions on the scene: call set_scene first",
+                self.meta.env
+            ))),
+        }
+    }
+
+    /// `n` observations hallucinated by the CVAE for the scene in force
+    /// (decoded samples of `p(z | c)`, or of `N(0, I)` without context), as
+    /// `n * H * W * 3` bytes. The noise comes from `rng`, so the samples are
+    /// reproducible whatever the thread.
+    pub fn sample_images(&self, n: usize, rng: &mut ChaCha8Rng) -> Result<Vec<u8>> {
+        let c = self.scene()?;
+        let d = self.meta.latent_dim;
+        let mut out = Vec::with_capacity(n * self.meta.image_size.pow(2) * 3);
+        let mut left = n;
+        while left > 0 {
+            let m = left.min(CHUNK);
+            let eps: Vec<f32> = (0..m * d).map(|_| StandardNormal.sample(rng)).collect();
+            let eps = Tensor::from_slice(&eps).view([m as i64, d as i64]);
+            let x = tch::no_grad(|| self.nets.cvae.sample(c, &eps));
+            out.extend(image_bytes(&x)?);
+            left -= m;
+        }
+        Ok(out)
+    }
+
+    /// The CVAE's reconstructions (decoded posterior means) of images.
+    pub fn reconstruct(&self, images: &[u8]) -> Result<Vec<u8>> {
+        self.image_count(images, "reconstruct")?;
+        let c = self.scene()?;
+        let px = self.meta.image_size.pow(2) * 3;
+        let mut out = Vec::with_capacity(images.len());
+        for chunk in images.chunks(CHUNK * px) {
+            let x = unit_images(chunk, self.meta.image_size)?;
+            out.extend(image_bytes(&tch::no_grad(|| {
+                self.nets.cvae.reconstruct(&x, c)
+            }))?);
+        }
+        Ok(out)
+    }
+
+    /// Embeddings of observations (`n * H * W * 3` bytes): the energy
+    /// model's latents of their CVAE reconstructions, as in training.
+    pub fn embed_observations(&self, images: &[u8]) -> Result<Vec<f32>> {
+        let recon = self.reconstruct(images)?;
+        self.embed_samples(&recon)
+    }
+
+    /// Embeddings of images that already come from the CVAE (hallucinated
+    /// samples, reconstructions): the energy model's latents, `n * latent`.
+    pub fn embed_samples(&self, images: &[u8]) -> Result<Vec<f32>> {
+        self.image_count(images, "embed")?;
+        let c = self.scene()?;
+        let px = self.meta.image_size.pow(2) * 3;
+        let mut out = Vec::with_capacity(images.len() / px * self.meta.latent_dim);
+        for chunk in images.chunks(CHUNK * px) {
+            let x = unit_images(chunk, self.meta.image_size)?;
+            let z = tch::no_grad(|| self.nets.energy.embed(&x, c, false));
+            out.extend(tensor_to_vec(&z)?);
+        }
+        Ok(out)
+    }
+
+    fn rows(&self, z: &[f32], what: &str) -> Result<Tensor> {
+        let d = self.meta.latent_dim;
+        if z.is_empty() || !z.len().is_multiple_of(d) {
+            return Err(LearnError::Input(format!(
+                "{what}: {} values is not a whole number of {d}-wide latents",
+                z.len()
+            )));
+        }
+        if let Some(i) = z.iter().position(|v| !v.is_finite()) {
+            return Err(LearnError::Input(format!(
+                "{what}: value {i} is not finite"
+            )));
+        }
+        Ok(Tensor::from_slice(z).view([(z.len() / d) as i64, d as i64]))
+    }
+
+    /// `S[i, j] = f(from_i, to_j) = to_j^T W from_i` for latents `from`
+    /// (`n * latent`) and `to` (`m * latent`): `n * m`, row-major.
+    pub fn score_matrix(&self, from: &[f32], to: &[f32]) -> Result<Vec<f32>> {
+        let (a, b) = (
+            self.rows(from, "scores (from)")?,
+            self.rows(to, "scores (to)")?,
+        );
+        tensor_to_vec(&tch::no_grad(|| self.nets.energy.score_matrix(&a, &b)))
+    }
+
+    /// The actor's action from latent `z` towards the waypoint latent `target`.
+    pub fn act(&self, z: &[f32], target: &[f32]) -> Result<Vec<f32>> {
+        let d = self.meta.latent_dim;
+        if z.len() != d || target.len() != d {
+            return Err(LearnError::Input(format!(
+                "act: latents of {d} values, got {} and {}",
+                z.len(),
+                target.len()
+            )));
+        }
+        let mut both = z.to_vec();
+        both.extend_from_slice(target);
+        let x = self.rows(&both, "act")?.view([1, 2 * d as i64]);
+        let a = tensor_to_vec(&tch::no_grad(|| self.nets.actor.forward1(&x)))?;
+        if let Some(i) = a.iter().position(|v| !v.is_finite()) {
+            return Err(LearnError::Input(format!(
+                "the actor produced a non-finite action (component {i})"
+            )));
+        }
+        Ok(a)
+    }
+
+    /// Writes the checkpoint (atomically: a temporary file, then a rename).
+    pub fn save(&self, path: impl AsRef<Path>) -> Result<()> {
+        crate::model::write_atomic(path.as_ref(), &self.to_bytes()?)
+    }
+
+    /// The checkpoint as bytes.
+    pub fn to_bytes(&self) -> Result<Vec<u8>> {
+        let mut vars: Vec<(String, Tensor)> = self.nets.variables().into_iter().collect();
+        vars.sort_by(|a, b| a.0.cmp(&b.0));
+        let data: Vec<(String, Vec<usize>, Vec<u8>)> = vars
+            .iter()
+            .map(|(n, t)| {
+                let shape = t.size().iter().map(|&s| s as usize).collect();
+                let bytes = tensor_to_vec(t)?
+                    .iter()
+                    .flat_map(|v| v.to_le_bytes())
+                    .collect();
+                Ok((n.clone(), shape, bytes))
+            })
+            .collect::<Result<_>>()?;
+        let bad = |e: safetensors::SafeTensorError| LearnError::Checkpoint {
+            path: String::new(),
+            problem: e.to_string(),
+        };
+        let views = data
+            .iter()
+            .map(|(n, s, b)| {
+                TensorView::new(Dtype::F32, s.clone(), b)
+                    .map(|v| (n.clone(), v))
+                    .map_err(bad)
+            })
+            .collect::<Result<Vec<_>>>()?;
+        safetensors::serialize(views, Some(self.meta.to_metadata()?)).map_err(bad)
+    }
+
+    /// Reads a checkpoint written by [`HtmModel::save`].
+    pub fn load(path: impl AsRef<Path>) -> Result<Self> {
+        let path = path.as_ref();
+        let bytes = std::fs::read(path).map_err(|e| LearnError::io(path, e))?;
+        Self::decode(&bytes, &path.display().to_string())
+    }
+
+    /// As [`HtmModel::load`], from bytes in memory.
+    pub fn from_bytes(bytes: &[u8]) -> Result<Self> {
+        Self::decode(bytes, "<memory>")
+    }
+
+    fn decode(bytes: &[u8], path: &str) -> Result<Self> {
+        let bad = |problem: String| LearnError::Checkpoint {
+            path: path.to_string(),
+            problem,
+        };
+        let st = SafeTensors::deserialize(bytes)
+            .map_err(|e| bad(format!("not a readable safetensors file (truncated?): {e}")))?;
+        let (_, header) = SafeTensors::read_metadata(bytes)
+            .map_err(|e| bad(format!("unreadable header: {e}")))?;
+        let metadata = header.metadata().clone().unwrap_or_default();
+        let meta = HtmMeta::from_metadata(&metadata).map_err(bad)?;
+        let nets = HtmNets::new(&meta);
+        let wanted = nets.variables();
+        let mut seen = 0usize;
+        for (name, view) in st.tensors() {
+            let Some(dst) = wanted.get(&name) else {
+                return Err(bad(format!(
+                    "unexpected tensor `{name}` (not part of an HTM model with this config)"
+                )));
+            };
+            if view.dtype() != Dtype::F32 {
+                return Err(bad(format!(
+                    "tensor `{name}` is {:?}, expected F32",
+                    view.dtype()
+                )));
+            }
+            let shape: Vec<i64> = view.shape().iter().map(|&s| s as i64).collect();
+            if shape != dst.size() {
+                return Err(bad(format!(
+                    "tensor `{name}` has shape {shape:?}, this model needs {:?}",
+                    dst.size()
+                )));
+            }
+            let values: Vec<f32> = view
+                .data()
+                .chunks_exact(4)
+                .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+                .collect();
+            if let Some(i) = values.iter().position(|v| !v.is_finite()) {
+                return Err(bad(format!("tensor `{name}` value {i} is not finite")));
+            }
+            let src = Tensor::from_slice(&values).view(shape.as_slice());
+            tch::no_grad(|| dst.shallow_clone().copy_(&src));
+            seen += 1;
+        }
+        if seen != wanted.len() {
+            let mut missing: Vec<&String> =
+                wanted.keys().filter(|k| st.tensor(k).is_err()).collect();
+            missing.sort();
+            return Err(bad(format!("missing tensors: {missing:?}")));
+        }
+        Ok(HtmModel::from_nets(meta, nets))
+    }
+
+    /// Reads a checkpoint and checks that it was trained on `env` with
+    /// `image_size` images.
+    pub fn load_for(path: impl AsRef<Path>, env: &str, image_size: usize) -> Result<Self> {
+        let path = path.as_ref();
+        let m = Self::load(path)?;
+        if m.meta.env != env || m.meta.image_size != image_size {
+            return Err(LearnError::Checkpoint {
+                path: path.display().to_string(),
+                problem: format!(
+                    "trained for env `{}` at {} px, asked for `{env}` at {image_size} px",
+                    m.meta.env, m.meta.image_size
+                ),
+            });
+        }
+        Ok(m)
+    }
+}
