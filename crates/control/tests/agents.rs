@@ -246,6 +246,23 @@ impl Encoder for BytesEncoder {
     }
 }
 
+/// Starts an episode of a latent-only toy task with goal latent `goal`.
+fn begin_toy(agent: &mut dyn elast_control::Agent, goal: &[u8], goal_state: [f32; 2], seed: u64) {
+    agent
+        .begin(&elast_control::EpisodeSetup {
+            env: "toy",
+            context: &[],
+            scene_image: &[],
+            goal_image: goal,
+            goal_state: &goal_state,
+            resolution: 0,
+            action_dim: 2,
+            max_steps: 10,
+            seed,
+        })
+        .unwrap();
+}
+
 fn latent_image(z: [f32; 2]) -> Vec<u8> {
     z.iter().flat_map(|v| v.to_le_bytes()).collect()
 }
@@ -254,7 +271,7 @@ fn latent_image(z: [f32; 2]) -> Vec<u8> {
 /// the exact plan (and switching the option off takes the new one).
 #[test]
 fn elast_agent_keeps_an_exact_plan_over_an_approximate_replan() {
-    use elast_control::{Agent, EpisodeSetup, Observation};
+    use elast_control::{Agent, Observation};
     for keep in [true, false] {
         let open = std::rc::Rc::new(std::cell::Cell::new(true));
         let model = Switchable {
@@ -272,19 +289,7 @@ fn elast_agent_keeps_an_exact_plan_over_an_approximate_replan() {
         );
         agent.keep_exact_plan = keep;
         let goal = latent_image([0.6, 0.6]);
-        agent
-            .begin(&EpisodeSetup {
-                env: "toy",
-                context: &[],
-                scene_image: &[],
-                goal_image: &goal,
-                goal_state: &[0.6, 0.6],
-                resolution: 0,
-                action_dim: 2,
-                max_steps: 10,
-                seed: 3,
-            })
-            .unwrap();
+        begin_toy(&mut agent, &goal, [0.6, 0.6], 3);
         let here = latent_image([-0.6, -0.6]);
         let first = agent
             .act(&Observation {
@@ -322,7 +327,7 @@ fn elast_agent_keeps_an_exact_plan_over_an_approximate_replan() {
 /// the goal when the agent may search longer while it has no exact plan.
 #[test]
 fn elast_agent_searches_longer_while_it_has_no_exact_plan() {
-    use elast_control::{Agent, EpisodeSetup, Observation};
+    use elast_control::{Agent, Observation};
     for unsolved in [None, Some(20_000)] {
         let mut agent = ElastAgent::new(
             BytesEncoder,
@@ -335,19 +340,7 @@ fn elast_agent_searches_longer_while_it_has_no_exact_plan() {
         );
         agent.unsolved_iterations = unsolved;
         let goal = latent_image([0.7, 0.7]);
-        agent
-            .begin(&EpisodeSetup {
-                env: "toy",
-                context: &[],
-                scene_image: &[],
-                goal_image: &goal,
-                goal_state: &[0.7, 0.7],
-                resolution: 0,
-                action_dim: 2,
-                max_steps: 10,
-                seed: 5,
-            })
-            .unwrap();
+        begin_toy(&mut agent, &goal, [0.7, 0.7], 5);
         let here = latent_image([-0.7, -0.7]);
         let plan = agent
             .act(&Observation {

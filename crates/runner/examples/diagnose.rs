@@ -27,6 +27,29 @@ fn var(name: &str, default: f32) -> f32 {
         .unwrap_or(default)
 }
 
+/// An ASCII map of where the tree's nodes are (nearest data state of each).
+fn print_coverage(tree: &elast_plan::Tree, where_is: &dyn Fn(&[f32]) -> (f32, f32, f32)) {
+    let mut grid = vec![[0usize; 24]; 24];
+    for i in 0..tree.len() {
+        let (x, y, _) = where_is(tree.latent(i));
+        let gx = (((x + 1.0) / 2.0 * 24.0) as usize).min(23);
+        let gy = (((y + 1.0) / 2.0 * 24.0) as usize).min(23);
+        grid[23 - gy][gx] += 1;
+    }
+    for row in &grid {
+        let line: String = row
+            .iter()
+            .map(|&c| match c {
+                0 => '.',
+                1..=3 => ':',
+                4..=15 => 'o',
+                _ => '#',
+            })
+            .collect();
+        println!("  |{line}|");
+    }
+}
+
 fn th_dim(m: &LearnedModel) -> usize {
     m.meta().latent_dim
 }
@@ -160,25 +183,7 @@ fn main() -> Res<()> {
         let z1 = model.encode(&img)?;
         let mut planner = Planner::new(cfg.clone())?;
         let r = planner.solve_default(&mut model, &z0, &z1)?;
-        let mut grid = vec![[0usize; 24]; 24];
-        for i in 0..r.tree.len() {
-            let (x, y, _) = where_is(r.tree.latent(i));
-            let gx = (((x + 1.0) / 2.0 * 24.0) as usize).min(23);
-            let gy = (((y + 1.0) / 2.0 * 24.0) as usize).min(23);
-            grid[23 - gy][gx] += 1;
-        }
-        for row in &grid {
-            let line: String = row
-                .iter()
-                .map(|&c| match c {
-                    0 => '.',
-                    1..=3 => ':',
-                    4..=15 => 'o',
-                    _ => '#',
-                })
-                .collect();
-            println!("  |{line}|");
-        }
+        print_coverage(&r.tree, &where_is);
         println!(
             "|z0-z1| {:.2} exact {} goal_d {:.2} stats {:?}",
             dist(&z0, &z1),
@@ -309,25 +314,7 @@ fn main() -> Res<()> {
                 let r = planner.solve_default(&mut model, &z, &goal)?;
                 if verbose && step == 0 {
                     // ASCII coverage map of the tree (nearest data state of each node).
-                    let mut grid = vec![[0usize; 24]; 24];
-                    for i in 0..r.tree.len() {
-                        let (x, y, _) = where_is(r.tree.latent(i));
-                        let gx = (((x + 1.0) / 2.0 * 24.0) as usize).min(23);
-                        let gy = (((y + 1.0) / 2.0 * 24.0) as usize).min(23);
-                        grid[23 - gy][gx] += 1;
-                    }
-                    for row in &grid {
-                        let line: String = row
-                            .iter()
-                            .map(|&c| match c {
-                                0 => '.',
-                                1..=3 => ':',
-                                4..=15 => 'o',
-                                _ => '#',
-                            })
-                            .collect();
-                        println!("  |{line}|");
-                    }
+                    print_coverage(&r.tree, &where_is);
                     println!("  stats {:?}", r.stats);
                 }
                 let keep = keep_exact && !r.exact && held.as_ref().is_some_and(|h| h.1);

@@ -199,6 +199,8 @@ impl HtmConfig {
         c.energy.patience = 3;
         c.energy.batch_size = 32;
         c.negatives_per_batch = 32;
+        c.pool_without_context = 512;
+        c.pool_per_context = 32;
         c.energy.max_steps = Some(150);
         c.actor.max_epochs = 60;
         c
