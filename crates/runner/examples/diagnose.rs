@@ -28,7 +28,10 @@ fn var(name: &str, default: f32) -> f32 {
 }
 
 /// An ASCII map of where the tree's nodes are (nearest data state of each).
-fn print_coverage(tree: &elast_plan::Tree, where_is: &dyn Fn(&[f32]) -> (f32, f32, f32)) {
+/// Maps a latent to the nearest data state's position and the distance to it.
+type WhereIs<'a> = dyn Fn(&[f32]) -> (f32, f32, f32) + 'a;
+
+fn print_coverage(tree: &elast_plan::Tree, where_is: &WhereIs) {
     let mut grid = vec![[0usize; 24]; 24];
     for i in 0..tree.len() {
         let (x, y, _) = where_is(tree.latent(i));

@@ -76,7 +76,7 @@ pub const PLAN_SAMPLES: usize = 500;
 ///
 /// | stage | full: epochs / patience / batch, step cap | quick |
 /// |---|---|---|
-/// | CVAE (KL weight 0 for 400 steps, then up to 10 over 600) | 30 / 4 / 64, 2500 steps (160k images) | 12 / 3 / 32, 450 steps (KL 150 + 100) |
+/// | CVAE (KL weight 0 until the agent is drawn, at most 1200 steps, then up to 10 over 600) | 30 / 4 / 64, 2500 steps (160k images) | 12 / 3 / 32, 450 steps (hold at most 300, ramp 100) |
 /// | energy (64 negatives per batch, half reconstructions, half samples: 64 per anchor, 16 in context envs) | 20 / 4 / 64, 1200 steps | 8 / 3 / 32, 150 steps, 32 negatives |
 /// | actor | 100 / 10 / 256 | 60 / 10 / 256 |
 ///
@@ -97,7 +97,9 @@ pub struct HtmConfig {
     pub channels: Vec<usize>,
     /// Weight of the KL term (the authors' `vae_b`).
     pub beta: f64,
-    /// KL warm-up: the KL weight is 0 for the first `kl_hold_steps` CVAE
+    /// KL warm-up: the KL weight is 0 until the validation reconstructions
+    /// show the agent (each nearer its own frame than another in 90% of
+    /// cases, checked after every epoch) but at most `kl_hold_steps` CVAE
     /// steps, then rises linearly to `beta` over `kl_warmup_steps`. Without
     /// it the CVAE collapses on our images: the agent covers under 1% of
     /// the pixels, and at `beta` = 10 from the first step `q` is pushed onto
@@ -151,7 +153,7 @@ impl HtmConfig {
             latent_dim: 100,
             channels: vec![16, 32, 64, 128, 256],
             beta: 10.0,
-            kl_hold_steps: 400,
+            kl_hold_steps: 1200,
             kl_warmup_steps: 600,
             cvae: StageConfig {
                 max_epochs: 30,
@@ -193,7 +195,7 @@ impl HtmConfig {
         c.cvae.patience = 3;
         c.cvae.batch_size = 32;
         c.cvae.max_steps = Some(450);
-        c.kl_hold_steps = 150;
+        c.kl_hold_steps = 300;
         c.kl_warmup_steps = 100;
         c.energy.max_epochs = 8;
         c.energy.patience = 3;

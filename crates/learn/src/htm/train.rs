@@ -4,6 +4,7 @@
 //! epoch's weights and batch-norm statistics are kept); the split into
 //! training and validation trajectories is ELAST's (`data::split`).
 
+use std::cell::Cell;
 use std::path::Path;
 use std::time::Instant;
 
@@ -25,6 +26,10 @@ use crate::data;
 use crate::error::{LearnError, Result};
 use crate::progress::Progress;
 use crate::train::{EpochRecord, Metrics, StageReport, peak_rss_mib};
+
+/// The KL warm-up's hold ends once this fraction of validation
+/// reconstructions is nearer its own frame than another ([`own_frame_match`]).
+pub const KL_HOLD_MATCH: f64 = 0.9;
 
 /// What [`train_htm`] did, for `htm-metrics.json`.
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -120,13 +125,13 @@ impl Mean {
 }
 
 /// Epochs with early stopping on the validation `loss`; the best epoch's
-/// variables (batch-norm statistics included) are restored at the end.
-#[allow(clippy::too_many_arguments)]
+/// variables (batch-norm statistics included) are restored at the end. An
+/// epoch whose validation metrics hold `warmup` = 1 (the CVAE's KL warm-up)
+/// neither counts for patience nor stays the best once a later epoch exists.
 fn run_stage(
     name: &str,
     cfg: &StageConfig,
     steps_per_epoch: usize,
-    warmup_epochs: usize,
     vs: &VarStore,
     progress: Progress,
     mut train_epoch: impl FnMut(&mut nn::Optimizer, &ProgressBar) -> Result<Metrics>,
@@ -141,7 +146,8 @@ fn run_stage(
     };
     let max_epochs = cfg.epochs(steps_per_epoch);
     let bar = progress.bar(name, (max_epochs * steps_per_epoch) as u64);
-    let mut best: Option<(f64, usize, Vec<Tensor>)> = None;
+    // (loss, epoch, in warm-up, variables)
+    let mut best: Option<(f64, usize, bool, Vec<Tensor>)> = None;
     let mut epochs = Vec::new();
     let mut stopped_early = false;
     for epoch in 1..=max_epochs {
@@ -155,13 +161,13 @@ fn run_stage(
                 "htm {name}: validation loss became {loss} in epoch {epoch} (diverged)"
             )));
         }
-        // Warm-up epochs are candidates only until a later one exists.
+        let warming = val.get("warmup").is_some_and(|&w| w > 0.5);
         let improved = best
             .as_ref()
-            .is_none_or(|(b, e, _)| loss < *b || (*e <= warmup_epochs && epoch > warmup_epochs));
+            .is_none_or(|(b, _, w, _)| loss < *b || (*w && !warming));
         if improved {
             let snap = tch::no_grad(|| vars.iter().map(|p| p.detach().copy()).collect());
-            best = Some((loss, epoch, snap));
+            best = Some((loss, epoch, warming, snap));
         }
         let seconds = te.elapsed().as_secs_f64();
         progress.line(
@@ -180,13 +186,13 @@ fn run_stage(
             seconds,
         });
         let best_epoch = best.as_ref().map_or(epoch, |b| b.1);
-        if epoch > warmup_epochs && epoch - best_epoch >= cfg.patience && epoch < max_epochs {
+        if !warming && epoch - best_epoch >= cfg.patience && epoch < max_epochs {
             stopped_early = true;
             break;
         }
     }
     bar.finish_and_clear();
-    let (_, best_epoch, snap) =
+    let (_, best_epoch, _, snap) =
         best.ok_or_else(|| LearnError::Data(format!("htm {name}: no epoch ran")))?;
     tch::no_grad(|| {
         for (p, s) in vars.iter().zip(&snap) {
@@ -488,12 +494,30 @@ fn train_cvae(
     };
     let b = st.batch_size.min(order.len());
     let steps = order.len() / b;
-    let mut step = 0usize;
+    // KL warm-up: 0 until the reconstructions show the agent (validation
+    // own-frame match >= KL_HOLD_MATCH, checked after each epoch) or
+    // `kl_hold_steps`, whichever first; then a linear ramp to `beta`.
+    let step = Cell::new(0usize);
+    let ramp_from: Cell<Option<usize>> = Cell::new(None);
+    let beta_at = |s: usize| {
+        let start = ramp_from
+            .get()
+            .map_or(cfg.kl_hold_steps, |r| r.min(cfg.kl_hold_steps));
+        cfg.beta * (s.saturating_sub(start) as f64 / cfg.kl_warmup_steps.max(1) as f64).min(1.0)
+    };
+    let validate_cvae = || -> Result<Metrics> {
+        let mut m = validate()?;
+        if ramp_from.get().is_none() && m.get("own_match").is_some_and(|&v| v >= KL_HOLD_MATCH) {
+            ramp_from.set(Some(step.get()));
+        }
+        let warming = beta_at(step.get()) < cfg.beta;
+        m.insert("warmup".into(), if warming { 1.0 } else { 0.0 });
+        Ok(m)
+    };
     let report = run_stage(
         "htm-cvae",
         st,
         steps,
-        (cfg.kl_hold_steps + cfg.kl_warmup_steps).div_ceil(steps.max(1)),
         vs,
         progress,
         |opt, bar| {
@@ -504,9 +528,8 @@ fn train_cvae(
                 let x = gather(&ds.frames, size, idx)?;
                 let c = ctx.select(idx, false);
                 let eps = Tensor::randn([b as i64, d], (Kind::Float, Device::Cpu));
-                step += 1;
-                let ramp = step.saturating_sub(cfg.kl_hold_steps) as f64;
-                let beta = cfg.beta * (ramp / cfg.kl_warmup_steps.max(1) as f64).min(1.0);
+                step.set(step.get() + 1);
+                let beta = beta_at(step.get());
                 let l = cvae.loss(&x, c.as_ref(), &eps, beta, true);
                 opt.backward_step(&l.loss);
                 mean.add(&[
@@ -524,7 +547,7 @@ fn train_cvae(
             );
             Ok(m)
         },
-        validate,
+        validate_cvae,
     )?;
     let best = report.best().cloned().unwrap_or_default();
     let ips: Vec<f64> = report
@@ -805,7 +828,6 @@ fn train_energy(
         "htm-energy",
         st,
         steps,
-        0,
         vs,
         progress,
         |opt, bar| {
@@ -881,7 +903,6 @@ fn train_actor(
         "htm-actor",
         st,
         steps,
-        0,
         vs,
         progress,
         |opt, bar| {
