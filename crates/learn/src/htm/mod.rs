@@ -77,12 +77,15 @@ pub const PLAN_SAMPLES: usize = 500;
 /// | stage | full: epochs / patience / batch, step cap | quick |
 /// |---|---|---|
 /// | CVAE (KL weight 0 until the agent is drawn, at most 1200 steps, then up to 10 over 600) | 30 / 4 / 64, 2500 steps (160k images) | 12 / 3 / 32, 450 steps (hold at most 300, ramp 100) |
-/// | energy (64 negatives per batch, half reconstructions, half samples: 64 per anchor, 16 in context envs) | 20 / 4 / 64, 1200 steps | 8 / 3 / 32, 150 steps, 32 negatives |
+/// | energy (64 negatives per batch, half reconstructions, half samples: 64 per anchor, 16 in context envs) | 20 / 4 / 64, 1200 steps | 8 / 3 / 32, 100 steps, 32 negatives |
 /// | actor | 100 / 10 / 256 | 60 / 10 / 256 |
 ///
 /// All Adam at lr 1e-3. The step caps bound the time on large datasets:
-/// the full preset is about 400k image passes through a conv net; the quick
-/// one about 30k.
+/// the full preset is about 390k image passes through a conv net (training
+/// and backward), the quick one about 24k. On the 2-core development
+/// machine, where idle, the CVAE step ran at 700-820 images/s and the
+/// energy step at about 1560: about 6 minutes for the full preset on a
+/// 25,000-frame dataset and 40 s for the quick one on 2,500 frames.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct HtmConfig {
     /// Preset this config started from (for the record).
@@ -203,7 +206,7 @@ impl HtmConfig {
         c.negatives_per_batch = 32;
         c.pool_without_context = 512;
         c.pool_per_context = 32;
-        c.energy.max_steps = Some(150);
+        c.energy.max_steps = Some(100);
         c.actor.max_epochs = 60;
         c
     }
