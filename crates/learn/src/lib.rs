@@ -31,6 +31,7 @@
 //! build scripts as `DEP_ELAST_TORCH_LIBTORCH_LIB` (see `crates/cli/build.rs`).
 
 pub mod bench;
+mod checkpoint;
 pub mod config;
 pub mod data;
 mod error;

@@ -29,11 +29,11 @@ use elast_plan::{ForwardOutput, LatentModel, MlpLatentModel, ModelError, ModelTh
 use elast_sim::Env;
 use elast_sim::dataset::DatasetMeta;
 use rand_chacha::ChaCha8Rng;
-use safetensors::tensor::{Dtype, SafeTensors, TensorView};
 use serde::{Deserialize, Serialize};
 use tch::nn::VarStore;
 use tch::{Device, Tensor};
 
+use crate::checkpoint;
 use crate::config::{Precision, TrainConfig};
 use crate::error::{LearnError, Result};
 use crate::nets::{ContextAe, Encoder, MlpNet, OutAct, images_to_tensor, tensor_to_vec};
@@ -641,56 +641,21 @@ impl LearnedModel {
         tensors.extend(self.nets.named_tensors());
         tensors.extend(self.goal_policy_tensors());
         if let Some(ae) = &self.context_ae {
-            tensors.extend(ae.named_tensors("context_ae"));
-            let c = self.context_codes.len() / self.meta.context_dim.max(1);
-            tensors.push((
-                "context_codes".into(),
-                Tensor::from_slice(&self.context_codes)
-                    .view([c as i64, self.meta.context_dim as i64]),
+            tensors.extend(checkpoint::context_tensors(
+                ae,
+                &self.context_codes,
+                self.meta.context_dim,
             ));
         }
-        let data: Vec<(String, Vec<usize>, Vec<u8>)> = tensors
-            .iter()
-            .map(|(n, t)| {
-                let shape = t.size().iter().map(|&s| s as usize).collect();
-                let bytes = tensor_to_vec(t)?
-                    .iter()
-                    .flat_map(|v| v.to_le_bytes())
-                    .collect();
-                Ok((n.clone(), shape, bytes))
-            })
-            .collect::<Result<_>>()?;
-        let views = data
-            .iter()
-            .map(|(n, s, b)| {
-                TensorView::new(Dtype::F32, s.clone(), b)
-                    .map(|v| (n.clone(), v))
-                    .map_err(|e| LearnError::Checkpoint {
-                        path: String::new(),
-                        problem: e.to_string(),
-                    })
-            })
-            .collect::<Result<Vec<_>>>()?;
         let mut meta = self.meta.to_metadata()?;
         meta.extend(self.nets.activations());
         meta.extend(self.goal_policy_activations());
-        safetensors::serialize(views, Some(meta)).map_err(|e| LearnError::Checkpoint {
-            path: String::new(),
-            problem: e.to_string(),
-        })
+        checkpoint::to_bytes(&tensors, meta)
     }
 
     /// Reads a checkpoint written by [`LearnedModel::save`].
     pub fn load(path: impl AsRef<Path>) -> Result<Self> {
-        let path = path.as_ref();
-        let bytes = std::fs::read(path).map_err(|e| LearnError::io(path, e))?;
-        Self::from_bytes(&bytes).map_err(|e| match e {
-            LearnError::Checkpoint { problem, .. } => LearnError::Checkpoint {
-                path: path.display().to_string(),
-                problem,
-            },
-            other => other,
-        })
+        checkpoint::read_file(path.as_ref(), Self::from_bytes)
     }
 
     /// Reads a checkpoint and checks that it was trained on `env` with
@@ -698,55 +663,17 @@ impl LearnedModel {
     pub fn load_for(path: impl AsRef<Path>, env: &str, image_size: usize) -> Result<Self> {
         let path = path.as_ref();
         let m = Self::load(path)?;
-        if m.meta.env != env || m.meta.image_size != image_size {
-            return Err(LearnError::Checkpoint {
-                path: path.display().to_string(),
-                problem: format!(
-                    "trained for env `{}` at {} px, asked for `{env}` at {image_size} px",
-                    m.meta.env, m.meta.image_size
-                ),
-            });
-        }
+        checkpoint::check_trained_for(path, (&m.meta.env, m.meta.image_size), env, image_size)?;
         Ok(m)
     }
 
     /// As [`LearnedModel::load`], from bytes in memory.
     pub fn from_bytes(bytes: &[u8]) -> Result<Self> {
-        let bad = |problem: String| LearnError::Checkpoint {
-            path: "<memory>".into(),
-            problem,
-        };
-        let st = SafeTensors::deserialize(bytes)
-            .map_err(|e| bad(format!("not a readable safetensors file (truncated?): {e}")))?;
-        let (_, header) = SafeTensors::read_metadata(bytes)
-            .map_err(|e| bad(format!("unreadable header: {e}")))?;
-        let metadata = header.metadata().clone().unwrap_or_default();
-        let meta = ModelMeta::from_metadata(&metadata, "<memory>")?;
-        let mut tensors = HashMap::new();
-        for (name, view) in st.tensors() {
-            if view.dtype() != Dtype::F32 {
-                return Err(bad(format!(
-                    "tensor `{name}` is {:?}, expected F32",
-                    view.dtype()
-                )));
-            }
-            let values: Vec<f32> = view
-                .data()
-                .chunks_exact(4)
-                .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
-                .collect();
-            if let Some(i) = values.iter().position(|v| !v.is_finite()) {
-                return Err(bad(format!("tensor `{name}` value {i} is not finite")));
-            }
-            let shape: Vec<i64> = view.shape().iter().map(|&s| s as i64).collect();
-            tensors.insert(name, Tensor::from_slice(&values).view(shape.as_slice()));
-        }
+        let checkpoint::Decoded { metadata, tensors } = checkpoint::from_bytes(bytes)?;
+        let meta = ModelMeta::from_metadata(&metadata, checkpoint::IN_MEMORY)?;
         let vs = VarStore::new(Device::Cpu);
         let root = vs.root();
-        let in_file = |e: LearnError| match e {
-            LearnError::Checkpoint { problem, .. } => bad(problem),
-            other => other,
-        };
+        let in_file = checkpoint::in_checkpoint;
         let mut encoder = Encoder::new(
             &(&root / "encoder"),
             meta.image_size,
@@ -759,24 +686,8 @@ impl LearnedModel {
         nets.ensemble.load("ensemble", &tensors).map_err(in_file)?;
         nets.density.load("density", &tensors).map_err(in_file)?;
         nets.policy.load("policy", &tensors).map_err(in_file)?;
-        let (context_ae, codes) = if meta.context_dim > 0 {
-            let mut ae =
-                ContextAe::new(&(&root / "context_ae"), meta.image_size, meta.context_dim)?;
-            ae.load("context_ae", &tensors).map_err(in_file)?;
-            let codes = tensors
-                .get("context_codes")
-                .ok_or_else(|| bad("missing tensor `context_codes`".into()))?;
-            let s = codes.size();
-            if s.len() != 2 || s[1] != meta.context_dim as i64 {
-                return Err(bad(format!(
-                    "`context_codes` has shape {s:?}, expected [_, {}]",
-                    meta.context_dim
-                )));
-            }
-            (Some(ae), tensor_to_vec(codes)?)
-        } else {
-            (None, Vec::new())
-        };
+        let (context_ae, codes) =
+            checkpoint::load_context(&root, meta.image_size, meta.context_dim, &tensors)?;
         let latent = nets.latent_model(meta.thresholds)?;
         let mut model = LearnedModel::from_parts(meta, encoder, context_ae, nets, latent, codes)?;
         model.load_goal_policy(&tensors).map_err(in_file)?;

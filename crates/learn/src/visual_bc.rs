@@ -28,11 +28,11 @@ use std::time::Instant;
 
 use elast_plan::mlp::{Mlp, MlpScratch};
 use elast_sim::dataset::Dataset;
-use safetensors::tensor::{Dtype, SafeTensors, TensorView};
 use serde::{Deserialize, Serialize};
 use tch::nn::VarStore;
 use tch::{Device, Tensor};
 
+use crate::checkpoint;
 use crate::config::{ContextConfig, Precision, StageConfig, TrainConfig};
 use crate::data;
 use crate::error::{LearnError, Result};
@@ -290,10 +290,7 @@ impl VisualBcMeta {
 }
 
 fn bad(problem: String) -> LearnError {
-    LearnError::Checkpoint {
-        path: "<memory>".into(),
-        problem,
-    }
+    checkpoint::problem(problem)
 }
 
 /// A trained Visual-BC policy: encoder in libtorch, head in the planner's
@@ -487,85 +484,30 @@ impl VisualBcModel {
         tensors.extend(self.encoder.named_tensors("encoder"));
         tensors.extend(self.head.named_tensors(HEAD));
         if let Some(ae) = &self.context_ae {
-            tensors.extend(ae.named_tensors("context_ae"));
-            let dc = self.meta.context_dim.max(1);
-            tensors.push((
-                "context_codes".into(),
-                Tensor::from_slice(&self.context_codes)
-                    .view([(self.context_codes.len() / dc) as i64, dc as i64]),
+            tensors.extend(checkpoint::context_tensors(
+                ae,
+                &self.context_codes,
+                self.meta.context_dim,
             ));
         }
-        let data: Vec<(String, Vec<usize>, Vec<u8>)> = tensors
-            .iter()
-            .map(|(n, t)| {
-                let shape = t.size().iter().map(|&s| s as usize).collect();
-                let bytes = tensor_to_vec(t)?
-                    .iter()
-                    .flat_map(|v| v.to_le_bytes())
-                    .collect();
-                Ok((n.clone(), shape, bytes))
-            })
-            .collect::<Result<_>>()?;
-        let views = data
-            .iter()
-            .map(|(n, s, b)| {
-                TensorView::new(Dtype::F32, s.clone(), b)
-                    .map(|v| (n.clone(), v))
-                    .map_err(|e| bad(e.to_string()))
-            })
-            .collect::<Result<Vec<_>>>()?;
         let mut meta = self.meta.to_metadata()?;
         let layers = self.head_kernel.num_layers();
         let mut acts = vec!["leaky_relu:0.01".to_string(); layers - 1];
         acts.push("tanh".into());
         meta.insert(format!("{HEAD}.activations"), acts.join(","));
-        safetensors::serialize(views, Some(meta)).map_err(|e| bad(e.to_string()))
+        checkpoint::to_bytes(&tensors, meta)
     }
 
     /// Reads a checkpoint written by [`VisualBcModel::save`].
     pub fn load(path: impl AsRef<Path>) -> Result<Self> {
-        let path = path.as_ref();
-        let bytes = std::fs::read(path).map_err(|e| LearnError::io(path, e))?;
-        Self::from_bytes(&bytes).map_err(|e| match e {
-            LearnError::Checkpoint { problem, .. } => LearnError::Checkpoint {
-                path: path.display().to_string(),
-                problem,
-            },
-            other => other,
-        })
+        checkpoint::read_file(path.as_ref(), Self::from_bytes)
     }
 
     /// As [`VisualBcModel::load`], from bytes in memory.
     pub fn from_bytes(bytes: &[u8]) -> Result<Self> {
-        let st = SafeTensors::deserialize(bytes)
-            .map_err(|e| bad(format!("not a readable safetensors file (truncated?): {e}")))?;
-        let (_, header) = SafeTensors::read_metadata(bytes)
-            .map_err(|e| bad(format!("unreadable header: {e}")))?;
-        let metadata = header.metadata().clone().unwrap_or_default();
+        let checkpoint::Decoded { metadata, tensors } = checkpoint::from_bytes(bytes)?;
         let meta = VisualBcMeta::from_metadata(&metadata)?;
-        let mut tensors = HashMap::new();
-        for (name, view) in st.tensors() {
-            if view.dtype() != Dtype::F32 {
-                return Err(bad(format!(
-                    "tensor `{name}` is {:?}, expected F32",
-                    view.dtype()
-                )));
-            }
-            let values: Vec<f32> = view
-                .data()
-                .chunks_exact(4)
-                .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
-                .collect();
-            if let Some(i) = values.iter().position(|v| !v.is_finite()) {
-                return Err(bad(format!("tensor `{name}` value {i} is not finite")));
-            }
-            let shape: Vec<i64> = view.shape().iter().map(|&s| s as i64).collect();
-            tensors.insert(name, Tensor::from_slice(&values).view(shape.as_slice()));
-        }
-        let in_file = |e: LearnError| match e {
-            LearnError::Checkpoint { problem, .. } => bad(problem),
-            other => other,
-        };
+        let in_file = checkpoint::in_checkpoint;
         let vs = VarStore::new(Device::Cpu);
         let root = vs.root();
         let mut encoder = Encoder::new(&(&root / "encoder"), meta.image_size, meta.feature_dim, 0)?;
@@ -576,24 +518,8 @@ impl VisualBcModel {
         dims.push(meta.action_dim);
         let mut head = MlpNet::new(&(&root / HEAD), 1, &dims, OutAct::Tanh);
         head.load(HEAD, &tensors).map_err(in_file)?;
-        let (context_ae, codes) = if meta.context_dim > 0 {
-            let mut ae =
-                ContextAe::new(&(&root / "context_ae"), meta.image_size, meta.context_dim)?;
-            ae.load("context_ae", &tensors).map_err(in_file)?;
-            let codes = tensors
-                .get("context_codes")
-                .ok_or_else(|| bad("missing tensor `context_codes`".into()))?;
-            let s = codes.size();
-            if s.len() != 2 || s[1] != meta.context_dim as i64 {
-                return Err(bad(format!(
-                    "`context_codes` has shape {s:?}, expected [_, {}]",
-                    meta.context_dim
-                )));
-            }
-            (Some(ae), tensor_to_vec(codes)?)
-        } else {
-            (None, Vec::new())
-        };
+        let (context_ae, codes) =
+            checkpoint::load_context(&root, meta.image_size, meta.context_dim, &tensors)?;
         let s = meta.image_size as i64;
         let input_mean = crate::nets::take(&tensors, INPUT_MEAN, &[1, 3, s, s]).map_err(in_file)?;
         VisualBcModel::from_parts(meta, input_mean, encoder, head, context_ae, codes)

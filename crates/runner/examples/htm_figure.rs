@@ -31,11 +31,12 @@ fn main() -> Res<()> {
         Path::new(out),
     )?;
     println!(
-        "{}: case {}, {} path nodes {:?}, first planning {:.2} s",
+        "{}: case {}, {} path nodes {:?}, {} of the samples show no agent, first planning {:.2} s",
         fig.path.display(),
         case.id,
         fig.nodes.len(),
         fig.nodes,
+        fig.faint_samples,
         fig.planning_seconds
     );
     Ok(())

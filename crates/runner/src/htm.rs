@@ -331,7 +331,8 @@ impl PlaceIndex {
         })
     }
 
-    fn position(&self, img: &[u8]) -> [f32; 2] {
+    /// Position of the nearest rendering and the squared thumbnail distance.
+    fn nearest(&self, img: &[u8]) -> ([f32; 2], f32) {
         let t = thumbnail(img, self.size);
         let w = t.len();
         let mut best = (f32::INFINITY, [0.0, 0.0]);
@@ -345,11 +346,12 @@ impl PlaceIndex {
                 best = (d, *p);
             }
         }
-        best.1
+        (best.1, best.0)
     }
 }
 
 const NODE: [u8; 3] = [150, 150, 150];
+const FAINT: [u8; 3] = [240, 150, 150];
 const EDGE: [u8; 3] = [170, 190, 235];
 const PATH: [u8; 3] = [255, 110, 0];
 const START: [u8; 3] = [0, 150, 0];
@@ -360,6 +362,9 @@ const GOAL: [u8; 3] = [140, 0, 200];
 pub struct HtmFigure {
     /// The PNG written.
     pub path: PathBuf,
+    /// Samples that show no agent (nearer the empty scene than any
+    /// rendering of the agent).
+    pub faint_samples: usize,
     /// Nodes of the planned path (sample indices).
     pub nodes: Vec<usize>,
     /// Planning time of the first decision (graph included), seconds.
@@ -369,7 +374,8 @@ pub struct HtmFigure {
 /// The picture of HTM's graph and path for one test case: on top the scene
 /// at the start state (`draw_size` px) with the 500 hallucinated
 /// observations as grey dots (placed where their nearest rendering of the
-/// true scene has the agent), each node's cheapest out-edge in light blue,
+/// true scene has the agent; light red: the sample shows no agent, it is
+/// nearer the empty scene), each node's cheapest out-edge in light blue,
 /// the planned path in orange, start (green) and goal (purple ring); below,
 /// the path as images: the start observation, the waypoint samples in
 /// order, the goal observation (bordered in green / purple).
@@ -424,10 +430,22 @@ pub fn htm_case_figure(
         ));
     };
     let index = PlaceIndex::new(world.as_mut(), 3000, 17)?;
+    let empty = thumbnail(&scene, res);
     let n = memory.graph.len();
-    let places: Vec<[f32; 2]> = (0..n)
-        .map(|i| index.position(&memory.images[i * px..(i + 1) * px]))
-        .collect();
+    // A sample nearer the empty scene than any rendering shows no agent
+    // (drawn light red, at its nearest rendering's position all the same).
+    let (places, faint): (Vec<[f32; 2]>, Vec<bool>) = (0..n)
+        .map(|i| {
+            let img = &memory.images[i * px..(i + 1) * px];
+            let (p, d) = index.nearest(img);
+            let d_empty: f32 = thumbnail(img, res)
+                .iter()
+                .zip(&empty)
+                .map(|(a, b)| (a - b) * (a - b))
+                .sum();
+            (p, d_empty < d)
+        })
+        .unzip();
     // Top: the scene with the graph.
     let mut draw = elast_sim::make_env(env_name, None, draw_size)?;
     draw.set_context(&d.context)?;
@@ -440,8 +458,8 @@ pub fn htm_case_figure(
             canvas.polyline(&[places[i], places[j]], 0.004, EDGE);
         }
     }
-    for p in &places {
-        canvas.fill_circle(*p, 0.012, NODE);
+    for (p, &f) in places.iter().zip(&faint) {
+        canvas.fill_circle(*p, 0.012, if f { FAINT } else { NODE });
     }
     let start_pos = draw.agent_position(&d.start);
     let goal_pos = draw.agent_position(&d.goal);
@@ -490,6 +508,7 @@ pub fn htm_case_figure(
     save_png(path, width, height, &out)?;
     Ok(HtmFigure {
         path: path.to_path_buf(),
+        faint_samples: faint.iter().filter(|&&f| f).count(),
         nodes: plan.nodes.clone(),
         planning_seconds: decision.planning_seconds.unwrap_or(0.0),
     })

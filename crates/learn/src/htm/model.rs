@@ -18,13 +18,13 @@ use std::path::Path;
 
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
-use safetensors::tensor::{Dtype, SafeTensors, TensorView};
 use serde::{Deserialize, Serialize};
 use tch::nn::VarStore;
 use tch::{Device, Tensor};
 
 use super::HtmConfig;
 use super::nets::{Cvae, Energy, image_bytes, unit_images};
+use crate::checkpoint;
 use crate::error::{LearnError, Result};
 use crate::nets::{MlpNet, OutAct, tensor_to_vec};
 
@@ -417,92 +417,41 @@ impl HtmModel {
     pub fn to_bytes(&self) -> Result<Vec<u8>> {
         let mut vars: Vec<(String, Tensor)> = self.nets.variables().into_iter().collect();
         vars.sort_by(|a, b| a.0.cmp(&b.0));
-        let data: Vec<(String, Vec<usize>, Vec<u8>)> = vars
-            .iter()
-            .map(|(n, t)| {
-                let shape = t.size().iter().map(|&s| s as usize).collect();
-                let bytes = tensor_to_vec(t)?
-                    .iter()
-                    .flat_map(|v| v.to_le_bytes())
-                    .collect();
-                Ok((n.clone(), shape, bytes))
-            })
-            .collect::<Result<_>>()?;
-        let bad = |e: safetensors::SafeTensorError| LearnError::Checkpoint {
-            path: String::new(),
-            problem: e.to_string(),
-        };
-        let views = data
-            .iter()
-            .map(|(n, s, b)| {
-                TensorView::new(Dtype::F32, s.clone(), b)
-                    .map(|v| (n.clone(), v))
-                    .map_err(bad)
-            })
-            .collect::<Result<Vec<_>>>()?;
-        safetensors::serialize(views, Some(self.meta.to_metadata()?)).map_err(bad)
+        checkpoint::to_bytes(&vars, self.meta.to_metadata()?)
     }
 
     /// Reads a checkpoint written by [`HtmModel::save`].
     pub fn load(path: impl AsRef<Path>) -> Result<Self> {
-        let path = path.as_ref();
-        let bytes = std::fs::read(path).map_err(|e| LearnError::io(path, e))?;
-        Self::decode(&bytes, &path.display().to_string())
+        checkpoint::read_file(path.as_ref(), Self::from_bytes)
     }
 
     /// As [`HtmModel::load`], from bytes in memory.
     pub fn from_bytes(bytes: &[u8]) -> Result<Self> {
-        Self::decode(bytes, "<memory>")
-    }
-
-    fn decode(bytes: &[u8], path: &str) -> Result<Self> {
-        let bad = |problem: String| LearnError::Checkpoint {
-            path: path.to_string(),
-            problem,
-        };
-        let st = SafeTensors::deserialize(bytes)
-            .map_err(|e| bad(format!("not a readable safetensors file (truncated?): {e}")))?;
-        let (_, header) = SafeTensors::read_metadata(bytes)
-            .map_err(|e| bad(format!("unreadable header: {e}")))?;
-        let metadata = header.metadata().clone().unwrap_or_default();
+        let bad = checkpoint::problem;
+        let checkpoint::Decoded { metadata, tensors } = checkpoint::from_bytes(bytes)?;
         let meta = HtmMeta::from_metadata(&metadata).map_err(bad)?;
         let nets = HtmNets::new(&meta);
         let wanted = nets.variables();
-        let mut seen = 0usize;
-        for (name, view) in st.tensors() {
-            let Some(dst) = wanted.get(&name) else {
+        for (name, src) in &tensors {
+            let Some(dst) = wanted.get(name) else {
                 return Err(bad(format!(
                     "unexpected tensor `{name}` (not part of an HTM model with this config)"
                 )));
             };
-            if view.dtype() != Dtype::F32 {
+            if src.size() != dst.size() {
                 return Err(bad(format!(
-                    "tensor `{name}` is {:?}, expected F32",
-                    view.dtype()
-                )));
-            }
-            let shape: Vec<i64> = view.shape().iter().map(|&s| s as i64).collect();
-            if shape != dst.size() {
-                return Err(bad(format!(
-                    "tensor `{name}` has shape {shape:?}, this model needs {:?}",
+                    "tensor `{name}` has shape {:?}, this model needs {:?}",
+                    src.size(),
                     dst.size()
                 )));
             }
-            let values: Vec<f32> = view
-                .data()
-                .chunks_exact(4)
-                .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
-                .collect();
-            if let Some(i) = values.iter().position(|v| !v.is_finite()) {
-                return Err(bad(format!("tensor `{name}` value {i} is not finite")));
-            }
-            let src = Tensor::from_slice(&values).view(shape.as_slice());
-            tch::no_grad(|| dst.shallow_clone().copy_(&src));
-            seen += 1;
+            tch::no_grad(|| dst.shallow_clone().copy_(src));
         }
-        if seen != wanted.len() {
-            let mut missing: Vec<&String> =
-                wanted.keys().filter(|k| st.tensor(k).is_err()).collect();
+        if tensors.len() != wanted.len() {
+            let mut missing: Vec<&String> = wanted
+                .keys()
+                .filter(|k| !tensors.contains_key(*k))
+                .collect();
             missing.sort();
             return Err(bad(format!("missing tensors: {missing:?}")));
         }
@@ -514,15 +463,7 @@ impl HtmModel {
     pub fn load_for(path: impl AsRef<Path>, env: &str, image_size: usize) -> Result<Self> {
         let path = path.as_ref();
         let m = Self::load(path)?;
-        if m.meta.env != env || m.meta.image_size != image_size {
-            return Err(LearnError::Checkpoint {
-                path: path.display().to_string(),
-                problem: format!(
-                    "trained for env `{}` at {} px, asked for `{env}` at {image_size} px",
-                    m.meta.env, m.meta.image_size
-                ),
-            });
-        }
+        checkpoint::check_trained_for(path, (&m.meta.env, m.meta.image_size), env, image_size)?;
         Ok(m)
     }
 }

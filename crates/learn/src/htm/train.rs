@@ -283,18 +283,36 @@ fn bce_floor(x: &Tensor) -> f64 {
 }
 
 /// Fraction of reconstructions `r` nearer (pixel L2) to their own image of
-/// `x` than to the next image of the batch: 0.5 for a CVAE that ignores its
-/// latent (every reconstruction alike), near 1 when it renders the agent
-/// where it is.
-pub fn own_frame_match(r: &Tensor, x: &Tensor) -> f64 {
+/// `x` than to `other` (another frame of the same episode, so of the same
+/// scene): about 0.5 for a CVAE that does not draw the agent, near 1 when it
+/// draws it where it is.
+pub fn own_frame_match(r: &Tensor, x: &Tensor, other: &Tensor) -> f64 {
     let per = |a: &Tensor, b: &Tensor| {
         (a - b)
             .square()
             .sum_dim_intlist([1i64, 2, 3].as_slice(), false, Kind::Float)
     };
     let own = per(r, x);
-    let other = per(r, &x.roll([1], [0]));
+    let other = per(r, other);
     scalar(&own.lt_tensor(&other).to_kind(Kind::Float).mean(Kind::Float))
+}
+
+/// For each frame `t` of `frames`, another frame of its episode 5 steps
+/// away (later if the episode has it, else earlier; itself in episodes
+/// shorter than 6 frames).
+fn episode_partners(ds: &Dataset, frames: &[usize]) -> Vec<usize> {
+    let last = data::episode_last(ds);
+    frames
+        .iter()
+        .map(|&t| {
+            if t + 5 <= last[t] {
+                t + 5
+            } else {
+                t.saturating_sub(5)
+                    .max(ds.episode_starts[ds.episode[t] as usize] as usize)
+            }
+        })
+        .collect()
 }
 
 /// Trains HTM's three networks on `ds`.
@@ -446,6 +464,7 @@ fn train_cvae(
     let mut val = episode_frames(ds, &split.val_episodes);
     val.shuffle(&mut rng);
     val.truncate(1024);
+    let val_other = episode_partners(ds, &val);
     let d = cfg.latent_dim as i64;
     let val_eps = Tensor::randn([val.len() as i64, d], (Kind::Float, Device::Cpu));
     let validate = || -> Result<Metrics> {
@@ -461,7 +480,8 @@ fn train_cvae(
             sums[0] += w * scalar(&l.loss);
             sums[1] += w * scalar(&l.bce);
             sums[2] += w * scalar(&l.kl);
-            sums[3] += w * own_frame_match(&cvae.reconstruct(&x, c.as_ref()), &x);
+            let other = gather(&ds.frames, size, &val_other[k * 256..k * 256 + idx.len()])?;
+            sums[3] += w * own_frame_match(&cvae.reconstruct(&x, c.as_ref()), &x, &other);
             weight += w;
         }
         m.add(&[
