@@ -133,6 +133,10 @@ struct ReproduceArgs {
     /// Quick presets (small data, short training) for a first look.
     #[arg(long)]
     quick: bool,
+    /// Episodes per context of the collected datasets, replacing the
+    /// preset's (100 quick, 1000 or 25 per context full).
+    #[arg(long)]
+    episodes: Option<usize>,
     /// Test cases per suite.
     #[arg(long, default_value_t = 100)]
     cases: usize,
@@ -775,6 +779,7 @@ fn run_reproduce(a: &ReproduceArgs) -> Result<()> {
                 .collect()
         }),
         quick: a.quick,
+        episodes: a.episodes,
         cases: a.cases,
         out: a.out.clone(),
         shard,
@@ -801,12 +806,17 @@ fn run_report(a: &ReportArgs) -> Result<()> {
     Ok(())
 }
 
+/// Episodes of the demo's dataset. The quick preset's 100 leave ELAST's
+/// latents too coarse to cross the S (0 of 4 medium cases); 400 solve 12 of
+/// the first 20 medium cases with quick training, in under 2 minutes of it.
+const DEMO_EPISODES: usize = 400;
+
 fn run_demo(args: &DemoArgs) -> Result<()> {
     elast_learn::tune_malloc();
     let began = Instant::now();
     let out = &args.out;
     println!(
-        "elast demo: block-s, quick preset (small data, short training), output in {}",
+        "elast demo: block-s, quick training preset on {DEMO_EPISODES} random episodes, output in {}",
         out.display()
     );
     let grid = elast_runner::Grid {
@@ -817,6 +827,7 @@ fn run_demo(args: &DemoArgs) -> Result<()> {
             .map(|s| s.to_string())
             .collect(),
         quick: true,
+        episodes: Some(DEMO_EPISODES),
         cases: args.cases,
         out: out.clone(),
         shard: (0, 1),

@@ -63,6 +63,11 @@ pub struct Grid {
     pub methods: Vec<String>,
     /// Quick presets (small data, short training) instead of the paper's.
     pub quick: bool,
+    /// Episodes (per context, on context envs) of the collected datasets,
+    /// replacing the preset's: `elast demo` trains the quick preset on 400
+    /// block-s episodes instead of 100, enough for ELAST to cross the S.
+    #[serde(default)]
+    pub episodes: Option<usize>,
     /// Test cases per suite (100 in the paper).
     pub cases: usize,
     pub out: PathBuf,
@@ -113,17 +118,32 @@ pub fn test_suite(out: &Path, env: &str, level: Option<&str>, n: usize) -> Resul
     Ok(s)
 }
 
-/// Stage 1: the run's dataset.
-pub fn ensure_data(dir: &Path, env: &str, seed: u64, quick: bool) -> Result<PathBuf> {
+/// Stage 1: the run's dataset: the quick or the paper's size, with
+/// `episodes` (per context) in place of the preset's if given.
+pub fn ensure_data(
+    dir: &Path,
+    env: &str,
+    seed: u64,
+    quick: bool,
+    episodes: Option<usize>,
+) -> Result<PathBuf> {
     let path = dir.join("data.npz");
     if !path.exists() {
         let probe = make_env(env, None, 64)?;
         let ctx = probe.context_dim() > 0;
-        let size = if quick {
+        let mut size = if quick {
             CollectSize::quick(ctx)
         } else {
             CollectSize::paper(ctx)
         };
+        if let Some(n) = episodes {
+            if n == 0 {
+                return Err(RunError::Invalid(
+                    "episodes per context must be positive".into(),
+                ));
+            }
+            size.episodes_per_context = n;
+        }
         let data = collect(
             &CollectSpec {
                 env,
@@ -298,7 +318,7 @@ pub fn reproduce(grid: &Grid, on: &dyn Fn(Event)) -> Result<()> {
         }
         let dir = run_dir(&grid.out, env, seed);
         let had = dir.join("data.npz").exists();
-        let data = ensure_data(&dir, env, seed, grid.quick)?;
+        let data = ensure_data(&dir, env, seed, grid.quick, grid.episodes)?;
         on(Event::Stage {
             env,
             seed,

@@ -20,6 +20,7 @@ fn quick_grid_produces_records_table_and_resumes() {
         seeds: vec![0],
         methods: METHODS.iter().map(|m| m.to_string()).collect(),
         quick: true,
+        episodes: None,
         cases: 2,
         out: out.clone(),
         shard: (0, 1),
