@@ -787,6 +787,14 @@ fn run_reproduce(a: &ReproduceArgs) -> Result<()> {
     elast_learn::tune_malloc();
     let began = Instant::now();
     elast_runner::reproduce(&grid, &|ev| show_event(began, ev))?;
+    let figures = elast_runner::figures::grid_figures(&grid)?;
+    if !figures.is_empty() {
+        println!(
+            "[{:>6.0} s] figures: {} written",
+            began.elapsed().as_secs_f64(),
+            figures.len()
+        );
+    }
     let dir = elast_runner::report::write_report(&a.out)?;
     println!(
         "report: {}/TABLE1.md and {}/index.html",

@@ -5,7 +5,6 @@ use std::cell::RefCell;
 use std::path::{Path, PathBuf};
 use std::rc::Rc;
 
-use elast_control::agents::ElastAgent;
 use elast_control::figures::{DrawnPlan, episode_gif, isomap_figure};
 use elast_control::isomap::{Isomap, LatentIndex};
 use elast_control::{EpisodeTrace, run_episode};
@@ -15,11 +14,36 @@ use elast_sim::dataset::{Dataset, sample_frame_indices};
 use elast_sim::make_env;
 use elast_sim::testcases::{TestSuite, suite_name};
 
-use crate::methods::{Shared, planner_config};
-use crate::{Result, RunError, run_dir};
+use crate::methods::{Shared, elast_agent, planner_config};
+use crate::{Grid, Result, RunError, run_dir, suites_of, test_suite};
 
 fn learn(e: elast_learn::LearnError) -> RunError {
     RunError::Learn(e)
+}
+
+/// The figures of every (env, seed) run of the grid's share that has
+/// none yet (its first suite's episode GIFs are missing): [`run_figures`]
+/// on that suite with two episodes. Returns the files written.
+pub fn grid_figures(grid: &Grid) -> Result<Vec<PathBuf>> {
+    let figs = grid.out.join("report").join("figures");
+    let mut written = Vec::new();
+    for (env, seed) in grid.share() {
+        if !run_dir(&grid.out, env, seed).exists() {
+            continue;
+        }
+        let level = suites_of(env)[0];
+        let prefix = format!("{env}-seed{seed}-{}-case", suite_name(env, level));
+        let done = std::fs::read_dir(&figs).is_ok_and(|d| {
+            d.flatten()
+                .any(|e| e.file_name().to_string_lossy().starts_with(&prefix))
+        });
+        if done {
+            continue;
+        }
+        let suite = test_suite(&grid.out, env, level, grid.cases)?;
+        written.extend(run_figures(&grid.out, env, seed, &suite, 2)?);
+    }
+    Ok(written)
 }
 
 /// Write the figures of one run into `<out>/report/figures/`; returns their paths.
@@ -116,8 +140,7 @@ pub fn run_figures(
     }
     // Episode animations with the plan drawn over the true scene.
     let index = LatentIndex::new(dz, latents, positions);
-    let shared = Shared(model.clone());
-    let mut agent = ElastAgent::new(shared.clone(), shared.clone(), shared, planner_config(env));
+    let mut agent = elast_agent(Shared(model.clone()), env);
     let mut world = make_env(env, None, data.meta.image_size)?;
     let mut draw = make_env(env, None, 192)?;
     for case in suite.cases.iter().take(episodes) {

@@ -75,6 +75,21 @@ pub struct Grid {
     pub shard: (usize, usize),
 }
 
+impl Grid {
+    /// The (env, seed) pairs of this shard: every `n`-th of the grid's
+    /// pairs (envs outer, seeds inner), starting at the `i`-th.
+    pub fn share(&self) -> Vec<(&str, u64)> {
+        let (i, n) = self.shard;
+        self.envs
+            .iter()
+            .flat_map(|e| self.seeds.iter().map(move |&s| (e.as_str(), s)))
+            .enumerate()
+            .filter(|(k, _)| n > 0 && k % n == i)
+            .map(|(_, p)| p)
+            .collect()
+    }
+}
+
 /// The (env, level) suites of an env.
 pub fn suites_of(env: &str) -> Vec<Option<&'static str>> {
     let l = levels(env);
@@ -307,15 +322,7 @@ pub fn reproduce(grid: &Grid, on: &dyn Fn(Event)) -> Result<()> {
             )));
         }
     }
-    let pairs: Vec<(&String, u64)> = grid
-        .envs
-        .iter()
-        .flat_map(|e| grid.seeds.iter().map(move |&s| (e, s)))
-        .collect();
-    for (k, (env, seed)) in pairs.into_iter().enumerate() {
-        if k % n != i {
-            continue;
-        }
+    for (env, seed) in grid.share() {
         let dir = run_dir(&grid.out, env, seed);
         let had = dir.join("data.npz").exists();
         let data = ensure_data(&dir, env, seed, grid.quick, grid.episodes)?;

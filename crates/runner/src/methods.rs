@@ -157,6 +157,15 @@ impl LatentModel for ForwardModel {
 /// Build a method's agent. `model` is the trained checkpoint's bytes (each
 /// worker thread decodes its own copy): the ELAST checkpoint, or for
 /// `visual-bc` its own model.
+/// The runner's ELAST-MPC agent on a shared learned model: the env's
+/// planner settings, searching longer while it holds no exact plan.
+pub fn elast_agent(m: Shared, env: &str) -> ElastAgent<Shared, Shared, Shared> {
+    let cfg = planner_config(env);
+    let mut agent = ElastAgent::new(m.clone(), m.clone(), m, cfg.clone());
+    agent.unsolved_iterations = Some(ELAST_UNSOLVED_ITERATIONS_FACTOR * cfg.n_iter);
+    agent
+}
+
 pub fn make_agent(method: &str, env: &str, model: Option<&[u8]>) -> Result<Box<dyn Agent>, String> {
     let learned = || -> Result<Shared, String> {
         let bytes = model.ok_or_else(|| format!("method {method} needs a trained model"))?;
@@ -164,13 +173,7 @@ pub fn make_agent(method: &str, env: &str, model: Option<&[u8]>) -> Result<Box<d
         Ok(Shared(Rc::new(RefCell::new(m))))
     };
     Ok(match method {
-        "elast" => {
-            let m = learned()?;
-            let cfg = planner_config(env);
-            let mut agent = ElastAgent::new(m.clone(), m.clone(), m, cfg.clone());
-            agent.unsolved_iterations = Some(ELAST_UNSOLVED_ITERATIONS_FACTOR * cfg.n_iter);
-            Box::new(agent)
-        }
+        "elast" => Box::new(elast_agent(learned()?, env)),
         "cpc-cem" => {
             let m = learned()?;
             Box::new(CemAgent::new(

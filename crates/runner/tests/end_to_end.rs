@@ -59,6 +59,20 @@ fn quick_grid_produces_records_table_and_resumes() {
             .filter(|c| matches!(c.method.as_str(), "elast" | "cpc-bc" | "visual-bc"))
             .all(|c| c.train_seconds.is_some())
     );
+    // Figures: training curves, the Isomap with plans, episode GIFs, HTM's
+    // graph; a second call finds them and writes nothing.
+    let figures = elast_runner::figures::grid_figures(&grid).unwrap();
+    let named = |part: &str| figures.iter().any(|p| p.to_string_lossy().contains(part));
+    assert!(
+        named("training-curves.png") && named("isomap.png") && named(".gif") && named("htm-graph"),
+        "{figures:?}"
+    );
+    assert!(figures.iter().all(|p| p.exists()));
+    assert!(
+        elast_runner::figures::grid_figures(&grid)
+            .unwrap()
+            .is_empty()
+    );
     let report = write_report(&out).unwrap();
     let table = std::fs::read_to_string(report.join("TABLE1.md")).unwrap();
     for m in METHODS {
@@ -72,6 +86,8 @@ fn quick_grid_produces_records_table_and_resumes() {
         "paper numbers missing:\n{table}"
     );
     assert!(report.join("index.html").exists() && report.join("table1.csv").exists());
+    let html = std::fs::read_to_string(report.join("index.html")).unwrap();
+    assert!(html.contains("isomap.png") && html.contains(".gif"));
     // A rerun finds every stage done: nothing is rewritten.
     let cell = dir.join("eval").join("block-s-medium").join("elast.json");
     let (m0, c0) = (mtime(&model), mtime(&cell));
