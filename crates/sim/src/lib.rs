@@ -15,6 +15,7 @@ pub mod dataset;
 pub mod env;
 mod error;
 pub mod figures;
+pub mod io;
 pub mod layout;
 pub mod npz;
 pub mod oracle;

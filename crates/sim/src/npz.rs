@@ -7,7 +7,7 @@
 
 use std::collections::BTreeMap;
 use std::io::{Read, Seek, Write};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use zip::write::SimpleFileOptions;
 use zip::{CompressionMethod, ZipArchive, ZipWriter};
@@ -229,16 +229,10 @@ impl NpyArray {
     }
 }
 
-/// A temporary path beside `path` for an atomic write.
-pub fn temp_path(path: &Path) -> PathBuf {
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    path.with_file_name(format!(".{name}.{}.tmp", std::process::id()))
-}
+pub use crate::io::temp_path;
 
-/// Write bytes atomically: temp file, flush to disk, rename over the target.
+/// Writes to `path` atomically ([`crate::io::write_atomic_with`]), creating
+/// its folder first; errors name the path.
 pub fn write_atomic(
     path: &Path,
     write: impl FnOnce(&mut std::fs::File) -> std::io::Result<()>,
@@ -246,18 +240,7 @@ pub fn write_atomic(
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).map_err(|e| SimError::io(dir, e))?;
     }
-    let tmp = temp_path(path);
-    let result = (|| {
-        let mut f = std::fs::File::create(&tmp)?;
-        write(&mut f)?;
-        f.sync_all()?;
-        std::fs::rename(&tmp, path)
-    })();
-    if let Err(e) = result {
-        let _ = std::fs::remove_file(&tmp);
-        return Err(SimError::io(path, e));
-    }
-    Ok(())
+    crate::io::write_atomic_with(path, write).map_err(|e| SimError::io(path, e))
 }
 
 /// Write arrays to an `.npz` (deflate-compressed, as `np.savez_compressed`).
