@@ -52,13 +52,15 @@ pub enum AgentError {
     Sim(#[from] SimError),
     #[error("planner: {0}")]
     Plan(#[from] PlanError),
+    /// A learned model (or any other component an agent holds) failed.
     #[error("model: {0}")]
-    Model(String),
+    Model(#[source] Box<dyn std::error::Error + Send + Sync>),
 }
 
 impl AgentError {
-    pub fn model(e: impl std::fmt::Display) -> Self {
-        AgentError::Model(e.to_string())
+    /// Wraps a model's error (or a message) keeping it typed.
+    pub fn model(e: impl Into<Box<dyn std::error::Error + Send + Sync>>) -> Self {
+        AgentError::Model(e.into())
     }
 }
 

@@ -1,4 +1,6 @@
-//! Glue between the simulated environments and the planners.
+//! Control (paper Fig. 1c): the [`Agent`] interface every method acts
+//! through, the agents built on the planners ([`agents`]), the episode loop
+//! ([`run_episode`]), and the true model.
 //!
 //! [`TrueModel`] presents an environment's true dynamics as a planner
 //! [`elast_plan::LatentModel`]: the "latent" is (an embedding of) the true
@@ -9,10 +11,6 @@
 pub mod agent;
 pub mod agents;
 pub mod episode;
-pub mod figures;
-pub mod isomap;
-pub mod picture;
-pub mod report;
 pub mod true_model;
 
 pub use agent::{Agent, AgentError, Decision, Encoder, EpisodeSetup, Observation, TargetPolicy};

@@ -4,8 +4,9 @@
 
 use std::time::SystemTime;
 
+use elast_runner::report::run_figures::grid_figures;
 use elast_runner::report::write_report;
-use elast_runner::{Grid, METHODS, load_cells, reproduce, run_dir};
+use elast_runner::{Grid, Method, Results, load_cells, reproduce};
 
 fn mtime(p: &std::path::Path) -> SystemTime {
     std::fs::metadata(p).and_then(|m| m.modified()).unwrap()
@@ -18,22 +19,22 @@ fn quick_grid_produces_records_table_and_resumes() {
     let grid = Grid {
         envs: vec!["block-s".into()],
         seeds: vec![0],
-        methods: METHODS.iter().map(|m| m.to_string()).collect(),
+        methods: Method::ALL.to_vec(),
         quick: true,
         episodes: None,
         cases: 2,
-        out: out.clone(),
+        out: Results::new(&out),
         shard: (0, 1),
     };
     reproduce(&grid, &|_| {}).unwrap();
-    let dir = run_dir(&out, "block-s", 0);
-    let model = dir.join("model").join(elast_learn::MODEL_FILE);
-    assert!(dir.join("data.npz").exists() && model.exists());
+    let run = grid.out.run("block-s", 0);
+    let model = run.elast_model();
+    assert!(run.data().exists() && model.exists());
     // Visual-BC has its own model; both BC baselines record training times.
-    assert!(elast_runner::model_file(&dir, "visual-bc").exists());
-    let cells = load_cells(&out).unwrap();
+    assert!(run.visual_bc_model().exists());
+    let cells = load_cells(&grid.out).unwrap();
     // Two suites (medium, hard) x every method, two episodes each.
-    assert_eq!(cells.len(), 2 * METHODS.len());
+    assert_eq!(cells.len(), 2 * Method::ALL.len());
     for c in &cells {
         assert_eq!(c.episodes.len(), 2, "{} {}", c.suite, c.method);
         for e in &c.episodes {
@@ -44,38 +45,34 @@ fn quick_grid_produces_records_table_and_resumes() {
     assert!(
         cells
             .iter()
-            .filter(|c| c.method == "oracle")
+            .filter(|c| c.method == Method::Oracle)
             .all(|c| c.success_rate() == 1.0)
     );
     assert!(
         cells
             .iter()
-            .filter(|c| c.method == "elast")
+            .filter(|c| c.method == Method::Elast)
             .all(|c| c.episodes.iter().all(|e| !e.planning_seconds.is_empty()))
     );
     assert!(
         cells
             .iter()
-            .filter(|c| matches!(c.method.as_str(), "elast" | "cpc-bc" | "visual-bc"))
+            .filter(|c| matches!(c.method, Method::Elast | Method::CpcBc | Method::VisualBc))
             .all(|c| c.train_seconds.is_some())
     );
     // Figures: training curves, the Isomap with plans, episode GIFs, HTM's
     // graph; a second call finds them and writes nothing.
-    let figures = elast_runner::figures::grid_figures(&grid).unwrap();
+    let figures = grid_figures(&grid).unwrap();
     let named = |part: &str| figures.iter().any(|p| p.to_string_lossy().contains(part));
     assert!(
         named("training-curves.png") && named("isomap.png") && named(".gif") && named("htm-graph"),
         "{figures:?}"
     );
     assert!(figures.iter().all(|p| p.exists()));
-    assert!(
-        elast_runner::figures::grid_figures(&grid)
-            .unwrap()
-            .is_empty()
-    );
-    let report = write_report(&out).unwrap();
+    assert!(grid_figures(&grid).unwrap().is_empty());
+    let report = write_report(&grid.out).unwrap();
     let table = std::fs::read_to_string(report.join("TABLE1.md")).unwrap();
-    for m in METHODS {
+    for m in Method::ALL {
         assert!(
             table.contains(&format!("| {m} |")),
             "{m} missing from\n{table}"
@@ -89,7 +86,7 @@ fn quick_grid_produces_records_table_and_resumes() {
     let html = std::fs::read_to_string(report.join("index.html")).unwrap();
     assert!(html.contains("isomap.png") && html.contains(".gif"));
     // A rerun finds every stage done: nothing is rewritten.
-    let cell = dir.join("eval").join("block-s-medium").join("elast.json");
+    let cell = run.cell("block-s-medium", Method::Elast);
     let (m0, c0) = (mtime(&model), mtime(&cell));
     let began = std::time::Instant::now();
     reproduce(&grid, &|_| {}).unwrap();

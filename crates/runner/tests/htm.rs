@@ -1,13 +1,14 @@
 //! The HTM method in the runner: its resumable training stage, an episode
-//! through `make_agent`, and the picture of its graph and path.
+//! through `Method::agent`, and the picture of its graph and path.
 
 use std::time::SystemTime;
 
 use elast_control::run_episode;
 use elast_learn::Progress;
 use elast_learn::htm::HtmModel;
-use elast_runner::htm::{ensure_htm_model, htm_case_figure, htm_model_path};
-use elast_runner::{make_agent, model_file};
+use elast_runner::RunLayout;
+use elast_runner::method::{Method, Stage, TrainPlan};
+use elast_runner::report::htm_figure::htm_case_figure;
 use elast_sim::dataset::{CollectSize, CollectSpec, collect};
 use elast_sim::make_env;
 use elast_sim::testcases::{TEST_SEED, generate};
@@ -42,21 +43,30 @@ fn htm_trains_resumably_runs_an_episode_and_draws_its_graph() {
     .expect("collect")
     .save(&data)
     .expect("save");
+    let run = RunLayout::new(&dir);
+    let plan = TrainPlan {
+        run: &run,
+        data: &data,
+        seed: 0,
+        quick: true,
+        progress: Progress::Quiet,
+    };
     let began = std::time::Instant::now();
-    let path = ensure_htm_model(&dir, &data, 0, true, Progress::Quiet).expect("train");
+    let (path, had) = Stage::Htm.ensure(&plan).expect("train");
+    assert!(!had);
     eprintln!(
         "quick HTM on 1000 frames: {:.1} s",
         began.elapsed().as_secs_f64()
     );
-    assert_eq!(path, htm_model_path(&dir));
-    assert_eq!(model_file(&dir, "htm"), path);
+    assert_eq!(path, run.htm_model());
+    assert_eq!(run.model_of(Method::Htm), Some(path.clone()));
     for f in ["htm.safetensors", "htm-metrics.json", "timing.json"] {
         assert!(dir.join("htm").join(f).exists(), "{f} missing");
     }
     // Resumable: a second call finds the model and rewrites nothing.
     let m0 = mtime(&path);
     let again = std::time::Instant::now();
-    ensure_htm_model(&dir, &data, 0, true, Progress::Quiet).expect("resume");
+    assert!(Stage::Htm.ensure(&plan).expect("resume").1);
     assert!(again.elapsed().as_secs_f64() < 2.0);
     assert_eq!(mtime(&path), m0);
 
@@ -64,8 +74,10 @@ fn htm_trains_resumably_runs_an_episode_and_draws_its_graph() {
     let suite = generate("block-s", Some("medium"), None, 1, TEST_SEED, &|_| {}).expect("cases");
     let case = &suite.cases[0];
     let bytes = std::fs::read(&path).expect("read");
-    let mut agent = make_agent("htm", "block-s", Some(&bytes)).expect("agent");
-    assert!(make_agent("htm", "block-s", None).is_err());
+    let mut agent = Method::Htm
+        .agent("block-s", None, Some(&bytes))
+        .expect("agent");
+    assert!(Method::Htm.agent("block-s", None, None).is_err());
     let mut world = make_env("block-s", None, 64).expect("env");
     let rec = run_episode(world.as_mut(), agent.as_mut(), case, 7, None).expect("episode");
     eprintln!(

@@ -25,7 +25,7 @@ pub mod testcases;
 
 pub use env::{ContextParams, Env, StepInfo, sanitize_action};
 pub use error::SimError;
-pub use registry::{ENV_NAMES, make_env};
+pub use registry::{ENV_NAMES, EnvKind, make_env};
 
 /// Crate version, recorded in dataset and test-case metadata.
 pub const VERSION: &str = env!("CARGO_PKG_VERSION");

@@ -7,89 +7,30 @@ use std::fmt::Write as _;
 
 use serde::{Deserialize, Serialize};
 
-use crate::episode::EpisodeRecord;
+use elast_control::EpisodeRecord;
+use elast_sim::testcases::{SUITES, suite_name};
+
+use crate::method::Method;
 
 /// Suites in the paper's column order.
-pub const SUITE_ORDER: [&str; 6] = [
-    "block-s-medium",
-    "block-s-hard",
-    "block-asym",
-    "block-param",
-    "planar-robot",
-    "cable",
-];
-/// Methods in the paper's row order (ours first), then the oracle row.
-pub const METHOD_ORDER: [&str; 7] = [
-    "elast",
-    "cpc-cem",
-    "cpc-bc",
-    "htm",
-    "visual-bc",
-    "random",
-    "oracle",
-];
+pub fn suite_order() -> Vec<String> {
+    SUITES.iter().map(|(e, l)| suite_name(e, *l)).collect()
+}
 
 /// The paper's Table 1 (mean, std), by method and suite.
-pub fn paper_value(method: &str, suite: &str) -> Option<(f64, f64)> {
-    let row: [(f64, f64); 6] = match method {
-        "elast" => [
-            (0.97, 0.01),
-            (0.91, 0.04),
-            (0.99, 0.0),
-            (0.81, 0.03),
-            (0.76, 0.0),
-            (0.93, 0.01),
-        ],
-        "cpc-cem" => [
-            (0.39, 0.03),
-            (0.03, 0.02),
-            (0.21, 0.09),
-            (0.13, 0.01),
-            (0.66, 0.0),
-            (0.03, 0.01),
-        ],
-        "cpc-bc" => [
-            (0.18, 0.02),
-            (0.0, 0.0),
-            (0.0, 0.0),
-            (0.42, 0.03),
-            (0.03, 0.02),
-            (0.03, 0.0),
-        ],
-        "htm" => [
-            (0.07, 0.03),
-            (0.0, 0.0),
-            (0.0, 0.0),
-            (0.16, 0.02),
-            (0.19, 0.03),
-            (0.02, 0.0),
-        ],
-        "visual-bc" => [
-            (0.25, 0.08),
-            (0.0, 0.0),
-            (0.04, 0.06),
-            (0.35, 0.02),
-            (0.56, 0.01),
-            (0.02, 0.01),
-        ],
-        "random" => [
-            (0.07, 0.02),
-            (0.0, 0.0),
-            (0.0, 0.0),
-            (0.03, 0.02),
-            (0.04, 0.01),
-            (0.02, 0.01),
-        ],
-        _ => return None,
-    };
-    SUITE_ORDER.iter().position(|s| *s == suite).map(|i| row[i])
+pub fn paper_value(method: Method, suite: &str) -> Option<(f64, f64)> {
+    let row = method.paper_row()?;
+    suite_order()
+        .iter()
+        .position(|s| s == suite)
+        .map(|i| row[i])
 }
 
 /// One evaluated cell: a suite, a method, a seed.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct CellResult {
     pub suite: String,
-    pub method: String,
+    pub method: Method,
     pub seed: u64,
     pub episodes: Vec<EpisodeRecord>,
     /// Seconds spent training the models this cell used (if any).
@@ -107,7 +48,7 @@ impl CellResult {
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Summary {
     pub suite: String,
-    pub method: String,
+    pub method: Method,
     pub seeds: usize,
     pub episodes: usize,
     pub success_mean: f64,
@@ -130,24 +71,23 @@ fn quantile(sorted: &[f64], q: f64) -> Option<f64> {
 
 /// Summaries of every (suite, method) found, in the paper's order.
 pub fn summarize(cells: &[CellResult]) -> Vec<Summary> {
-    let mut groups: BTreeMap<(usize, usize, String, String), Vec<&CellResult>> = BTreeMap::new();
+    let order = suite_order();
+    // Methods in Table 1's order (the enum's), suites in the paper's, then
+    // any other suite by name.
+    let mut groups: BTreeMap<(Method, usize, String), Vec<&CellResult>> = BTreeMap::new();
     for c in cells {
-        let si = SUITE_ORDER
+        let si = order
             .iter()
             .position(|s| *s == c.suite)
-            .unwrap_or(SUITE_ORDER.len());
-        let mi = METHOD_ORDER
-            .iter()
-            .position(|m| *m == c.method)
-            .unwrap_or(METHOD_ORDER.len());
+            .unwrap_or(order.len());
         groups
-            .entry((mi, si, c.method.clone(), c.suite.clone()))
+            .entry((c.method, si, c.suite.clone()))
             .or_default()
             .push(c);
     }
     groups
         .into_iter()
-        .map(|((_, _, method, suite), cs)| {
+        .map(|((method, _, suite), cs)| {
             let rates: Vec<f64> = cs.iter().map(|c| c.success_rate()).collect();
             let mean = rates.iter().sum::<f64>() / rates.len() as f64;
             // Population std over runs, as "mean ± std over 3 runs" reports.
@@ -173,7 +113,7 @@ pub fn summarize(cells: &[CellResult]) -> Vec<Summary> {
             plan.sort_by(f64::total_cmp);
             let train: Vec<f64> = cs.iter().filter_map(|c| c.train_seconds).collect();
             Summary {
-                paper: paper_value(&method, &suite),
+                paper: paper_value(method, &suite),
                 seeds: cs.len(),
                 episodes: cs.iter().map(|c| c.episodes.len()).sum(),
                 success_mean: mean,
@@ -197,15 +137,14 @@ fn fmt_opt(v: Option<f64>, f: impl Fn(f64) -> String) -> String {
 
 /// The Markdown report: Table 1 (ours vs paper), then per-cell details.
 pub fn table1_markdown(summaries: &[Summary]) -> String {
-    let suites: Vec<&str> = SUITE_ORDER
-        .iter()
-        .copied()
+    let suites: Vec<String> = suite_order()
+        .into_iter()
         .filter(|s| summaries.iter().any(|x| x.suite == *s))
         .collect();
-    let mut methods: Vec<&str> = Vec::new();
+    let mut methods: Vec<Method> = Vec::new();
     for s in summaries {
-        if !methods.contains(&s.method.as_str()) {
-            methods.push(&s.method);
+        if !methods.contains(&s.method) {
+            methods.push(s.method);
         }
     }
     let mut out = String::new();
@@ -308,7 +247,7 @@ mod tests {
     fn summaries_average_over_seeds_and_sit_beside_the_paper() {
         let cell = |seed, eps: Vec<EpisodeRecord>| CellResult {
             suite: "block-s-medium".into(),
-            method: "elast".into(),
+            method: Method::Elast,
             seed,
             episodes: eps,
             train_seconds: Some(10.0 * (seed + 1) as f64),

@@ -8,8 +8,9 @@ use elast_plan::Tree;
 use elast_sim::render::{Canvas, save_png};
 use elast_sim::{Env, SimError};
 
-use crate::episode::EpisodeTrace;
-use crate::isomap::{Isomap, LatentIndex};
+use elast_control::EpisodeTrace;
+
+use super::isomap::{Isomap, LatentIndex};
 
 const TREE: [u8; 3] = [120, 120, 200];
 const PATH: [u8; 3] = [255, 110, 0];
@@ -130,16 +131,19 @@ pub fn write_gif(
 ) -> Result<(), SimError> {
     let side =
         u16::try_from(size).map_err(|_| SimError::Invalid(format!("GIF side {size} too large")))?;
-    elast_sim::npz::write_atomic(path, |f| {
-        let mut enc = gif::Encoder::new(std::io::BufWriter::new(f), side, side, &[])
-            .map_err(std::io::Error::other)?;
-        enc.set_repeat(gif::Repeat::Infinite)
-            .map_err(std::io::Error::other)?;
-        for rgb in frames {
-            let mut frame = gif::Frame::from_rgb_speed(side, side, rgb, 10);
-            frame.delay = delay_cs;
-            enc.write_frame(&frame).map_err(std::io::Error::other)?;
+    let encode = || -> Result<Vec<u8>, gif::EncodingError> {
+        let mut bytes = Vec::new();
+        {
+            let mut enc = gif::Encoder::new(&mut bytes, side, side, &[])?;
+            enc.set_repeat(gif::Repeat::Infinite)?;
+            for rgb in frames {
+                let mut frame = gif::Frame::from_rgb_speed(side, side, rgb, 10);
+                frame.delay = delay_cs;
+                enc.write_frame(&frame)?;
+            }
         }
-        Ok(())
-    })
+        Ok(bytes)
+    };
+    let bytes = encode().map_err(|e| SimError::file(path, format!("GIF encoding: {e}")))?;
+    elast_sim::io::write_atomic(path, &bytes).map_err(|e| SimError::io(path, e))
 }

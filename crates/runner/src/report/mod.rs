@@ -1,27 +1,40 @@
-//! `elast report`: merge every cell under `<out>/runs` into Table 1 and a
-//! static HTML page that shows the table and the figures.
+//! Everything a results folder shows a person: Table 1 ([`table`]: Markdown,
+//! CSV; here: the HTML page) and every figure: the Isomap of the latents
+//! with planned trees ([`isomap`], [`figures`]), episode GIFs, the picture of
+//! one plan over the scene ([`plan_picture`]), HTM's graph
+//! ([`htm_figure`]), and the figures of a whole run ([`run_figures`]).
 
-use std::path::{Path, PathBuf};
+pub mod figures;
+pub mod htm_figure;
+pub mod isomap;
+pub mod plan_picture;
+pub mod run_figures;
+pub mod table;
 
-use elast_control::report::{summarize, table1_csv, table1_markdown};
+use std::path::PathBuf;
 
-use crate::{Result, load_cells};
+use elast_sim::SimError;
 
-/// Write `<out>/report/TABLE1.md`, `table1.csv` and `index.html`; returns the
-/// report folder. Figures already under `<out>/report/figures` are linked.
-pub fn write_report(out: &Path) -> Result<PathBuf> {
+use crate::Result;
+use crate::grid::load_cells;
+use crate::layout::Results;
+use table::{summarize, table1_csv, table1_markdown};
+
+/// Writes the report folder's `TABLE1.md`, `table1.csv` and `index.html`;
+/// returns the folder. Figures already in its `figures/` are linked.
+pub fn write_report(out: &Results) -> Result<PathBuf> {
     let cells = load_cells(out)?;
     let summaries = summarize(&cells);
-    let dir = out.join("report");
+    let dir = out.report();
     let md = table1_markdown(&summaries);
-    let write = |name: &str, text: &str| {
-        elast_sim::npz::write_atomic(&dir.join(name), |f| {
-            std::io::Write::write_all(f, text.as_bytes())
-        })
+    let write = |name: &str, text: &str| -> Result<()> {
+        let path = dir.join(name);
+        elast_sim::io::write_atomic(&path, text.as_bytes()).map_err(|e| SimError::io(&path, e))?;
+        Ok(())
     };
     write("TABLE1.md", &md)?;
     write("table1.csv", &table1_csv(&summaries))?;
-    let mut figures: Vec<String> = std::fs::read_dir(dir.join("figures"))
+    let mut figures: Vec<String> = std::fs::read_dir(out.figures())
         .into_iter()
         .flatten()
         .flatten()

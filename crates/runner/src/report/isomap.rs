@@ -10,6 +10,16 @@ use std::collections::BinaryHeap;
 
 use faer::{Mat, Side};
 
+/// Why an Isomap cannot be fitted.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum IsomapError {
+    #[error("needs at least 3 points of dimension > 0, got {values} values for dimension {dim}")]
+    TooFewPoints { values: usize, dim: usize },
+    /// faer's eigendecomposition error (its Debug text: it has no Display).
+    #[error("eigendecomposition failed: {0}")]
+    Eigen(String),
+}
+
 #[derive(Debug, Clone)]
 pub struct Isomap {
     pub dim: usize,
@@ -62,13 +72,13 @@ fn nearest(
 
 impl Isomap {
     /// Embed `points` (`n x dim`, n >= 3) with a `k`-NN graph.
-    pub fn fit(points: &[f32], dim: usize, k: usize) -> Result<Isomap, String> {
+    pub fn fit(points: &[f32], dim: usize, k: usize) -> Result<Isomap, IsomapError> {
         let n = points.len() / dim.max(1);
         if dim == 0 || n < 3 || points.len() != n * dim {
-            return Err(format!(
-                "isomap needs at least 3 points of dimension > 0, got {} values for dim {dim}",
-                points.len()
-            ));
+            return Err(IsomapError::TooFewPoints {
+                values: points.len(),
+                dim,
+            });
         }
         let k = k.clamp(1, n - 1);
         // Symmetric kNN graph.
@@ -121,7 +131,7 @@ impl Isomap {
         });
         let eig = b
             .self_adjoint_eigen(Side::Lower)
-            .map_err(|e| format!("eigendecomposition failed: {e:?}"))?;
+            .map_err(|e| IsomapError::Eigen(format!("{e:?}")))?;
         let s = eig.S().column_vector();
         let u = eig.U();
         // Eigenvalues come in nondecreasing order: the last two are the largest.

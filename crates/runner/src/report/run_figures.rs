@@ -2,37 +2,40 @@
 //! of the encoded data with planned trees and paths, and episode GIFs.
 
 use std::cell::RefCell;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::rc::Rc;
 
-use elast_control::figures::{DrawnPlan, episode_gif, isomap_figure};
-use elast_control::isomap::{Isomap, LatentIndex};
 use elast_control::{EpisodeTrace, run_episode};
 use elast_learn::LearnedModel;
 use elast_plan::Planner;
 use elast_sim::dataset::{Dataset, sample_frame_indices};
-use elast_sim::make_env;
 use elast_sim::testcases::{TestSuite, suite_name};
+use elast_sim::{SimError, make_env};
 
-use crate::methods::{Shared, elast_agent, planner_config};
-use crate::{Grid, Result, RunError, run_dir, suites_of, test_suite};
-
-fn learn(e: elast_learn::LearnError) -> RunError {
-    RunError::Learn(e)
-}
+use super::figures::{DrawnPlan, episode_gif, isomap_figure};
+use super::htm_figure::run_htm_figure;
+use super::isomap::{Isomap, LatentIndex};
+use crate::grid::Grid;
+use crate::layout::Results;
+use crate::method::Method;
+use crate::method::elast::{Shared, agent as elast_agent, planner_config};
+use crate::suites::suites_of;
+use crate::{Result, RunError};
 
 /// The figures of every (env, seed) run of the grid's share that has
 /// none yet (its first suite's episode GIFs are missing): [`run_figures`]
 /// on that suite with two episodes. Returns the files written.
 pub fn grid_figures(grid: &Grid) -> Result<Vec<PathBuf>> {
-    let figs = grid.out.join("report").join("figures");
+    let figs = grid.out.figures();
     let mut written = Vec::new();
     for (env, seed) in grid.share() {
-        if !run_dir(&grid.out, env, seed).exists() {
+        if !grid.out.run(env, seed).dir().exists() {
             continue;
         }
-        let level = suites_of(env)[0];
-        let prefix = format!("{env}-seed{seed}-{}-case", suite_name(env, level));
+        let Some(first) = suites_of(env).into_iter().next() else {
+            continue;
+        };
+        let prefix = format!("{env}-seed{seed}-{}-case", first.name());
         let done = std::fs::read_dir(&figs).is_ok_and(|d| {
             d.flatten()
                 .any(|e| e.file_name().to_string_lossy().starts_with(&prefix))
@@ -40,42 +43,43 @@ pub fn grid_figures(grid: &Grid) -> Result<Vec<PathBuf>> {
         if done {
             continue;
         }
-        let suite = test_suite(&grid.out, env, level, grid.cases)?;
+        let Some(suite) = grid.suite(env, 0)? else {
+            continue;
+        };
         written.extend(run_figures(&grid.out, env, seed, &suite, 2)?);
     }
     Ok(written)
 }
 
-/// Write the figures of one run into `<out>/report/figures/`; returns their paths.
+/// Writes the figures of one run into the report's figures folder; returns
+/// their paths.
 pub fn run_figures(
-    out: &Path,
+    out: &Results,
     env: &str,
     seed: u64,
     suite: &TestSuite,
     episodes: usize,
 ) -> Result<Vec<PathBuf>> {
-    let dir = run_dir(out, env, seed);
-    let figs = out.join("report").join("figures");
-    std::fs::create_dir_all(&figs).map_err(|e| elast_sim::SimError::io(&figs, e))?;
+    let run = out.run(env, seed);
+    let figs = out.figures();
+    std::fs::create_dir_all(&figs).map_err(|e| SimError::io(&figs, e))?;
     let mut written = Vec::new();
     let tag = format!("{env}-seed{seed}");
-    let curves = dir.join("model").join(elast_learn::CURVES_FILE);
+    let curves = run.elast_curves();
     if curves.exists() {
         let to = figs.join(format!("{tag}-training-curves.png"));
-        std::fs::copy(&curves, &to).map_err(|e| elast_sim::SimError::io(&to, e))?;
+        std::fs::copy(&curves, &to).map_err(|e| SimError::io(&to, e))?;
         written.push(to);
     }
     // HTM's graph and path for the suite's first case (if HTM was trained).
-    written.extend(crate::htm::run_htm_figure(out, env, seed, suite)?);
-    let model_path = dir.join("model").join(elast_learn::MODEL_FILE);
-    let data_path = dir.join("data.npz");
+    written.extend(run_htm_figure(out, env, seed, suite)?);
+    let model_path = run.elast_model();
+    let data_path = run.data();
     if !model_path.exists() || !data_path.exists() {
         return Ok(written);
     }
     let data = Dataset::load(&data_path)?;
-    let model = Rc::new(RefCell::new(
-        LearnedModel::load(&model_path).map_err(learn)?,
-    ));
+    let model = Rc::new(RefCell::new(LearnedModel::load(&model_path)?));
     // Encode a sample of the data (per context, under its own scene code).
     let idx = sample_frame_indices(data.len(), 700, seed);
     let (mut latents, mut positions) = (Vec::new(), Vec::new());
@@ -87,10 +91,9 @@ pub fn run_figures(
             let px = data.meta.image_size * data.meta.image_size * 3;
             model
                 .borrow_mut()
-                .set_scene(&data.context_images[c * px..(c + 1) * px])
-                .map_err(learn)?;
+                .set_scene(&data.context_images[c * px..(c + 1) * px])?;
         }
-        latents.extend(model.borrow().encode(data.frame(t)).map_err(learn)?);
+        latents.extend(model.borrow().encode(data.frame(t))?);
         positions.push(probe.agent_position(data.state(t)));
     }
     let dz = model.borrow().meta().latent_dim;
@@ -105,27 +108,24 @@ pub fn run_figures(
         let mut scene = vec![0u8; px];
         env_r.render_scene(&mut scene)?;
         if per_context {
-            model.borrow_mut().set_scene(&scene).map_err(learn)?;
+            model.borrow_mut().set_scene(&scene)?;
         }
         let mut img = vec![0u8; px];
         env_r.set_state(&d.start)?;
         env_r.render(&mut img)?;
-        let zs = model.borrow().encode(&img).map_err(learn)?;
+        let zs = model.borrow().encode(&img)?;
         env_r.set_state(&d.goal)?;
         env_r.render(&mut img)?;
-        let zg = model.borrow().encode(&img).map_err(learn)?;
-        let mut planner =
-            Planner::new(planner_config(env)).map_err(|e| RunError::Invalid(e.to_string()))?;
+        let zg = model.borrow().encode(&img)?;
+        let mut planner = Planner::new(planner_config(env))?;
         let mut shared = Shared(model.clone());
-        let r = planner
-            .solve_default(&mut shared, &zs, &zg)
-            .map_err(|e| RunError::Invalid(e.to_string()))?;
+        let r = planner.solve_default(&mut shared, &zs, &zg)?;
         plans.push((r, zg));
     }
     if !per_context {
         // One Isomap per scene makes sense only without context (the latent
         // of a context env depends on its scene).
-        let iso = Isomap::fit(&latents, dz, 10).map_err(RunError::Invalid)?;
+        let iso = Isomap::fit(&latents, dz, 10)?;
         let drawn: Vec<DrawnPlan> = plans
             .iter()
             .map(|(r, g)| DrawnPlan {
@@ -145,8 +145,13 @@ pub fn run_figures(
     let mut draw = make_env(env, None, 192)?;
     for case in suite.cases.iter().take(episodes) {
         let mut trace = EpisodeTrace::default();
-        let rec = run_episode(world.as_mut(), &mut agent, case, seed, Some(&mut trace))
-            .map_err(|e| RunError::Invalid(e.to_string()))?;
+        let rec = run_episode(world.as_mut(), &mut agent, case, seed, Some(&mut trace)).map_err(
+            |source| RunError::Episode {
+                method: Method::Elast,
+                case: case.id,
+                source,
+            },
+        )?;
         let verdict = if rec.success { "success" } else { "failure" };
         let to = figs.join(format!("{tag}-{name}-case{}-{verdict}.gif", case.id));
         // The index maps latents of the episode's own scene only without context.

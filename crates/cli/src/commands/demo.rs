@@ -1,0 +1,81 @@
+//! `elast demo`: the main job on block-s with the quick preset, collect to
+//! report, in a few minutes.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::Result;
+
+use elast_runner::report::write_report;
+use elast_runner::{Grid, Method, Results};
+use elast_sim::DEFAULT_RESOLUTION;
+use elast_sim::dataset::Dataset;
+use elast_sim::figures::{dataset_montage, testcase_panels};
+
+use super::reproduce::run_grid;
+
+#[derive(clap::Args)]
+pub struct Args {
+    #[arg(long, default_value = "out/demo")]
+    out: PathBuf,
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Test cases per block-s level.
+    #[arg(long, default_value_t = 4)]
+    cases: usize,
+}
+
+/// Episodes of the demo's dataset. The quick preset's 100 leave ELAST's
+/// latents too coarse to cross the S (0 of 4 medium cases); 400 solve 12 of
+/// the first 20 medium cases with quick training, in under 2 minutes of it.
+const DEMO_EPISODES: usize = 400;
+
+const ENV: &str = "block-s";
+
+pub fn run(a: &Args) -> Result<()> {
+    let began = Instant::now();
+    println!(
+        "elast demo: {ENV}, quick training preset on {DEMO_EPISODES} random episodes, output in {}",
+        a.out.display()
+    );
+    let grid = Grid {
+        envs: vec![ENV.into()],
+        seeds: vec![a.seed],
+        methods: Method::ALL.to_vec(),
+        quick: true,
+        episodes: Some(DEMO_EPISODES),
+        cases: a.cases,
+        out: Results::new(&a.out),
+        shard: (0, 1),
+    };
+    run_grid(&grid)?;
+    // Pictures of the inputs: the dataset's frames and the test cases.
+    let figs = grid.out.figures();
+    let data = Dataset::load(&grid.out.run(ENV, a.seed).data())?;
+    dataset_montage(
+        &data,
+        DEFAULT_RESOLUTION,
+        &figs.join(format!("{ENV}-dataset-frames.png")),
+    )?;
+    for k in 0.. {
+        let Some(suite) = grid.suite(ENV, k)? else {
+            break;
+        };
+        let name = elast_sim::testcases::suite_name(ENV, suite.level.as_deref());
+        testcase_panels(
+            &suite,
+            None,
+            16,
+            160,
+            &figs.join(format!("{name}-testcases.png")),
+        )?;
+    }
+    let report = write_report(&grid.out)?;
+    print!("{}", std::fs::read_to_string(report.join("TABLE1.md"))?);
+    println!(
+        "\ndone in {:.0} s. Open {}/index.html (table, training curves, Isomap with planned trees, episode GIFs).",
+        began.elapsed().as_secs_f64(),
+        report.display()
+    );
+    Ok(())
+}

@@ -1,0 +1,96 @@
+//! `elast eval`: one method on one env's test cases with a run folder's
+//! trained model; one JSON record per cell, in the run folder.
+
+use std::path::PathBuf;
+
+use anyhow::{Result, bail};
+
+use elast_runner::io::write_json;
+use elast_runner::suites::{Generate, SuiteId, load_or_generate, suites_of};
+use elast_runner::{CellSpec, Method, RunLayout, evaluate};
+
+use crate::common::{bar, check_env, default_testcases};
+
+#[derive(clap::Args)]
+pub struct Args {
+    #[arg(long, default_value = "block-s")]
+    env: String,
+    /// Level for block-s (medium, hard); without it, every level.
+    #[arg(long)]
+    level: Option<String>,
+    /// elast, cpc-cem, cpc-bc, htm, visual-bc, random or oracle.
+    #[arg(long, default_value = "elast")]
+    method: Method,
+    /// Run folder holding model/model.safetensors (from `elast reproduce` or
+    /// `elast train --out <run-dir>/model`; visual-bc: visual-bc/model.safetensors
+    /// from `elast reproduce --methods visual-bc`; htm: htm/htm.safetensors from
+    /// `elast reproduce --methods htm`); results go to <run-dir>/eval/.
+    #[arg(long)]
+    run_dir: PathBuf,
+    /// Folder of the test-case files (generated there when missing).
+    #[arg(long, default_value_os_t = default_testcases())]
+    cases: PathBuf,
+    /// Evaluate only the first N test cases.
+    #[arg(long, default_value_t = 100)]
+    n: usize,
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+}
+
+/// Test cases generated when a suite file is missing (the paper's 100).
+const SUITE_SIZE: usize = 100;
+
+pub fn run(a: &Args) -> Result<()> {
+    check_env(&a.env, None)?;
+    let ids = match &a.level {
+        Some(l) => vec![SuiteId {
+            env: a.env.clone(),
+            level: Some(l.clone()),
+        }],
+        None => suites_of(&a.env),
+    };
+    let run = RunLayout::new(&a.run_dir);
+    let model = run.model_of(a.method);
+    if let Some(m) = model.as_ref().filter(|m| !m.exists()) {
+        let how = match a.method {
+            Method::VisualBc | Method::Htm => {
+                format!("elast reproduce --methods {}", a.method)
+            }
+            _ => format!("elast train --data D --out {}", run.elast_dir().display()),
+        };
+        bail!(
+            "{}: no trained {} model (run `{how}`)",
+            m.display(),
+            a.method
+        );
+    }
+    for id in ids {
+        let (mut suite, _) =
+            load_or_generate(&a.cases, &id, a.n.max(SUITE_SIZE), &Generate::default())?;
+        suite.cases.truncate(a.n);
+        let pb = bar(suite.cases.len(), a.method.name());
+        let spec = CellSpec {
+            suite: &suite,
+            method: a.method,
+            model: model.as_deref(),
+            seed: a.seed,
+            layout: None,
+        };
+        let cell = evaluate(&spec, &|k| pb.set_position(k as u64))?;
+        pb.finish_and_clear();
+        let path = run.cell(&id.name(), a.method);
+        write_json(&path, &cell)?;
+        let ok: Vec<_> = cell.episodes.iter().filter(|e| e.success).collect();
+        println!(
+            "{} {}: success {:.2} ({} of {}), mean steps {:.1}: {}",
+            id.name(),
+            a.method,
+            cell.success_rate(),
+            ok.len(),
+            cell.episodes.len(),
+            ok.iter().map(|e| e.steps as f64).sum::<f64>() / ok.len().max(1) as f64,
+            path.display()
+        );
+    }
+    Ok(())
+}

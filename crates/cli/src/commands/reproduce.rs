@@ -1,0 +1,92 @@
+//! `elast reproduce`: the resumable, shardable Table 1 grid, its figures
+//! and the report.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::{Context, Result};
+
+use elast_runner::layout::DEFAULT_RESULTS;
+use elast_runner::report::run_figures::grid_figures;
+use elast_runner::report::write_report;
+use elast_runner::{Grid, Method, Results, reproduce};
+use elast_sim::ENV_NAMES;
+
+use crate::common::{check_env, show_event};
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Envs, comma-separated (default: all five).
+    #[arg(long, value_delimiter = ',')]
+    env: Option<Vec<String>>,
+    /// Methods, comma-separated (default: every method of Table 1:
+    /// elast,cpc-cem,cpc-bc,htm,visual-bc,random,oracle).
+    #[arg(long, value_delimiter = ',')]
+    methods: Option<Vec<Method>>,
+    /// Seeds, comma-separated: each is an independent run (data, training).
+    #[arg(long, value_delimiter = ',', default_value = "0,1,2")]
+    seeds: Vec<u64>,
+    /// Quick presets (small data, short training) for a first look.
+    #[arg(long)]
+    quick: bool,
+    /// Episodes per context of the collected datasets, replacing the
+    /// preset's (100 quick, 1000 or 25 per context full).
+    #[arg(long)]
+    episodes: Option<usize>,
+    /// Test cases per suite.
+    #[arg(long, default_value_t = 100)]
+    cases: usize,
+    /// Take share i of n of the (env, seed) grid, e.g. 0/4.
+    #[arg(long, default_value = "0/1")]
+    shard: String,
+    #[arg(long, default_value = DEFAULT_RESULTS)]
+    out: PathBuf,
+}
+
+pub fn run(a: &Args) -> Result<()> {
+    let envs = a
+        .env
+        .clone()
+        .unwrap_or_else(|| ENV_NAMES.iter().map(|s| s.to_string()).collect());
+    for e in &envs {
+        check_env(e, None)?;
+    }
+    let shard = a
+        .shard
+        .split_once('/')
+        .and_then(|(i, n)| Some((i.trim().parse().ok()?, n.trim().parse().ok()?)))
+        .with_context(|| format!("--shard '{}': expected i/n, e.g. 0/4", a.shard))?;
+    let grid = Grid {
+        envs,
+        seeds: a.seeds.clone(),
+        methods: a.methods.clone().unwrap_or_else(|| Method::ALL.to_vec()),
+        quick: a.quick,
+        episodes: a.episodes,
+        cases: a.cases,
+        out: Results::new(&a.out),
+        shard,
+    };
+    run_grid(&grid)
+}
+
+/// Runs the grid's share, draws the figures its runs lack, writes the report.
+pub fn run_grid(grid: &Grid) -> Result<()> {
+    elast_learn::tune_malloc();
+    let began = Instant::now();
+    reproduce(grid, &|ev| show_event(began, ev))?;
+    let figures = grid_figures(grid)?;
+    if !figures.is_empty() {
+        println!(
+            "[{:>6.0} s] figures: {} written",
+            began.elapsed().as_secs_f64(),
+            figures.len()
+        );
+    }
+    let dir = write_report(&grid.out)?;
+    println!(
+        "report: {}/TABLE1.md and {}/index.html",
+        dir.display(),
+        dir.display()
+    );
+    Ok(())
+}

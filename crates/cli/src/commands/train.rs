@@ -1,0 +1,102 @@
+//! `elast train`: every learned model of ELAST on a dataset.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+
+use elast_learn::{LearnedModel, MODEL_FILE, Precision, Progress, TrainConfig};
+use elast_sim::dataset::Dataset;
+
+use crate::common::check_env;
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Env the dataset comes from (checked against the dataset).
+    #[arg(long)]
+    env: String,
+    /// Dataset (.npz) written by `elast collect`.
+    #[arg(long)]
+    data: PathBuf,
+    /// Output folder (model.safetensors, metrics.json, training-curves.png).
+    #[arg(long)]
+    out: PathBuf,
+    /// The quick preset (about a minute on a `collect --quick` dataset).
+    #[arg(long)]
+    quick: bool,
+    /// Training config as JSON (a full elast_learn::TrainConfig; replaces the preset).
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Seed of every random choice (default: the config's, 0).
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Encoder convolutions: fp32 or bf16.
+    #[arg(long)]
+    precision: Option<Precision>,
+    /// libtorch threads (default: the cores).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Keep this checkpoint's encoder, forward model and context autoencoder
+    /// and retrain only the networks on frozen latents (ensemble, density,
+    /// policy) and the thresholds: for tuning those in minutes.
+    #[arg(long, value_name = "MODEL")]
+    reuse_encoder: Option<PathBuf>,
+}
+
+pub fn run(a: &Args) -> Result<()> {
+    elast_learn::tune_malloc();
+    check_env(&a.env, None)?;
+    let ds = Dataset::load(&a.data)?;
+    if ds.meta.env != a.env {
+        bail!(
+            "{}: holds {} data, not {}",
+            a.data.display(),
+            ds.meta.env,
+            a.env
+        );
+    }
+    let mut cfg = match &a.config {
+        Some(path) => {
+            let text = std::fs::read_to_string(path)
+                .with_context(|| format!("reading {}", path.display()))?;
+            serde_json::from_str::<TrainConfig>(&text)
+                .with_context(|| format!("{}: not a training config", path.display()))?
+        }
+        None if a.quick => TrainConfig::quick(),
+        None => TrainConfig::full(),
+    };
+    if let Some(seed) = a.seed {
+        cfg.seed = seed;
+    }
+    if let Some(p) = a.precision {
+        cfg.encoder.precision = p;
+    }
+    if a.threads.is_some() {
+        cfg.threads = a.threads;
+    }
+    cfg.validate()?;
+    let began = Instant::now();
+    let t = match &a.reuse_encoder {
+        Some(base) => {
+            let base = LearnedModel::load(base)?;
+            elast_learn::retrain_heads_to_dir(base, &ds, &cfg, &a.out, Progress::Bars)?
+        }
+        None => elast_learn::train_to_dir(&ds, &cfg, &a.out, Progress::Bars)?,
+    };
+    let m = &t.report.final_metrics;
+    println!(
+        "trained {} in {:.0} s: InfoNCE top-1 {:.3} (chance {:.3}), density AUC vs shuffled {:.3}, NCE accuracy {:.3}; \
+         tau_t {:.3}, tau_e {:.4}, r_neigh {:.4}\nmodel: {}",
+        t.report.env,
+        began.elapsed().as_secs_f64(),
+        m.val_infonce_top1,
+        m.chance_top1,
+        m.val_density_auc_shuffled,
+        m.val_density_nce_accuracy,
+        t.report.thresholds.tau_t,
+        t.report.thresholds.tau_e,
+        t.report.thresholds.r_neigh,
+        a.out.join(MODEL_FILE).display()
+    );
+    Ok(())
+}

@@ -1,0 +1,183 @@
+//! ELAST-MPC: the ELAST planner in a model-predictive loop (paper Fig. 1c).
+
+use std::time::Instant;
+
+use elast_plan::{LatentModel, Planner, PlannerConfig, Termination, dist};
+
+use crate::agent::{Agent, AgentError, Decision, Encoder, EpisodeSetup, Observation, TargetPolicy};
+
+/// ELAST in model-predictive control (paper Fig. 1c): every step encode the
+/// observation; every `replan_every` steps grow a new tree from the current
+/// latent to the goal's; hand the first path node not yet within reach to the
+/// local policy.
+pub struct ElastAgent<E, M, P> {
+    pub encoder: E,
+    pub model: M,
+    pub policy: P,
+    pub planner: PlannerConfig,
+    pub termination: Termination,
+    /// Replan period `R` (SPEC §5: 1).
+    pub replan_every: usize,
+    /// A path node closer than this to the current latent counts as reached
+    /// (default: the model's `r_neigh`).
+    pub reach_radius: Option<f32>,
+    /// When a replan only finds an approximate path (no node reached the
+    /// goal region) but the plan being followed reached it, keep following
+    /// the old plan. Not in the paper, which is silent on it; the nearest
+    /// node of an approximate tree often lies across a wall from the goal,
+    /// and switching to it strands the agent there (measured in the README).
+    pub keep_exact_plan: bool,
+    /// Iteration budget of a query made while the agent follows no exact
+    /// plan (the first query, and after approximate ones): the tree grows
+    /// until a node reaches the goal region or this many iterations pass.
+    /// `None`: `n_iter`, like every query. Not in the paper; far goals need
+    /// deeper trees than 5000 iterations grow on learned latents (README).
+    pub unsolved_iterations: Option<usize>,
+    name: String,
+    /// The planners of this episode, set up once in `begin` (OMPL style)
+    /// and reseeded per query: the regular one, and the deeper one used
+    /// while no exact plan is held (`unsolved_iterations`).
+    planners: Option<Planners>,
+    goal: Vec<f32>,
+    path: Vec<Vec<f32>>,
+    path_exact: bool,
+    /// Index of the path node being pursued.
+    cursor: usize,
+    since_plan: usize,
+    episode_seed: u64,
+}
+
+impl<E: Encoder, M: LatentModel, P: TargetPolicy> ElastAgent<E, M, P> {
+    pub fn new(encoder: E, model: M, policy: P, planner: PlannerConfig) -> Self {
+        let termination = Termination::from_config(&planner);
+        ElastAgent {
+            encoder,
+            model,
+            policy,
+            planner,
+            termination,
+            replan_every: 1,
+            reach_radius: None,
+            keep_exact_plan: true,
+            unsolved_iterations: None,
+            name: "elast".into(),
+            planners: None,
+            goal: Vec::new(),
+            path: Vec::new(),
+            path_exact: false,
+            cursor: 0,
+            since_plan: 0,
+            episode_seed: 0,
+        }
+    }
+    /// Renames the agent (its records carry the name).
+    pub fn named(mut self, name: &str) -> Self {
+        self.name = name.to_string();
+        self
+    }
+
+    /// The subgoal: the first path node not yet reached. Progress along the
+    /// path only moves forward, so that a node left behind between replans
+    /// never pulls the agent back.
+    fn subgoal(&mut self, z: &[f32]) -> Vec<f32> {
+        let reach = self.reach_radius.unwrap_or(self.model.thresholds().r_neigh);
+        while self.cursor + 1 < self.path.len() && dist(&self.path[self.cursor], z) <= reach {
+            self.cursor += 1;
+        }
+        self.path
+            .get(self.cursor)
+            .cloned()
+            .unwrap_or_else(|| self.goal.clone())
+    }
+}
+
+impl<E: Encoder, M: LatentModel, P: TargetPolicy> Agent for ElastAgent<E, M, P> {
+    fn name(&self) -> &str {
+        &self.name
+    }
+    fn begin(&mut self, setup: &EpisodeSetup) -> Result<(), AgentError> {
+        self.encoder.set_scene(setup.scene_image)?;
+        self.goal = self.encoder.encode(setup.goal_image, 1)?;
+        self.path.clear();
+        self.path_exact = false;
+        self.since_plan = 0;
+        self.episode_seed = setup.seed;
+        // The settings may have changed since the last episode.
+        self.planners = Some(Planners::new(
+            &self.planner,
+            self.termination,
+            self.unsolved_iterations,
+        )?);
+        Ok(())
+    }
+    fn act(&mut self, obs: &Observation) -> Result<Decision, AgentError> {
+        let z = self.encoder.encode(obs.image, 1)?;
+        let mut planning_seconds = None;
+        if self.path.is_empty() || self.since_plan >= self.replan_every {
+            let began = Instant::now();
+            let planners = self
+                .planners
+                .as_mut()
+                .ok_or_else(|| AgentError::model("elast: act before begin"))?;
+            let (planner, termination) = match planners.deep.as_mut() {
+                Some((p, t)) if !self.path_exact => (p, *t),
+                _ => (&mut planners.regular, planners.termination),
+            };
+            planner.reseed(elast_sim::seed::mix(self.episode_seed, obs.step as u64));
+            let result = planner.solve(&mut self.model, &z, &self.goal, termination)?;
+            let keep_old = self.keep_exact_plan && self.path_exact && !result.exact;
+            if !keep_old {
+                self.path = result.path;
+                self.path_exact = result.exact;
+                // The path starts at the tree's root, the current latent.
+                self.cursor = 1.min(self.path.len().saturating_sub(1));
+            }
+            self.since_plan = 0;
+            planning_seconds = Some(began.elapsed().as_secs_f64());
+        }
+        self.since_plan += 1;
+        let target = self.subgoal(&z);
+        let action = self.policy.act(&z, &target)?;
+        Ok(Decision {
+            action,
+            planning_seconds,
+            plan: Some(self.path.clone()),
+            latent: Some(z),
+        })
+    }
+}
+
+/// The planners an episode queries.
+struct Planners {
+    regular: Planner,
+    termination: Termination,
+    /// The deeper search while no exact plan is held, stopping at the goal.
+    deep: Option<(Planner, Termination)>,
+}
+
+impl Planners {
+    fn new(
+        config: &PlannerConfig,
+        termination: Termination,
+        unsolved_iterations: Option<usize>,
+    ) -> Result<Planners, AgentError> {
+        let deep = match unsolved_iterations {
+            Some(n) => {
+                let cfg = PlannerConfig {
+                    n_iter: n,
+                    stop_at_goal: true,
+                    ..config.clone()
+                };
+                let mut t = termination;
+                t.max_iterations = Some(n);
+                Some((Planner::new(cfg).map_err(AgentError::model)?, t))
+            }
+            None => None,
+        };
+        Ok(Planners {
+            regular: Planner::new(config.clone()).map_err(AgentError::model)?,
+            termination,
+            deep,
+        })
+    }
+}

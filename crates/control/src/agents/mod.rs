@@ -1,0 +1,14 @@
+//! The agents built on the planners and policies, one file each:
+//! ELAST-MPC, CEM-MPC, a goal-conditioned policy, random actions, the oracle.
+
+mod cem;
+mod elast;
+mod goal_policy;
+mod oracle;
+mod random;
+
+pub use cem::CemAgent;
+pub use elast::ElastAgent;
+pub use goal_policy::GoalPolicyAgent;
+pub use oracle::OracleAgent;
+pub use random::RandomAgent;

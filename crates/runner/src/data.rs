@@ -1,0 +1,89 @@
+//! Datasets: the size a run or a user asks for, and the run's collection stage.
+
+use std::path::{Path, PathBuf};
+
+use elast_sim::dataset::{CollectSize, CollectSpec, Dataset, collect};
+use elast_sim::{DEFAULT_RESOLUTION, make_env};
+
+use crate::{Result, RunError};
+
+/// A dataset size: a preset, with any of its numbers replaced.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct SizeRequest {
+    /// The quick preset (100 x 25, or 10 x 10 x 20) instead of the paper's.
+    pub quick: bool,
+    /// Episodes (per context on context envs).
+    pub episodes: Option<usize>,
+    /// Contexts (context envs only).
+    pub contexts: Option<usize>,
+    /// Frames per episode.
+    pub episode_len: Option<usize>,
+}
+
+impl SizeRequest {
+    /// The size for `env` (a built-in name, or the name of `layout`).
+    pub fn resolve(&self, env: &str, layout: Option<&Path>) -> Result<CollectSize> {
+        let probe = make_env(env, layout, DEFAULT_RESOLUTION)?;
+        let context_env = probe.context_dim() > 0;
+        let mut size = if self.quick {
+            CollectSize::quick(context_env)
+        } else {
+            CollectSize::paper(context_env)
+        };
+        let positive = |flag: &str, v: usize| {
+            if v == 0 {
+                Err(RunError::Invalid(format!("--{flag} 0: must be positive")))
+            } else {
+                Ok(v)
+            }
+        };
+        if let Some(n) = self.episodes {
+            size.episodes_per_context = positive("episodes", n)?;
+        }
+        if let Some(c) = self.contexts {
+            if !context_env {
+                return Err(RunError::Invalid(format!(
+                    "--contexts is only for context envs (block-param, planar-robot); {env} has none"
+                )));
+            }
+            size.contexts = positive("contexts", c)?;
+        }
+        if let Some(l) = self.episode_len {
+            size.episode_len = positive("episode-len", l)?;
+        }
+        Ok(size)
+    }
+}
+
+/// Collects a dataset and writes it atomically to `out`.
+pub fn collect_to(
+    spec: &CollectSpec,
+    out: &Path,
+    progress: &(dyn Fn(usize) + Sync),
+) -> Result<Dataset> {
+    let data = collect(spec, progress)?;
+    data.save(out)?;
+    Ok(data)
+}
+
+/// Stage: the run's dataset at `path`, of the requested size; returns
+/// whether it was there already.
+pub fn ensure_data(
+    path: &Path,
+    env: &str,
+    seed: u64,
+    size: &SizeRequest,
+) -> Result<(PathBuf, bool)> {
+    if path.exists() {
+        return Ok((path.to_path_buf(), true));
+    }
+    let spec = CollectSpec {
+        env,
+        layout: None,
+        resolution: DEFAULT_RESOLUTION,
+        size: size.resolve(env, None)?,
+        seed,
+    };
+    collect_to(&spec, path, &|_| {})?;
+    Ok((path.to_path_buf(), false))
+}

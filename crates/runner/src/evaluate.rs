@@ -1,0 +1,130 @@
+//! Evaluating one method on one suite: its episodes in parallel, and the
+//! evaluated cell written as a JSON record.
+
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+use rayon::prelude::*;
+
+use elast_control::{EpisodeRecord, run_episode};
+use elast_sim::testcases::{TestSuite, suite_name};
+use elast_sim::{DEFAULT_RESOLUTION, SimError, make_env};
+
+use crate::io::{train_seconds, write_json};
+use crate::layout::RunLayout;
+use crate::method::Method;
+use crate::report::table::CellResult;
+use crate::{Result, RunError};
+
+/// The seed of the episode on case `case` of a run with seed `run_seed`.
+pub fn episode_seed(run_seed: u64, case: usize) -> u64 {
+    elast_sim::seed::mix(run_seed, case as u64)
+}
+
+/// One cell to evaluate.
+#[derive(Clone, Copy)]
+pub struct CellSpec<'a> {
+    pub suite: &'a TestSuite,
+    pub method: Method,
+    /// The method's checkpoint, if it needs one.
+    pub model: Option<&'a Path>,
+    /// The run seed (with the case, the seed of each episode).
+    pub seed: u64,
+    /// A block-world layout replacing the env's built-in one.
+    pub layout: Option<&'a Path>,
+}
+
+/// Evaluates a cell, episodes in parallel. Results do not depend on the
+/// thread count: every episode's randomness comes from its case and the
+/// run seed.
+pub fn evaluate(cell: &CellSpec, done: &(dyn Fn(usize) + Sync)) -> Result<CellResult> {
+    let CellSpec {
+        suite,
+        method,
+        model,
+        seed,
+        layout,
+    } = *cell;
+    let env = suite.env.as_str();
+    let bytes = match (method.needs_model(), model) {
+        (true, Some(p)) => Some(std::fs::read(p).map_err(|e| SimError::io(p, e))?),
+        (true, None) => return Err(RunError::MissingModel { method, path: None }),
+        (false, _) => None,
+    };
+    // Fail here, with the typed error, if the agent or the env cannot be
+    // built at all; the workers then build their own.
+    method.agent(env, layout, bytes.as_deref())?;
+    make_env(env, layout, DEFAULT_RESOLUTION)?;
+    // One libtorch thread per episode worker: episodes are the parallelism.
+    // The caller's setting comes back afterwards.
+    let threads = tch::get_num_threads();
+    tch::set_num_threads(1);
+    let finished = AtomicUsize::new(0);
+    let episodes = suite
+        .cases
+        .par_iter()
+        .map_init(
+            || -> Result<_> {
+                Ok((
+                    method.agent(env, layout, bytes.as_deref())?,
+                    make_env(env, layout, DEFAULT_RESOLUTION)?,
+                ))
+            },
+            |worker, case| -> Result<EpisodeRecord> {
+                let (agent, world) = match worker {
+                    Ok(w) => w,
+                    // Only the first case of a failed worker sees its error.
+                    Err(e) => return Err(std::mem::replace(e, RunError::WorkerFailed)),
+                };
+                let rec = run_episode(
+                    world.as_mut(),
+                    agent.as_mut(),
+                    case,
+                    episode_seed(seed, case.id),
+                    None,
+                )
+                .map_err(|source| RunError::Episode {
+                    method,
+                    case: case.id,
+                    source,
+                })?;
+                done(finished.fetch_add(1, Ordering::Relaxed) + 1);
+                Ok(rec)
+            },
+        )
+        .collect::<Result<Vec<_>>>();
+    tch::set_num_threads(threads);
+    Ok(CellResult {
+        suite: suite_name(&suite.env, suite.level.as_deref()),
+        method,
+        seed,
+        episodes: episodes?,
+        train_seconds: model
+            .filter(|_| method.needs_model())
+            .and_then(train_seconds),
+    })
+}
+
+/// Stage: one evaluated cell of a run, written as JSON; returns its path and
+/// whether it was there already.
+pub fn ensure_cell(
+    run: &RunLayout,
+    suite: &TestSuite,
+    method: Method,
+    model: Option<&Path>,
+    seed: u64,
+) -> Result<(PathBuf, bool)> {
+    let path = run.cell(&suite_name(&suite.env, suite.level.as_deref()), method);
+    if path.exists() {
+        return Ok((path, true));
+    }
+    let spec = CellSpec {
+        suite,
+        method,
+        model,
+        seed,
+        layout: None,
+    };
+    write_json(&path, &evaluate(&spec, &|_| {})?)?;
+    Ok((path, false))
+}

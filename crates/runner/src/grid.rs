@@ -1,0 +1,166 @@
+//! The experiment grid of SPEC §7: for every (env, seed) collect the data,
+//! train the models the methods need, and evaluate every method on the
+//! fixed test cases. Every (env, seed) pair is independent, with its own
+//! folder; `shard (i, n)` takes every n-th pair, so a cluster job array can
+//! run the grid. Every stage writes its artifact atomically and is skipped
+//! when the artifact is already there, so an interrupted run resumes where
+//! it stopped.
+
+use elast_learn::Progress;
+use elast_sim::testcases::TestSuite;
+
+use crate::data::{SizeRequest, ensure_data};
+use crate::evaluate::ensure_cell;
+use crate::io::read_json;
+use crate::layout::Results;
+use crate::method::{Method, Stage, TrainPlan};
+use crate::report::table::CellResult;
+use crate::suites::{Generate, load_or_generate, suites_of};
+use crate::{Result, RunError};
+
+/// What to run.
+#[derive(Debug, Clone)]
+pub struct Grid {
+    pub envs: Vec<String>,
+    pub seeds: Vec<u64>,
+    pub methods: Vec<Method>,
+    /// Quick presets (small data, short training) instead of the paper's.
+    pub quick: bool,
+    /// Episodes (per context, on context envs) of the collected datasets,
+    /// replacing the preset's: `elast demo` trains the quick preset on 400
+    /// block-s episodes instead of 100, enough for ELAST to cross the S.
+    pub episodes: Option<usize>,
+    /// Test cases per suite (100 in the paper).
+    pub cases: usize,
+    pub out: Results,
+    /// `(i, n)`: run the pairs whose index is `i` modulo `n`.
+    pub shard: (usize, usize),
+}
+
+impl Grid {
+    /// The (env, seed) pairs of this shard: every `n`-th of the grid's
+    /// pairs (envs outer, seeds inner), starting at the `i`-th.
+    pub fn share(&self) -> Vec<(&str, u64)> {
+        let (i, n) = self.shard;
+        self.envs
+            .iter()
+            .flat_map(|e| self.seeds.iter().map(move |&s| (e.as_str(), s)))
+            .enumerate()
+            .filter(|(k, _)| n > 0 && k % n == i)
+            .map(|(_, p)| p)
+            .collect()
+    }
+
+    /// The first `cases` test cases of a suite of the grid's results folder.
+    pub fn suite(&self, env: &str, index: usize) -> Result<Option<TestSuite>> {
+        let Some(id) = suites_of(env).into_iter().nth(index) else {
+            return Ok(None);
+        };
+        let (suite, _) =
+            load_or_generate(&self.out.testcases(), &id, self.cases, &Generate::default())?;
+        Ok(Some(suite))
+    }
+}
+
+/// Events the caller may show (progress lines).
+pub enum Event<'a> {
+    Stage {
+        env: &'a str,
+        seed: u64,
+        stage: &'a str,
+        skipped: bool,
+    },
+    Cell {
+        env: &'a str,
+        seed: u64,
+        suite: &'a str,
+        method: Method,
+        success: Option<f64>,
+    },
+}
+
+/// Runs the grid's share: data, models, every cell. Already finished stages
+/// are found and not redone.
+pub fn reproduce(grid: &Grid, on: &dyn Fn(Event)) -> Result<()> {
+    let (i, n) = grid.shard;
+    if n == 0 || i >= n {
+        return Err(RunError::Invalid(format!(
+            "--shard {i}/{n}: need 0 <= i < n"
+        )));
+    }
+    let size = SizeRequest {
+        quick: grid.quick,
+        episodes: grid.episodes,
+        ..SizeRequest::default()
+    };
+    for (env, seed) in grid.share() {
+        let run = grid.out.run(env, seed);
+        let (data, had) = ensure_data(&run.data(), env, seed, &size)?;
+        let stage = |stage, skipped| {
+            on(Event::Stage {
+                env,
+                seed,
+                stage,
+                skipped,
+            })
+        };
+        stage("collect", had);
+        let plan = TrainPlan {
+            run: &run,
+            data: &data,
+            seed,
+            quick: grid.quick,
+            progress: Progress::Bars,
+        };
+        for s in Stage::needed_by(&grid.methods) {
+            let (_, had) = s.ensure(&plan)?;
+            stage(s.label(), had);
+        }
+        for id in suites_of(env) {
+            let (suite, _) =
+                load_or_generate(&grid.out.testcases(), &id, grid.cases, &Generate::default())?;
+            let name = id.name();
+            for &method in &grid.methods {
+                let model = run.model_of(method);
+                let (path, _) = ensure_cell(&run, &suite, method, model.as_deref(), seed)?;
+                let success = read_json::<CellResult>(&path)
+                    .ok()
+                    .map(|c| c.success_rate());
+                on(Event::Cell {
+                    env,
+                    seed,
+                    suite: &name,
+                    method,
+                    success,
+                });
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Every cell under the results folder's runs.
+pub fn load_cells(out: &Results) -> Result<Vec<CellResult>> {
+    let mut paths = Vec::new();
+    let list = |dir: &std::path::Path| -> Vec<std::path::PathBuf> {
+        std::fs::read_dir(dir)
+            .into_iter()
+            .flatten()
+            .flatten()
+            .map(|e| e.path())
+            .collect()
+    };
+    for env in list(&out.runs()) {
+        for seed in list(&env) {
+            for suite in list(&seed.join("eval")) {
+                paths.extend(
+                    list(&suite)
+                        .into_iter()
+                        .filter(|p| p.extension().is_some_and(|e| e == "json")),
+                );
+            }
+        }
+    }
+    paths.sort();
+    paths.iter().map(|p| read_json(p)).collect()
+}

@@ -1,0 +1,50 @@
+//! Writing the runner's JSON records atomically, and the timing beside a model.
+
+use std::path::Path;
+use std::time::Instant;
+
+use serde::{Deserialize, Serialize};
+
+use crate::{Result, RunError};
+
+/// Writes `value` as pretty JSON, atomically.
+pub fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<()> {
+    let text = serde_json::to_vec_pretty(value).map_err(|source| RunError::Json {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    elast_sim::io::write_atomic(path, &text).map_err(|e| elast_sim::SimError::io(path, e))?;
+    Ok(())
+}
+
+/// Reads a JSON record.
+pub fn read_json<T: for<'de> Deserialize<'de>>(path: &Path) -> Result<T> {
+    let text = std::fs::read_to_string(path).map_err(|e| elast_sim::SimError::io(path, e))?;
+    serde_json::from_str(&text).map_err(|source| RunError::Json {
+        path: path.to_path_buf(),
+        source,
+    })
+}
+
+/// How long a model took to train (`timing.json` beside it).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct Timing {
+    pub train_seconds: f64,
+}
+
+/// Writes the training time since `began` to `path`.
+pub fn write_timing(path: &Path, began: Instant) -> Result<()> {
+    write_json(
+        path,
+        &Timing {
+            train_seconds: began.elapsed().as_secs_f64(),
+        },
+    )
+}
+
+/// The training time recorded beside a model file, if any.
+pub fn train_seconds(model: &Path) -> Option<f64> {
+    read_json::<Timing>(&model.with_file_name("timing.json"))
+        .ok()
+        .map(|t| t.train_seconds)
+}

@@ -1,0 +1,150 @@
+//! ELAST-MPC (paper Fig. 1c) on the learned models: the training stage of
+//! the ELAST checkpoint, the runner's planner settings and the agent.
+
+use std::cell::RefCell;
+use std::rc::Rc;
+use std::time::Instant;
+
+use elast_control::agents::ElastAgent;
+use elast_control::{AgentError, Encoder, TargetPolicy};
+use elast_learn::{LearnedModel, TrainConfig, train_to_dir};
+use elast_plan::{LatentModel, ModelError, ModelThresholds, PlannerConfig};
+use elast_sim::dataset::Dataset;
+
+use super::TrainPlan;
+use crate::Result;
+use crate::io::write_timing;
+use crate::layout::timing_file;
+
+/// The paper's Table 1 row (BlockS medium, hard, BlockAsym, BlockParam,
+/// PlanarRobot, CableEnv).
+pub const PAPER: [(f64, f64); 6] = [
+    (0.97, 0.01),
+    (0.91, 0.04),
+    (0.99, 0.0),
+    (0.81, 0.03),
+    (0.76, 0.0),
+    (0.93, 0.01),
+];
+
+/// `r_discard / r_neigh` of the runner's ELAST (the paper's is 0.25).
+pub const ELAST_DISCARD_FACTOR: f32 = 0.75;
+
+/// While ELAST-MPC follows no exact plan, a query may grow its tree up to
+/// this many times `n_iter` iterations, stopping at the first node in the
+/// goal region (`ElastAgent::unsolved_iterations`).
+pub const ELAST_UNSOLVED_ITERATIONS_FACTOR: usize = 4;
+
+/// Paper A.3.2: 2500 iterations for the context envs (block-param,
+/// planar-robot) and the cable, 5000 otherwise. `r_discard` is 0.75
+/// `r_neigh` instead of Table 4's 0.25: on the learned block-s latents the
+/// paper's value fills the lanes with nodes that differ only off the data
+/// manifold, and the tree rarely reaches a goal past a wall (README,
+/// "Design choices", has the measurements).
+pub fn planner_config(env: &str) -> PlannerConfig {
+    use elast_sim::EnvKind::{BlockParam, Cable, PlanarRobot};
+    let short = matches!(
+        elast_sim::EnvKind::from_name(env),
+        Some(BlockParam | PlanarRobot | Cable)
+    );
+    PlannerConfig {
+        n_iter: if short { 2500 } else { 5000 },
+        r_discard_factor: Some(ELAST_DISCARD_FACTOR),
+        ..PlannerConfig::default()
+    }
+}
+
+/// Stage: the run's ELAST checkpoint (quick or full preset, the run seed).
+pub fn ensure_model(plan: &TrainPlan) -> Result<(std::path::PathBuf, bool)> {
+    let path = plan.run.elast_model();
+    if path.exists() {
+        return Ok((path, true));
+    }
+    let ds = Dataset::load(plan.data)?;
+    let mut cfg = if plan.quick {
+        TrainConfig::quick()
+    } else {
+        TrainConfig::full()
+    };
+    cfg.seed = plan.seed;
+    let began = Instant::now();
+    let dir = plan.run.elast_dir();
+    train_to_dir(&ds, &cfg, &dir, plan.progress)?;
+    write_timing(&timing_file(&dir), began)?;
+    Ok((path, false))
+}
+
+/// One trained model shared by an agent's encoder, latent model and policy
+/// (they are one object in three roles; an agent lives on one thread).
+#[derive(Clone)]
+pub struct Shared(pub Rc<RefCell<LearnedModel>>);
+
+/// Decodes an ELAST checkpoint for one agent.
+pub fn shared(bytes: &[u8]) -> Result<Shared> {
+    Ok(Shared(Rc::new(RefCell::new(LearnedModel::from_bytes(
+        bytes,
+    )?))))
+}
+
+impl Encoder for Shared {
+    fn latent_dim(&self) -> usize {
+        self.0.borrow().meta().latent_dim
+    }
+    fn set_scene(&mut self, scene: &[u8]) -> std::result::Result<(), AgentError> {
+        let mut m = self.0.borrow_mut();
+        if m.meta().context_dim > 0 {
+            m.set_scene(scene).map_err(AgentError::model)?;
+        }
+        Ok(())
+    }
+    fn encode(&mut self, images: &[u8], _n: usize) -> std::result::Result<Vec<f32>, AgentError> {
+        self.0.borrow().encode(images).map_err(AgentError::model)
+    }
+}
+
+impl TargetPolicy for Shared {
+    fn act(&mut self, z: &[f32], target: &[f32]) -> std::result::Result<Vec<f32>, AgentError> {
+        let mut m = self.0.borrow_mut();
+        let mut a = vec![0.0; m.meta().action_dim];
+        m.act(z, target, &mut a).map_err(AgentError::model)?;
+        Ok(a)
+    }
+}
+
+impl LatentModel for Shared {
+    fn latent_dim(&self) -> usize {
+        self.0.borrow().meta().latent_dim
+    }
+    fn action_dim(&self) -> usize {
+        self.0.borrow().meta().action_dim
+    }
+    fn thresholds(&self) -> ModelThresholds {
+        self.0.borrow().thresholds()
+    }
+    fn expand(
+        &mut self,
+        z: &[f32],
+        a: &[f32],
+        next: &mut [f32],
+        u: &mut [f32],
+    ) -> std::result::Result<(), ModelError> {
+        self.0.borrow_mut().expand(z, a, next, u)
+    }
+    fn log_density(
+        &mut self,
+        z: &[f32],
+        z_next: &[f32],
+        out: &mut [f32],
+    ) -> std::result::Result<(), ModelError> {
+        self.0.borrow_mut().log_density(z, z_next, out)
+    }
+}
+
+/// The runner's ELAST-MPC agent on a shared learned model: the env's
+/// planner settings, searching longer while it holds no exact plan.
+pub fn agent(m: Shared, env: &str) -> ElastAgent<Shared, Shared, Shared> {
+    let cfg = planner_config(env);
+    let mut agent = ElastAgent::new(m.clone(), m.clone(), m, cfg.clone());
+    agent.unsolved_iterations = Some(ELAST_UNSOLVED_ITERATIONS_FACTOR * cfg.n_iter);
+    agent
+}

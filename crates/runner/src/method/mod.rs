@@ -1,0 +1,192 @@
+//! The methods of Table 1, one file each: what it needs trained, where its
+//! files live ([`crate::layout::RunLayout::model_of`]) and its agent.
+//!
+//! A method is a [`Method`]; its name is parsed in one place
+//! ([`Method::from_str`]) and written by [`Method::name`] (the names of
+//! records, tables and the command line: `elast`, `cpc-cem`, ...).
+
+pub mod cpc_bc;
+pub mod cpc_cem;
+pub mod elast;
+pub mod htm;
+pub mod oracle;
+pub mod random;
+pub mod visual_bc;
+
+use std::fmt;
+use std::path::{Path, PathBuf};
+use std::str::FromStr;
+
+use serde::{Deserialize, Serialize};
+
+use elast_control::Agent;
+use elast_learn::Progress;
+
+use crate::layout::RunLayout;
+use crate::{Result, RunError};
+
+/// A method of Table 1.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Method {
+    Elast,
+    CpcCem,
+    CpcBc,
+    Htm,
+    VisualBc,
+    Random,
+    Oracle,
+}
+
+impl Method {
+    /// Every method, in Table 1's row order (ours first, the oracle last).
+    pub const ALL: [Method; 7] = [
+        Method::Elast,
+        Method::CpcCem,
+        Method::CpcBc,
+        Method::Htm,
+        Method::VisualBc,
+        Method::Random,
+        Method::Oracle,
+    ];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::Elast => "elast",
+            Method::CpcCem => "cpc-cem",
+            Method::CpcBc => "cpc-bc",
+            Method::Htm => "htm",
+            Method::VisualBc => "visual-bc",
+            Method::Random => "random",
+            Method::Oracle => "oracle",
+        }
+    }
+
+    /// Whether the method acts with a trained model.
+    pub fn needs_model(self) -> bool {
+        !matches!(self, Method::Random | Method::Oracle)
+    }
+
+    /// Whether it runs on the ELAST checkpoint (encoder `phi` and its heads).
+    pub fn uses_elast_model(self) -> bool {
+        matches!(self, Method::Elast | Method::CpcCem | Method::CpcBc)
+    }
+
+    /// The paper's Table 1 row of the method (mean, std per column), if the
+    /// paper has one.
+    pub fn paper_row(self) -> Option<[(f64, f64); 6]> {
+        match self {
+            Method::Elast => Some(elast::PAPER),
+            Method::CpcCem => Some(cpc_cem::PAPER),
+            Method::CpcBc => Some(cpc_bc::PAPER),
+            Method::Htm => Some(htm::PAPER),
+            Method::VisualBc => Some(visual_bc::PAPER),
+            Method::Random => Some(random::PAPER),
+            Method::Oracle => None,
+        }
+    }
+
+    /// The method's agent for `env` (with its block-world `layout`, if not
+    /// the built-in one; only the oracle looks at the world itself).
+    /// `model` is its checkpoint's bytes (each worker thread decodes its own
+    /// copy).
+    pub fn agent(
+        self,
+        env: &str,
+        layout: Option<&Path>,
+        model: Option<&[u8]>,
+    ) -> Result<Box<dyn Agent>> {
+        let bytes = || {
+            model.ok_or(RunError::MissingModel {
+                method: self,
+                path: None,
+            })
+        };
+        Ok(match self {
+            Method::Elast => Box::new(elast::agent(elast::shared(bytes()?)?, env)),
+            Method::CpcCem => cpc_cem::agent(bytes()?)?,
+            Method::CpcBc => cpc_bc::agent(bytes()?)?,
+            Method::VisualBc => visual_bc::agent(bytes()?)?,
+            Method::Htm => htm::agent(bytes()?)?,
+            Method::Random => random::agent(),
+            Method::Oracle => oracle::agent(env, layout)?,
+        })
+    }
+}
+
+impl fmt::Display for Method {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl FromStr for Method {
+    type Err = RunError;
+    fn from_str(s: &str) -> Result<Method> {
+        Method::ALL
+            .into_iter()
+            .find(|m| m.name() == s)
+            .ok_or_else(|| RunError::UnknownMethod {
+                name: s.to_string(),
+                known: Method::ALL.map(Method::name).join(", "),
+            })
+    }
+}
+
+/// What a run trains, and how.
+#[derive(Clone, Copy)]
+pub struct TrainPlan<'a> {
+    pub run: &'a RunLayout,
+    pub data: &'a Path,
+    pub seed: u64,
+    pub quick: bool,
+    pub progress: Progress,
+}
+
+/// One training stage of a run, in the order a run trains them (Visual-BC
+/// after ELAST: on context envs it borrows ELAST's context autoencoder).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Stage {
+    /// The ELAST checkpoint (for ELAST, CPC-CEM and CPC-BC: it holds the
+    /// CPC-BC goal policy too).
+    Elast,
+    VisualBc,
+    Htm,
+}
+
+impl Stage {
+    /// The stages `methods` need, in training order.
+    pub fn needed_by(methods: &[Method]) -> Vec<Stage> {
+        let any = |f: fn(Method) -> bool| methods.iter().any(|&m| f(m));
+        let mut stages = Vec::new();
+        if any(Method::uses_elast_model) {
+            stages.push(Stage::Elast);
+        }
+        if any(|m| m == Method::VisualBc) {
+            stages.push(Stage::VisualBc);
+        }
+        if any(|m| m == Method::Htm) {
+            stages.push(Stage::Htm);
+        }
+        stages
+    }
+
+    /// The name of the stage in progress lines.
+    pub fn label(self) -> &'static str {
+        match self {
+            Stage::Elast => "train",
+            Stage::VisualBc => "train visual-bc",
+            Stage::Htm => "train htm",
+        }
+    }
+
+    /// Trains the stage unless its artifact is there; returns the artifact
+    /// and whether it was already there.
+    pub fn ensure(self, plan: &TrainPlan) -> Result<(PathBuf, bool)> {
+        match self {
+            Stage::Elast => elast::ensure_model(plan),
+            Stage::VisualBc => visual_bc::ensure_model(plan),
+            Stage::Htm => htm::ensure_model(plan),
+        }
+    }
+}

@@ -1,0 +1,23 @@
+//! The oracle (not in the paper): A* on the true state with the true
+//! dynamics, replanned whenever the state leaves the plan; Table 1's
+//! upper-bound row.
+
+use std::path::Path;
+
+use elast_control::Agent;
+use elast_control::agents::OracleAgent;
+use elast_sim::make_env;
+
+use crate::Result;
+
+/// Resolution of the oracle's search env: it never renders, so the
+/// smallest image that builds an env will do.
+const SEARCH_RESOLUTION: usize = 32;
+
+pub fn agent(env: &str, layout: Option<&Path>) -> Result<Box<dyn Agent>> {
+    Ok(Box::new(OracleAgent::new(make_env(
+        env,
+        layout,
+        SEARCH_RESOLUTION,
+    )?)))
+}

@@ -1,0 +1,143 @@
+//! Test suites: which suites a request names, and each suite's file, loaded
+//! and checked when it is there, generated (from the fixed test seed) and
+//! written when it is not. One place for the grid and every command.
+
+use std::path::Path;
+
+use elast_sim::testcases::{SUITES, TEST_SEED, TestSuite, generate, levels, suite_name};
+
+use crate::layout::suite_file;
+use crate::{Result, RunError};
+
+/// A suite: an env and, for block-s, a level.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct SuiteId {
+    pub env: String,
+    pub level: Option<String>,
+}
+
+impl SuiteId {
+    pub fn name(&self) -> String {
+        suite_name(&self.env, self.level.as_deref())
+    }
+}
+
+/// The suites of one env: one per level, or its only one.
+pub fn suites_of(env: &str) -> Vec<SuiteId> {
+    let l = levels(env);
+    let id = |level: Option<&str>| SuiteId {
+        env: env.to_string(),
+        level: level.map(str::to_string),
+    };
+    if l.is_empty() {
+        vec![id(None)]
+    } else {
+        l.iter().map(|x| id(Some(x))).collect()
+    }
+}
+
+/// The suites a command addresses: every suite (`all`), one level of
+/// `env`, or every level of it.
+pub fn select(env: &str, level: Option<&str>, all: bool) -> Result<Vec<SuiteId>> {
+    if all {
+        return Ok(SUITES
+            .iter()
+            .map(|(e, l)| SuiteId {
+                env: e.to_string(),
+                level: l.map(str::to_string),
+            })
+            .collect());
+    }
+    match level {
+        None => Ok(suites_of(env)),
+        Some(l) => {
+            let lv = levels(env);
+            if !lv.contains(&l) {
+                return Err(RunError::Invalid(format!(
+                    "level '{l}' is not a level of {env} (levels: {})",
+                    if lv.is_empty() {
+                        "none".into()
+                    } else {
+                        lv.join(", ")
+                    }
+                )));
+            }
+            Ok(vec![SuiteId {
+                env: env.to_string(),
+                level: Some(l.to_string()),
+            }])
+        }
+    }
+}
+
+/// How to make a suite that is not there yet.
+#[derive(Clone, Copy)]
+pub struct Generate<'a> {
+    /// A block-world layout replacing the env's built-in one.
+    pub layout: Option<&'a Path>,
+    pub seed: u64,
+    pub progress: &'a (dyn Fn(usize) + Sync),
+}
+
+impl Default for Generate<'_> {
+    fn default() -> Self {
+        Generate {
+            layout: None,
+            seed: TEST_SEED,
+            progress: &|_| {},
+        }
+    }
+}
+
+/// Generates the suite's `n` cases and writes them into `dir`.
+pub fn generate_into(dir: &Path, id: &SuiteId, n: usize, how: &Generate) -> Result<TestSuite> {
+    let suite = generate(
+        &id.env,
+        id.level.as_deref(),
+        how.layout,
+        n,
+        how.seed,
+        how.progress,
+    )?;
+    suite.save(&suite_file(dir, &id.name()))?;
+    Ok(suite)
+}
+
+/// The suite's first `n` cases from its file in `dir` (checked: its env and
+/// level, and that it holds `n` cases), generated and written if missing.
+/// Returns the suite and whether it was generated.
+pub fn load_or_generate(
+    dir: &Path,
+    id: &SuiteId,
+    n: usize,
+    how: &Generate,
+) -> Result<(TestSuite, bool)> {
+    let path = suite_file(dir, &id.name());
+    if !path.exists() {
+        return Ok((generate_into(dir, id, n, how)?, true));
+    }
+    let mut s = load(dir, id)?;
+    if s.cases.len() < n {
+        return Err(RunError::SuiteMismatch {
+            path,
+            found: format!("{} cases", s.cases.len()),
+            expected: format!("at least {n}"),
+        });
+    }
+    s.cases.truncate(n);
+    Ok((s, false))
+}
+
+/// The suite's file in `dir`, checked to hold the suite's env and level.
+pub fn load(dir: &Path, id: &SuiteId) -> Result<TestSuite> {
+    let path = suite_file(dir, &id.name());
+    let s = TestSuite::load(&path)?;
+    if s.env != id.env || s.level != id.level {
+        return Err(RunError::SuiteMismatch {
+            path,
+            found: format!("test cases of {} {:?}", s.env, s.level),
+            expected: format!("{} {:?}", id.env, id.level),
+        });
+    }
+    Ok(s)
+}
