@@ -3,8 +3,8 @@
 //! `cargo bench -p elast-sim --bench cable`; the target is under 500 us for
 //! `step_render` (2,000 steps/s on one core).
 
-use elast_sim::Env;
 use elast_sim::cable::CableEnv;
+use elast_sim::{DEFAULT_RESOLUTION as RES, Env};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
@@ -15,7 +15,7 @@ fn main() {
 /// A settled random configuration and a cycle of actions that keeps the cable
 /// moving (and now and then pressing on the pole or a wall).
 fn setup() -> (CableEnv, Vec<[f32; 2]>, Vec<u8>) {
-    let mut env = match CableEnv::new(64) {
+    let mut env = match CableEnv::new(RES) {
         Ok(env) => env,
         Err(e) => panic!("{e}"),
     };
@@ -24,7 +24,7 @@ fn setup() -> (CableEnv, Vec<[f32; 2]>, Vec<u8>) {
         let t = i as f32 * 0.3;
         [t.cos(), (1.7 * t).sin()]
     });
-    (env, actions.collect(), vec![0; 64 * 64 * 3])
+    (env, actions.collect(), vec![0; RES * RES * 3])
 }
 
 #[divan::bench]

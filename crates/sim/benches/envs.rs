@@ -3,7 +3,7 @@
 //! `cargo bench -p elast-sim --bench envs`
 
 use elast_sim::dataset::{CollectSize, CollectSpec, collect, random_actions};
-use elast_sim::make_env;
+use elast_sim::{DEFAULT_RESOLUTION as RES, make_env};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
@@ -16,11 +16,11 @@ const STEPS: usize = 1000;
 /// 1000 steps, each followed by a 64x64 render; throughput in steps.
 #[divan::bench(args = ["block-s", "block-asym", "block-param", "planar-robot"])]
 fn step_and_render(bencher: divan::Bencher, env: &str) {
-    let mut e = make_env(env, None, 64).unwrap();
+    let mut e = make_env(env, None, RES).unwrap();
     let mut rng = ChaCha8Rng::seed_from_u64(0);
     e.sample_context(&mut rng);
     let actions = random_actions(&mut rng, 2, STEPS);
-    let mut img = vec![0u8; 64 * 64 * 3];
+    let mut img = vec![0u8; RES * RES * 3];
     bencher
         .counter(divan::counter::ItemsCount::new(STEPS))
         .bench_local(|| {
@@ -39,7 +39,7 @@ fn collect_full_block_s() {
     let spec = CollectSpec {
         env: "block-s",
         layout: None,
-        resolution: 64,
+        resolution: RES,
         size: CollectSize::paper(false),
         seed: 0,
     };

@@ -12,6 +12,7 @@ pub mod arm;
 pub mod block;
 pub mod cable;
 pub mod dataset;
+mod draft;
 pub mod env;
 mod error;
 pub mod figures;
@@ -21,11 +22,12 @@ pub mod npz;
 pub mod oracle;
 pub mod registry;
 pub mod render;
+pub mod seed;
 pub mod testcases;
 
 pub use env::{ContextParams, Env, StepInfo, sanitize_action};
 pub use error::SimError;
-pub use registry::{ENV_NAMES, make_env};
+pub use registry::{DEFAULT_RESOLUTION, ENV_NAMES, make_env};
 
 /// Crate version, recorded in dataset and test-case metadata.
 pub const VERSION: &str = env!("CARGO_PKG_VERSION");

@@ -16,6 +16,7 @@ pub const ENV_NAMES: [&str; 5] = [
     "cable",
 ];
 
+/// The image side, in pixels, of every observation the paper uses (64 x 64 RGB).
 pub const DEFAULT_RESOLUTION: usize = 64;
 
 /// Build an environment by name. `layout` replaces the built-in layout of a

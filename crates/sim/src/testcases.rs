@@ -3,17 +3,7 @@
 
 use serde::{Deserialize, Serialize};
 
-/// One test case before it is checked and numbered.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct TestCaseDraft {
-    /// True context parameters (empty without context).
-    pub context: Vec<f32>,
-    pub start: Vec<f32>,
-    pub goal: Vec<f32>,
-    /// Actions (each `action_dim` long) that, replayed from `start` in the
-    /// simulator, meet the success test for `goal`.
-    pub witness: Vec<Vec<f32>>,
-}
+pub use crate::draft::TestCaseDraft;
 
 use std::path::Path;
 
@@ -235,7 +225,7 @@ pub fn generate(
         }
         _ => {}
     }
-    let mut env = make_env(env_name, layout, 64)?;
+    let mut env = make_env(env_name, layout, crate::DEFAULT_RESOLUTION)?;
     let max_steps = env.max_steps();
     let mut cases = Vec::with_capacity(n);
     let mut attempt = 0u64;

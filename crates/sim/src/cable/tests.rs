@@ -1,0 +1,488 @@
+//! Unit tests of the cable env: physics invariants, determinism, state
+//! round trips, rendering, and the test-case sampler.
+
+use proptest::prelude::*;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+use super::env::*;
+use super::physics::*;
+use super::testcase::{drive, side_start};
+use super::*;
+use crate::render::{OBSTACLE, WHITE, world_to_pixel};
+use crate::{DEFAULT_RESOLUTION as RES, Env, SimError, StepInfo};
+
+fn env() -> CableEnv {
+    match CableEnv::new(RES) {
+        Ok(e) => e,
+        Err(e) => panic!("{e}"),
+    }
+}
+
+fn seeded(seed: u64) -> (CableEnv, ChaCha8Rng) {
+    let mut e = env();
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    e.reset(&mut rng);
+    (e, rng)
+}
+
+fn image(e: &mut CableEnv) -> Vec<u8> {
+    let mut out = vec![0; RES * RES * 3];
+    if let Err(err) = e.render(&mut out) {
+        panic!("{err}");
+    }
+    out
+}
+
+/// Largest joint error and smallest distance from the pole centre to a
+/// segment axis.
+fn joint_and_pole(n: &Nodes) -> (f32, f32) {
+    (0..SEGMENTS).fold((0.0f32, f32::INFINITY), |(j, p), k| {
+        let err = (norm(sub(n[k + 1], n[k])) - SEGMENT_LENGTH).abs();
+        (j.max(err), p.min(segment_origin_distance(n[k], n[k + 1])))
+    })
+}
+
+/// Checks every step of a run must pass; returns a description of the
+/// first violation.
+fn check_invariants(e: &CableEnv) -> Result<(), String> {
+    let (joint, pole) = joint_and_pole(&e.nodes);
+    if joint >= 0.02 {
+        return Err(format!("joint error {joint}"));
+    }
+    // The capsule surface may dip into the pole by the contact tolerance,
+    // far less than the cable radius; the axis must stay outside it.
+    if pole < POLE_RADIUS {
+        return Err(format!("segment axis {pole} from the pole centre"));
+    }
+    if norm(e.nodes[0]) < GRIPPER_POLE_CLEARANCE - 1e-5 {
+        return Err(format!(
+            "gripper {:?} inside the pole clearance",
+            e.nodes[0]
+        ));
+    }
+    nodes_from_slice(&e.state())
+        .map(|_| ())
+        .map_err(|err| err.to_string())
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 16, ..ProptestConfig::default() })]
+
+    /// Random action sequences, clipped ones included, never tear the
+    /// cable, push it into the pole or out of the workspace. Half of the
+    /// moves aim the gripper at the pole centre (plus noise), so that the
+    /// cable is dragged round and pressed onto the pole, not only moved
+    /// about in free space.
+    #[test]
+    fn cable_stays_joined_and_outside_the_pole(
+        seed in any::<u64>(),
+        actions in prop::collection::vec((any::<bool>(), -1.5f32..1.5, -1.5f32..1.5), 30),
+    ) {
+        let (mut e, _) = seeded(seed);
+        prop_assert!(check_invariants(&e).is_ok(), "after reset: {:?}", check_invariants(&e));
+        for (t, (at_pole, x, y)) in actions.into_iter().enumerate() {
+            let a = if at_pole {
+                let g = e.nodes[0];
+                let to = action_toward(g, [0.0, 0.0]);
+                [to[0] + 0.5 * x, to[1] + 0.5 * y]
+            } else {
+                [x, y]
+            };
+            let info = e.step(&a);
+            prop_assert!(info.is_ok());
+            let res = check_invariants(&e);
+            prop_assert!(res.is_ok(), "step {}: {:?}", t, res);
+        }
+    }
+}
+
+#[test]
+fn pressing_into_the_pole_and_walls_is_held_back() {
+    // A vertical cable left of the pole; push the gripper at the pole centre.
+    let Some(nodes) = straight_cable([-0.3, 0.4], -std::f32::consts::FRAC_PI_2) else {
+        panic!("test cable invalid")
+    };
+    let mut e = env();
+    e.nodes = nodes;
+    let mut blocked = false;
+    for _ in 0..15 {
+        blocked |= e.step(&[0.75, -1.0]).map(|i| i.blocked).unwrap_or(false);
+        assert_eq!(check_invariants(&e), Ok(()));
+    }
+    assert!(blocked, "the pole must stop the gripper");
+    // Now the far corner: the gripper stops at the wall, the cable inside.
+    let mut blocked = false;
+    for _ in 0..30 {
+        blocked |= e.step(&[1.0, 1.0]).map(|i| i.blocked).unwrap_or(false);
+        assert_eq!(check_invariants(&e), Ok(()));
+    }
+    assert!(blocked);
+    assert_eq!(e.nodes[0], [GRIPPER_BOUND, GRIPPER_BOUND]);
+}
+
+#[test]
+fn same_seed_and_actions_give_identical_states_and_images() {
+    let run = || {
+        let (mut e, mut rng) = seeded(42);
+        let mut a = random_action(&mut rng);
+        let mut states = Vec::new();
+        let mut images = Vec::new();
+        for _ in 0..10 {
+            assert!(e.step(&a).is_ok());
+            a = walk_action(&mut rng, a);
+            states.push(e.state());
+            images.push(image(&mut e));
+        }
+        (states, images)
+    };
+    let (s1, i1) = run();
+    let (s2, i2) = run();
+    assert_eq!(s1, s2);
+    assert!(i1 == i2, "images differ");
+    let (other, _) = seeded(43);
+    assert_ne!(other.state(), s1[0]);
+}
+
+/// The state is the whole state: restoring it and continuing is
+/// bit-identical to not restoring (no tolerance).
+#[test]
+fn set_state_round_trips_exactly() {
+    let (mut a, mut rng) = seeded(5);
+    let snapshot = a.state();
+    let mut b = env();
+    assert!(b.set_state(&snapshot).is_ok());
+    assert_eq!(b.state(), snapshot);
+    let mut act = random_action(&mut rng);
+    for _ in 0..12 {
+        assert!(a.step(&act).is_ok());
+        assert!(b.step(&act).is_ok());
+        assert_eq!(a.state(), b.state());
+        // Restoring mid-run must not change anything either.
+        assert!(b.set_state(&a.state()).is_ok());
+        act = walk_action(&mut rng, act);
+    }
+    assert!(image(&mut a) == image(&mut b));
+}
+
+#[test]
+fn invalid_actions_error_and_leave_the_state_unchanged() {
+    let (mut e, _) = seeded(1);
+    let before = e.state();
+    for bad in [
+        [f32::NAN, 0.0],
+        [0.0, f32::INFINITY],
+        [f32::NEG_INFINITY, 1.0],
+    ] {
+        assert!(matches!(e.step(&bad), Err(SimError::InvalidAction(_))));
+        assert_eq!(e.state(), before);
+    }
+    assert!(matches!(e.step(&[0.1]), Err(SimError::InvalidAction(_))));
+    assert!(matches!(
+        e.step(&[0.1, 0.2, 0.3]),
+        Err(SimError::InvalidAction(_))
+    ));
+    assert_eq!(e.state(), before);
+}
+
+#[test]
+fn invalid_states_are_refused_with_clear_messages() {
+    let (mut e, _) = seeded(2);
+    let good = e.state();
+    let message = |e: &mut CableEnv, s: &[f32]| match e.set_state(s) {
+        Err(SimError::InvalidState(m)) => m,
+        other => panic!("expected InvalidState, got {other:?}"),
+    };
+    let m = message(&mut e, &good[..33]);
+    assert!(m.contains("34") && m.contains("33"), "{m}");
+
+    let mut s = good.clone();
+    s[7] = f32::NAN;
+    assert!(message(&mut e, &s).contains("node 3"));
+
+    let mut s = good.clone();
+    s[0] = 1.5;
+    assert!(message(&mut e, &s).contains("outside the workspace"));
+
+    // Node 16 pulled away: segment 15 is stretched.
+    let mut s = good.clone();
+    s[32] += 0.03;
+    let m = message(&mut e, &s);
+    assert!(m.contains("nodes 15 and 16"), "{m}");
+
+    // A straight cable through the pole centre.
+    let through: Vec<f32> = (0..NODES)
+        .flat_map(|k| [-0.5 + k as f32 * SEGMENT_LENGTH, 0.0])
+        .collect();
+    assert!(message(&mut e, &through).contains("pole"));
+
+    // Nothing changed by the refusals.
+    assert_eq!(e.state(), good);
+}
+
+#[test]
+fn gripper_moves_by_the_scaled_action_when_unobstructed() {
+    let Some(nodes) = straight_cable([-0.45, 0.55], 0.0) else {
+        panic!("test cable invalid")
+    };
+    let mut e = env();
+    e.nodes = nodes;
+    for a in [[0.5f32, -0.25], [1.0, 1.0], [-0.3, 0.0]] {
+        let before = e.nodes[0];
+        let info = e.step(&a).unwrap_or_default();
+        assert_eq!(
+            info,
+            StepInfo {
+                clipped: false,
+                blocked: false
+            }
+        );
+        for i in 0..2 {
+            assert!((e.nodes[0][i] - before[i] - STEP_SCALE * a[i]).abs() < 1e-6);
+        }
+    }
+    let before = e.nodes[0];
+    let info = e.step(&[3.0, -0.5]).unwrap_or_default();
+    assert!(info.clipped && !info.blocked);
+    assert!((e.nodes[0][0] - before[0] - STEP_SCALE).abs() < 1e-6);
+    // The rest of the cable follows the pull: the free end moved too.
+    assert!(norm(sub(e.nodes[SEGMENTS], nodes[SEGMENTS])) > 0.01);
+}
+
+#[test]
+fn test_cases_cross_the_pole_and_their_witnesses_replay() {
+    let mut e = env();
+    let mut rng = ChaCha8Rng::seed_from_u64(0x7E57);
+    let mut found = 0;
+    let mut sides = Vec::new();
+    for _ in 0..15 {
+        let Some(tc) = sample_test_case(&mut e, &mut rng) else {
+            continue;
+        };
+        found += 1;
+        let s = if tc.start[0] < 0.0 { 1.0 } else { -1.0 };
+        sides.push(s);
+        assert!(
+            tc.start.chunks(2).all(|p| s * p[0] < -POLE_RADIUS),
+            "start {:?}",
+            tc.start
+        );
+        assert!(
+            tc.goal.chunks(2).all(|p| s * p[0] > POLE_RADIUS),
+            "goal {:?}",
+            tc.goal
+        );
+        assert!(tc.context.is_empty());
+        assert!(
+            tc.witness.len() <= e.max_steps(),
+            "witness of {}",
+            tc.witness.len()
+        );
+        // Replay through the public interface on a fresh env.
+        let mut replay = env();
+        assert!(replay.set_state(&tc.start).is_ok());
+        assert!(!replay.is_success(&tc.start, &tc.goal));
+        for a in &tc.witness {
+            assert!(replay.step(a).is_ok());
+        }
+        assert!(replay.is_success(&replay.state(), &tc.goal));
+        assert_eq!(replay.state(), tc.goal);
+        if found == 6 {
+            break;
+        }
+    }
+    assert_eq!(found, 6, "too many rejected test cases");
+    assert!(
+        sides.contains(&1.0) && sides.contains(&-1.0),
+        "one side only: {sides:?}"
+    );
+}
+
+#[test]
+fn green_pixels_centre_on_the_cable() {
+    for seed in 0..12 {
+        let (mut e, _) = seeded(100 + seed);
+        let img = image(&mut e);
+        let grip = world_to_pixel(e.nodes[0], 64);
+        let exclude = GRIPPER_DRAW_RADIUS * 32.0 + 1.5;
+        // Green-ish pixels away from the gripper disk.
+        let (mut sum, mut count) = ([0.0f32; 2], 0.0f32);
+        for (i, px) in img.chunks_exact(3).enumerate() {
+            let (r, g, b) = (i32::from(px[0]), i32::from(px[1]), i32::from(px[2]));
+            let c = [(i % 64) as f32 + 0.5, (i / 64) as f32 + 0.5];
+            if g > r + 40 && g > b + 40 && norm(sub(c, grip)) > exclude {
+                sum = [sum[0] + c[0], sum[1] + c[1]];
+                count += 1.0;
+            }
+        }
+        assert!(count > 20.0, "only {count} green pixels");
+        // Every node is drawn where the state says: a cable-coloured pixel
+        // lies within one pixel of it. (A centroid against the node mean
+        // is biased where the cable folds onto itself.)
+        for (k, node) in e.nodes.iter().enumerate() {
+            let p = world_to_pixel(*node, 64);
+            let near = (-1i32..=1).any(|dy| {
+                (-1i32..=1).any(|dx| {
+                    let (x, y) = (p[0] as i32 + dx, p[1] as i32 + dy);
+                    (0..64).contains(&x) && (0..64).contains(&y) && {
+                        let px = &img[3 * (64 * y as usize + x as usize)..][..3];
+                        let (r, g, b) = (i32::from(px[0]), i32::from(px[1]), i32::from(px[2]));
+                        g > r + 40 && g > b + 40
+                    }
+                })
+            });
+            assert!(near, "seed {seed}: no cable pixel near node {k} at {p:?}");
+        }
+        // Tighter: without the gripper, the pixels centre on the cable axis.
+        let got = [sum[0] / count, sum[1] / count];
+        let (mut axis, mut n) = ([0.0f32; 2], 0.0f32);
+        for k in 0..SEGMENTS {
+            for j in 0..50 {
+                let t = (j as f32 + 0.5) / 50.0;
+                let (a, b) = (e.nodes[k], e.nodes[k + 1]);
+                let p = world_to_pixel([a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1])], 64);
+                if norm(sub(p, grip)) > exclude {
+                    axis = [axis[0] + p[0], axis[1] + p[1]];
+                    n += 1.0;
+                }
+            }
+        }
+        let axis = [axis[0] / n, axis[1] / n];
+        assert!(
+            norm(sub(got, axis)) < 0.75,
+            "seed {seed}: centroid {got:?}, axis centroid {axis:?}"
+        );
+    }
+}
+
+/// Pinning the gripper into corners and against the pole strains the
+/// chain hardest; every state it passes through must still be accepted
+/// by `set_state` (search and planning restore states all the time).
+#[test]
+fn states_driven_into_corners_and_the_pole_restore() {
+    let pushes = [
+        [1.0, 1.0],
+        [-1.0, 1.0],
+        [1.0, -1.0],
+        [-1.0, -1.0],
+        [0.0, 0.0],
+    ];
+    for (seed, target) in pushes.iter().enumerate() {
+        let (mut e, _) = seeded(300 + seed as u64);
+        for t in 0..60 {
+            let g = e.nodes[0];
+            // Into the corner, or (last case) straight at the pole centre.
+            let a = [(target[0] - g[0]).signum(), (target[1] - g[1]).signum()];
+            let a = if t % 7 == 6 { [-a[1], a[0]] } else { a };
+            assert!(e.step(&a).is_ok());
+            let s = e.state();
+            if let Err(err) = e.set_state(&s) {
+                panic!("seed {seed} step {t}: own state refused: {err}");
+            }
+            for k in 0..SEGMENTS {
+                let l = norm(sub(e.nodes[k + 1], e.nodes[k]));
+                assert!((l - SEGMENT_LENGTH).abs() < 1e-4, "segment {k} length {l}");
+            }
+        }
+    }
+}
+
+#[test]
+fn scene_has_the_pole_and_no_cable() {
+    let (mut e, _) = seeded(3);
+    let mut scene = vec![0; RES * RES * 3];
+    assert!(e.render_scene(&mut scene).is_ok());
+    let px = |x: usize, y: usize| &scene[3 * (64 * y + x)..3 * (64 * y + x) + 3];
+    assert_eq!(px(32, 32), OBSTACLE);
+    assert_eq!(px(1, 1), WHITE);
+    assert!(
+        scene
+            .chunks_exact(3)
+            .all(|p| i32::from(p[1]) <= i32::from(p[0]) + 40)
+    );
+    assert!(matches!(
+        e.render(&mut [0u8; 10]),
+        Err(SimError::Buffer { .. })
+    ));
+}
+
+#[test]
+fn distance_success_reachability_and_agent_position() {
+    let (mut e, mut rng) = seeded(9);
+    let s = e.state();
+    assert_eq!(e.distance(&s, &s), 0.0);
+    assert!(e.is_success(&s, &s));
+    let shifted: Vec<f32> = s.iter().map(|v| v + 0.1).collect();
+    assert!((e.distance(&s, &shifted) - 0.1 * 2f32.sqrt()).abs() < 1e-5);
+    assert!(e.is_success(&s, &shifted));
+    let far: Vec<f32> = s.iter().map(|v| v + 0.11).collect();
+    assert!(!e.is_success(&s, &far));
+    assert_eq!(e.distance(&s, &s[..4]), f32::INFINITY);
+    assert!(!e.is_success(&s, &[]));
+    assert_eq!(e.agent_position(&s), [s[0], s[1]]);
+
+    // A state one step away is reachable, and reachable leaves the env alone.
+    let a = random_action(&mut rng);
+    assert!(e.step(&a).is_ok());
+    let next = e.state();
+    let mut probe = env();
+    assert!(probe.set_state(&s).is_ok());
+    assert!(probe.reachable(&s, &next, 1e-3));
+    assert_eq!(probe.state(), s);
+    // Five steps of the same action are not.
+    for _ in 0..4 {
+        assert!(e.step(&a).is_ok());
+    }
+    let mut moved = e.state();
+    if e.distance(&s, &moved) < 0.05 {
+        moved = far.clone();
+    }
+    assert!(!probe.reachable(&s, &moved, 1e-3));
+    assert!(!probe.reachable(&s[..3], &next, 1.0));
+}
+
+#[test]
+fn resets_are_valid_and_varied() {
+    let mut e = env();
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    let mut states = Vec::new();
+    for _ in 0..5 {
+        e.reset(&mut rng);
+        assert_eq!(check_invariants(&e), Ok(()));
+        states.push(e.state());
+    }
+    for i in 1..states.len() {
+        assert!(e.distance(&states[0], &states[i]) > 0.05);
+    }
+}
+
+/// Sweep of the last witness waypoint (run by hand after changing the
+/// physics constants): how often the route brings the whole cable across.
+#[test]
+#[ignore]
+fn route_sweep() {
+    let mut e = env();
+    let starts: Vec<Nodes> = (0..24u64)
+        .filter_map(|seed| side_start(&mut e, &mut ChaCha8Rng::seed_from_u64(500 + seed), 1.0))
+        .collect();
+    for x in [0.7f32, 0.8, 0.9, 0.95] {
+        for y in [-0.4f32, -0.5, -0.6, -0.7, -0.8] {
+            let mut lens = Vec::new();
+            for (i, st) in starts.iter().enumerate() {
+                let v = if i % 2 == 0 { 1.0 } else { -1.0 };
+                e.nodes = *st;
+                let mut acts = Vec::new();
+                drive(&mut e, &[[-0.2, v * 0.5], [x, v * y]], 200, &mut acts);
+                e.settle();
+                if e.nodes.iter().all(|p| p[0] > POLE_RADIUS) {
+                    lens.push(acts.len());
+                }
+            }
+            println!(
+                "last waypoint ({x}, {y}): {}/{} across, moves {lens:?}",
+                lens.len(),
+                starts.len()
+            );
+        }
+    }
+}
