@@ -16,7 +16,8 @@ use rand_distr::{Distribution, StandardNormal};
 use serde::{Deserialize, Serialize};
 
 use crate::model::{LatentModel, dist};
-use crate::planner::PlanError;
+use crate::params::{Param, Range, check_all, count};
+use crate::result::PlanError;
 
 /// How a rollout is scored.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -91,30 +92,48 @@ pub enum CemConfigError {
 }
 
 impl CemConfig {
-    /// Checks the parameters.
+    /// The range-checked parameters, in the order they are checked: counts
+    /// at least 1, standard deviations finite and `>= 0`.
+    fn params(&self) -> [Param<CemConfigError>; 6] {
+        let zero = |name, _| CemConfigError::Zero(name);
+        let std = |name, value: f64| CemConfigError::BadStd {
+            name,
+            value: value as f32,
+        };
+        [
+            Param::new("horizon", count(self.horizon), Range::AtLeastOne, zero),
+            Param::new("samples", count(self.samples), Range::AtLeastOne, zero),
+            Param::new(
+                "iterations",
+                count(self.iterations),
+                Range::AtLeastOne,
+                zero,
+            ),
+            Param::new("elites", count(self.elites), Range::AtLeastOne, zero),
+            Param::new(
+                "init_std",
+                f64::from(self.init_std),
+                Range::NonNegative,
+                std,
+            ),
+            Param::new("min_std", f64::from(self.min_std), Range::NonNegative, std),
+        ]
+    }
+
+    /// Checks every parameter against its range ([`CemConfig::params`]), and
+    /// that there are no more elites than samples.
     pub fn validate(&self) -> Result<(), CemConfigError> {
-        for (name, v) in [
-            ("horizon", self.horizon),
-            ("samples", self.samples),
-            ("iterations", self.iterations),
-            ("elites", self.elites),
-        ] {
-            if v == 0 {
-                return Err(CemConfigError::Zero(name));
-            }
-        }
+        let params = self.params();
+        // The elite count is compared with the samples once both are counts.
+        let (counts, stds) = params.split_at(4);
+        check_all(counts)?;
         if self.elites > self.samples {
             return Err(CemConfigError::TooManyElites {
                 elites: self.elites,
                 samples: self.samples,
             });
         }
-        for (name, value) in [("init_std", self.init_std), ("min_std", self.min_std)] {
-            if !(value.is_finite() && value >= 0.0) {
-                return Err(CemConfigError::BadStd { name, value });
-            }
-        }
-        Ok(())
+        check_all(stds)
     }
 }
 

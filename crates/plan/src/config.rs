@@ -5,6 +5,7 @@ use std::time::Duration;
 use serde::{Deserialize, Serialize};
 
 use crate::model::ModelThresholds;
+use crate::params::{Param, Range, check_all, count, opt};
 
 /// ELAST planner parameters; the defaults are the paper's (Table 4, A.3.2).
 ///
@@ -133,49 +134,53 @@ pub struct EffectiveThresholds {
 }
 
 impl PlannerConfig {
-    /// Checks every parameter; see [`ConfigError`].
+    /// The range-checked parameters, in the order they are checked, with
+    /// their ranges: counts at least 1, probabilities in `[0, 1]`, radii
+    /// finite and `>= 0` (`r_neigh > 0`), thresholds not NaN (unset
+    /// overrides are valid; [`PlannerConfig::effective`] checks the values a
+    /// query runs with by the same rows).
+    fn params(&self) -> [Param<ConfigError>; 12] {
+        let probability = |name, value| ConfigError::Probability { name, value };
+        [
+            Param::new("n_iter", count(self.n_iter), Range::AtLeastOne, |_, _| {
+                ConfigError::ZeroIterations
+            }),
+            Param::new(
+                "batch_size",
+                count(self.batch_size),
+                Range::AtLeastOne,
+                |_, _| ConfigError::ZeroBatch,
+            ),
+            Param::new("p_uniform", self.p_uniform, Range::Probability, probability),
+            Param::new("p_bias", self.p_bias, Range::Probability, probability),
+            Param::new("p_goal", self.p_goal, Range::Probability, probability),
+            radius("goal_radius", self.goal_radius),
+            radius("r_neigh", self.r_neigh),
+            radius("r_discard", self.r_discard),
+            radius("r_discard_factor", self.r_discard_factor),
+            neighbour_radius(self.r_neigh),
+            threshold("tau_t", self.tau_t),
+            threshold("tau_e", self.tau_e),
+        ]
+    }
+
+    /// Checks every parameter against its range ([`PlannerConfig::params`]),
+    /// and that the three node-picking probabilities sum to 1; see
+    /// [`ConfigError`].
     pub fn validate(&self) -> Result<(), ConfigError> {
-        if self.n_iter == 0 {
-            return Err(ConfigError::ZeroIterations);
-        }
-        if self.batch_size == 0 {
-            return Err(ConfigError::ZeroBatch);
-        }
-        for (name, value) in [
-            ("p_uniform", self.p_uniform),
-            ("p_bias", self.p_bias),
-            ("p_goal", self.p_goal),
-        ] {
-            if !(0.0..=1.0).contains(&value) {
-                return Err(ConfigError::Probability { name, value });
-            }
-        }
+        let params = self.params();
+        // The mixture is checked once its three probabilities are.
+        let (counts_and_probabilities, rest) = params.split_at(5);
+        check_all(counts_and_probabilities)?;
         let sum = self.p_uniform + self.p_bias + self.p_goal;
         if (sum - 1.0).abs() > 1e-6 {
             return Err(ConfigError::MixtureSum { sum });
         }
-        for (name, value) in [
-            ("goal_radius", self.goal_radius),
-            ("r_neigh", self.r_neigh),
-            ("r_discard", self.r_discard),
-            ("r_discard_factor", self.r_discard_factor),
-        ] {
-            if let Some(v) = value {
-                check_radius(name, v)?;
-            }
-        }
-        if self.r_neigh == Some(0.0) {
-            return Err(ConfigError::ZeroNeighbourRadius(0.0));
-        }
-        for (name, value) in [("tau_t", self.tau_t), ("tau_e", self.tau_e)] {
-            if value.is_some_and(f32::is_nan) {
-                return Err(ConfigError::NanThreshold(name));
-            }
-        }
-        Ok(())
+        check_all(rest)
     }
 
-    /// The model's thresholds with this config's overrides applied, checked.
+    /// The model's thresholds with this config's overrides applied, checked
+    /// against the same ranges as the overrides.
     pub fn effective(&self, model: ModelThresholds) -> Result<EffectiveThresholds, ConfigError> {
         let r_neigh = self.r_neigh.unwrap_or(model.r_neigh);
         let r_discard = match (self.r_discard, self.r_discard_factor) {
@@ -189,19 +194,15 @@ impl PlannerConfig {
             r_neigh,
             r_discard,
         };
-        check_radius("r_neigh", m.r_neigh)?;
-        if m.r_neigh <= 0.0 {
-            return Err(ConfigError::ZeroNeighbourRadius(m.r_neigh));
-        }
-        check_radius("r_discard", m.r_discard)?;
-        if m.tau_t.is_nan() {
-            return Err(ConfigError::NanThreshold("tau_t"));
-        }
-        if m.tau_e.is_nan() {
-            return Err(ConfigError::NanThreshold("tau_e"));
-        }
         let goal_radius = self.goal_radius.unwrap_or(m.r_neigh);
-        check_radius("goal_radius", goal_radius)?;
+        check_all(&[
+            radius("r_neigh", Some(m.r_neigh)),
+            neighbour_radius(Some(m.r_neigh)),
+            radius("r_discard", Some(m.r_discard)),
+            threshold("tau_t", Some(m.tau_t)),
+            threshold("tau_e", Some(m.tau_e)),
+            radius("goal_radius", Some(goal_radius)),
+        ])?;
         Ok(EffectiveThresholds {
             model: m,
             goal_radius,
@@ -209,12 +210,28 @@ impl PlannerConfig {
     }
 }
 
-fn check_radius(name: &'static str, value: f32) -> Result<(), ConfigError> {
-    if value.is_finite() && value >= 0.0 {
-        Ok(())
-    } else {
-        Err(ConfigError::NegativeRadius { name, value })
-    }
+/// A radius row: finite and `>= 0`.
+fn radius(name: &'static str, value: Option<f32>) -> Param<ConfigError> {
+    Param::new(name, opt(value), Range::NonNegative, |name, value| {
+        ConfigError::NegativeRadius {
+            name,
+            value: value as f32,
+        }
+    })
+}
+
+/// `r_neigh` sizes the neighbour search, so beyond being a radius it must be `> 0`.
+fn neighbour_radius(value: Option<f32>) -> Param<ConfigError> {
+    Param::new("r_neigh", opt(value), Range::Positive, |_, value| {
+        ConfigError::ZeroNeighbourRadius(value as f32)
+    })
+}
+
+/// A threshold row: any value but NaN.
+fn threshold(name: &'static str, value: Option<f32>) -> Param<ConfigError> {
+    Param::new(name, opt(value), Range::NotNan, |name, _| {
+        ConfigError::NanThreshold(name)
+    })
 }
 
 /// When a query stops: after an iteration count and/or a wall-clock budget,

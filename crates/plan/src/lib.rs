@@ -107,8 +107,16 @@ mod grid;
 pub mod mlp;
 mod mlp_model;
 mod model;
+mod params;
 mod planner;
+mod result;
 pub mod toy;
+
+/// What the exported macros name; not part of the API.
+#[doc(hidden)]
+pub mod __private {
+    pub use rand_chacha::ChaCha8Rng;
+}
 
 pub use cem::{Cem, CemConfig, CemConfigError, CemCost, CemResult};
 pub use config::{ConfigError, EffectiveThresholds, PlannerConfig, Termination};
@@ -116,6 +124,5 @@ pub use mlp_model::{
     ForwardOutput, MlpLatentModel, MlpModelError, calibrate_thresholds, percentile,
 };
 pub use model::{LatentModel, ModelError, ModelThresholds, dist, dist2};
-pub use planner::{
-    MAX_SAMPLES_PER_ITER, PlanError, PlanResult, PlanStats, Planner, StopReason, Tree,
-};
+pub use planner::Planner;
+pub use result::{MAX_SAMPLES_PER_ITER, PlanError, PlanResult, PlanStats, StopReason, Tree};

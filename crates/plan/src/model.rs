@@ -90,69 +90,84 @@ pub trait LatentModel {
     -> Result<(), ModelError>;
 }
 
-impl<M: LatentModel + ?Sized> LatentModel for &mut M {
-    fn latent_dim(&self) -> usize {
-        (**self).latent_dim()
-    }
-    fn action_dim(&self) -> usize {
-        (**self).action_dim()
-    }
-    fn thresholds(&self) -> ModelThresholds {
-        (**self).thresholds()
-    }
-    fn sample_actions(&mut self, rng: &mut ChaCha8Rng, actions: &mut [f32]) {
-        (**self).sample_actions(rng, actions)
-    }
-    fn expand(
-        &mut self,
-        z: &[f32],
-        a: &[f32],
-        next: &mut [f32],
-        uncertainty: &mut [f32],
-    ) -> Result<(), ModelError> {
-        (**self).expand(z, a, next, uncertainty)
-    }
-    fn log_density(
-        &mut self,
-        z: &[f32],
-        z_next: &[f32],
-        out: &mut [f32],
-    ) -> Result<(), ModelError> {
-        (**self).log_density(z, z_next, out)
-    }
+/// Implements [`LatentModel`] for a type by forwarding every method (the
+/// provided `sample_actions` included, so an override of the inner model is
+/// kept) to a model reached from `self`: the one way to write a wrapper's or
+/// a smart pointer's impl.
+///
+/// `|s| inner` names `self` as `s` and says where the inner model is; it is
+/// evaluated in every method (borrowed for the `&self` ones, mutably for the
+/// `&mut self` ones), so it must be a place such as `**s` or `s.latent`, or
+/// an expression that works through a shared borrow (`*s.0.borrow_mut()` of
+/// a `RefCell`). Generic parameters go in brackets after `impl`:
+///
+/// ```
+/// use elast_plan::toy::ToyModel;
+/// use elast_plan::{LatentModel, delegate_latent_model};
+///
+/// /// A model with a name attached.
+/// struct Named {
+///     name: String,
+///     model: ToyModel,
+/// }
+/// delegate_latent_model!(impl for Named => |s| s.model);
+///
+/// struct Wrapper<M>(M);
+/// delegate_latent_model!(impl[M: LatentModel] for Wrapper<M> => |s| s.0);
+///
+/// let m = Named { name: "s".into(), model: ToyModel::s_corridor() };
+/// assert_eq!(m.latent_dim(), 2);
+/// assert_eq!(Wrapper(m).action_dim(), 2);
+/// ```
+#[macro_export]
+macro_rules! delegate_latent_model {
+    (impl $([$($gen:tt)*])? for $ty:ty => |$s:ident| $inner:expr) => {
+        impl $(<$($gen)*>)? $crate::LatentModel for $ty {
+            fn latent_dim(&self) -> usize {
+                let $s = self;
+                $crate::LatentModel::latent_dim(&$inner)
+            }
+            fn action_dim(&self) -> usize {
+                let $s = self;
+                $crate::LatentModel::action_dim(&$inner)
+            }
+            fn thresholds(&self) -> $crate::ModelThresholds {
+                let $s = self;
+                $crate::LatentModel::thresholds(&$inner)
+            }
+            fn sample_actions(
+                &mut self,
+                rng: &mut $crate::__private::ChaCha8Rng,
+                actions: &mut [f32],
+            ) {
+                let $s = self;
+                $crate::LatentModel::sample_actions(&mut $inner, rng, actions)
+            }
+            fn expand(
+                &mut self,
+                z: &[f32],
+                a: &[f32],
+                next: &mut [f32],
+                uncertainty: &mut [f32],
+            ) -> ::std::result::Result<(), $crate::ModelError> {
+                let $s = self;
+                $crate::LatentModel::expand(&mut $inner, z, a, next, uncertainty)
+            }
+            fn log_density(
+                &mut self,
+                z: &[f32],
+                z_next: &[f32],
+                out: &mut [f32],
+            ) -> ::std::result::Result<(), $crate::ModelError> {
+                let $s = self;
+                $crate::LatentModel::log_density(&mut $inner, z, z_next, out)
+            }
+        }
+    };
 }
 
-impl<M: LatentModel + ?Sized> LatentModel for Box<M> {
-    fn latent_dim(&self) -> usize {
-        (**self).latent_dim()
-    }
-    fn action_dim(&self) -> usize {
-        (**self).action_dim()
-    }
-    fn thresholds(&self) -> ModelThresholds {
-        (**self).thresholds()
-    }
-    fn sample_actions(&mut self, rng: &mut ChaCha8Rng, actions: &mut [f32]) {
-        (**self).sample_actions(rng, actions)
-    }
-    fn expand(
-        &mut self,
-        z: &[f32],
-        a: &[f32],
-        next: &mut [f32],
-        uncertainty: &mut [f32],
-    ) -> Result<(), ModelError> {
-        (**self).expand(z, a, next, uncertainty)
-    }
-    fn log_density(
-        &mut self,
-        z: &[f32],
-        z_next: &[f32],
-        out: &mut [f32],
-    ) -> Result<(), ModelError> {
-        (**self).log_density(z, z_next, out)
-    }
-}
+delegate_latent_model!(impl['m, M: LatentModel + ?Sized] for &'m mut M => |s| **s);
+delegate_latent_model!(impl[M: LatentModel + ?Sized] for Box<M> => |s| **s);
 
 /// Squared Euclidean distance.
 #[inline]

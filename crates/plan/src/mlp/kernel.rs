@@ -1,0 +1,460 @@
+//! The layer kernels: a portable path over fixed-size arrays, the narrow
+//! (dot-product) path, and the SIMD wide path for AVX2 and AVX-512 (module
+//! docs of [`super`] for the layout and numerics).
+
+use super::Isa;
+use super::network::Linear;
+
+pub(super) fn run_layer(
+    isa: Isa,
+    layer: &Linear,
+    x: &[f32],
+    xs: usize,
+    n: usize,
+    y: &mut [f32],
+    ys: usize,
+) {
+    match isa {
+        #[cfg(target_arch = "x86_64")]
+        Isa::Avx512 => {
+            // SAFETY: `Mlp::isa` is only ever `Avx512` after `Isa::detect` or
+            // `Isa::is_supported` confirmed avx512f, avx2 and fma at run time,
+            // which is what calling a `target_feature` function requires.
+            unsafe { x86::layer_avx512(layer, x, xs, n, y, ys) }
+        }
+        #[cfg(target_arch = "x86_64")]
+        Isa::Avx2Fma => {
+            // SAFETY: as above, `Avx2Fma` is only set once avx2 and fma were
+            // detected at run time.
+            unsafe { x86::layer_avx2(layer, x, xs, n, y, ys) }
+        }
+        _ => {
+            if layer.narrow() {
+                narrow_rows::<false>(layer, x, xs, n, y, ys);
+            } else {
+                wide_portable(layer, x, xs, n, y, ys);
+            }
+        }
+    }
+}
+
+/// Portable wide layer: blocks of 3 rows x 8 columns over fixed-size arrays,
+/// which the compiler vectorises for the target's baseline.
+fn wide_portable(layer: &Linear, x: &[f32], xs: usize, n: usize, y: &mut [f32], ys: usize) {
+    let mut r0 = 0;
+    while r0 + 3 <= n {
+        rows::<false, 3>(layer, x, xs, r0, y, ys);
+        r0 += 3;
+    }
+    while r0 < n {
+        rows::<false, 1>(layer, x, xs, r0, y, ys);
+        r0 += 1;
+    }
+}
+
+/// Rows `r0..r0+R` of a wide layer, in column blocks of 8.
+#[inline(always)]
+fn rows<const FMA: bool, const R: usize>(
+    layer: &Linear,
+    x: &[f32],
+    xs: usize,
+    r0: usize,
+    y: &mut [f32],
+    ys: usize,
+) {
+    const C: usize = 8;
+    let din = layer.in_dim;
+    let op = layer.out_pad;
+    let xr: [&[f32]; R] = std::array::from_fn(|r| &x[(r0 + r) * xs..][..din]);
+    let w = &layer.w[..din * op];
+    let mut c0 = 0;
+    while c0 < op {
+        let b: [f32; C] = chunk(&layer.bias[c0..]);
+        let mut acc = [b; R];
+        for i in 0..din {
+            let wv: [f32; C] = chunk(&w[i * op + c0..]);
+            let xv: [f32; R] = std::array::from_fn(|r| xr[r][i]);
+            for r in 0..R {
+                for c in 0..C {
+                    acc[r][c] = madd::<FMA>(xv[r], wv[c], acc[r][c]);
+                }
+            }
+        }
+        for (r, a) in acc.iter().enumerate() {
+            let dst = &mut y[(r0 + r) * ys + c0..][..C];
+            for (d, &v) in dst.iter_mut().zip(a.iter()) {
+                *d = layer.act.apply(v);
+            }
+        }
+        c0 += C;
+    }
+}
+
+/// The SIMD wide layers: one generic kernel over a vector type ([`Lanes`]),
+/// instantiated for AVX2 (`__m256`, 8 lanes) and AVX-512 (`__m512`, 16 lanes).
+///
+/// Wide layers always write rows of `out_pad` columns (`ys == out_pad`);
+/// `check` asserts this and every buffer length once, and every pointer below
+/// stays inside those lengths: row `r < n` of `x` spans `r * xs .. r * xs +
+/// in_dim`, column block `c0 .. c0 + width` lies within `out_pad`, and `w` is
+/// `in_dim x out_pad`.
+///
+/// The generic parts are `#[inline(always)]` and only ever called from the
+/// `#[target_feature]` functions `layer_avx2` / `layer_avx512` and
+/// `blk256` / `blk512`, so they are compiled with those features and the
+/// intrinsics inline: the code is the same as two hand-written copies, and
+/// the arithmetic (one fused multiply-add per input, in input order) is
+/// exactly that of the copies it replaces.
+#[cfg(target_arch = "x86_64")]
+mod x86 {
+    use std::arch::x86_64::*;
+
+    use super::{Linear, narrow_rows};
+    use crate::mlp::Activation;
+
+    fn check(layer: &Linear, x: &[f32], xs: usize, n: usize, y: &[f32], ys: usize) {
+        let (din, op) = (layer.in_dim, layer.out_pad);
+        assert!(ys == op && xs >= din && op % 8 == 0, "kernel: bad strides");
+        assert!(
+            layer.w.len() == din * op && layer.bias.len() == op,
+            "kernel: bad layer"
+        );
+        if n > 0 {
+            assert!(x.len() >= (n - 1) * xs + din, "kernel: input too short");
+            assert!(y.len() >= n * ys, "kernel: output too short");
+        }
+    }
+
+    #[target_feature(enable = "avx512f,avx2,fma")]
+    pub(super) fn layer_avx512(
+        layer: &Linear,
+        x: &[f32],
+        xs: usize,
+        n: usize,
+        y: &mut [f32],
+        ys: usize,
+    ) {
+        layer_blocks(layer, x, xs, n, y, ys, |r, left, a| {
+            // SAFETY: `layer_blocks` passes the block's rows `r <= 4` (all
+            // below `n`) and the `left` columns from `c0` to `out_pad`; each
+            // arm's width (16 * NV, or 8 for the ymm block) is at most `left`,
+            // so the block stays in bounds (see the module docs and `check`).
+            // avx512f, avx2 and fma are enabled in this function, whose
+            // caller `run_layer` checked them at run time.
+            unsafe {
+                match (r, left / 16) {
+                    (4, 4..) => blk512::<4, 4>(a),
+                    (4, 3) => blk512::<4, 3>(a),
+                    (4, 2) => blk512::<4, 2>(a),
+                    (4, 1) => blk512::<4, 1>(a),
+                    (3, 4..) => blk512::<3, 4>(a),
+                    (3, 3) => blk512::<3, 3>(a),
+                    (3, 2) => blk512::<3, 2>(a),
+                    (3, 1) => blk512::<3, 1>(a),
+                    (2, 4..) => blk512::<2, 4>(a),
+                    (2, 3) => blk512::<2, 3>(a),
+                    (2, 2) => blk512::<2, 2>(a),
+                    (2, 1) => blk512::<2, 1>(a),
+                    (1, 4..) => blk512::<1, 4>(a),
+                    (1, 3) => blk512::<1, 3>(a),
+                    (1, 2) => blk512::<1, 2>(a),
+                    (1, 1) => blk512::<1, 1>(a),
+                    (4, _) => blk256::<4, 1>(a),
+                    (3, _) => blk256::<3, 1>(a),
+                    (2, _) => blk256::<2, 1>(a),
+                    _ => blk256::<1, 1>(a),
+                }
+            }
+        })
+    }
+
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) fn layer_avx2(
+        layer: &Linear,
+        x: &[f32],
+        xs: usize,
+        n: usize,
+        y: &mut [f32],
+        ys: usize,
+    ) {
+        layer_blocks(layer, x, xs, n, y, ys, |r, left, a| {
+            // SAFETY: as in `layer_avx512`, with width 8 * NV <= left; avx2
+            // and fma are enabled here and were checked at run time.
+            unsafe {
+                match (r, left / 8) {
+                    (4, 2..) => blk256::<4, 2>(a),
+                    (4, _) => blk256::<4, 1>(a),
+                    (3, 2..) => blk256::<3, 2>(a),
+                    (3, _) => blk256::<3, 1>(a),
+                    (2, 2..) => blk256::<2, 2>(a),
+                    (2, _) => blk256::<2, 1>(a),
+                    (1, 2..) => blk256::<1, 2>(a),
+                    _ => blk256::<1, 1>(a),
+                }
+            }
+        })
+    }
+
+    /// The block loop both SIMD layers share: narrow layers go to
+    /// `narrow_rows`; wide ones are covered by blocks of up to 4 rows, each
+    /// row block swept left to right by `block(rows, columns_left, args)`,
+    /// which computes one block and returns its width (at most
+    /// `columns_left`, a positive multiple of 8).
+    #[inline(always)]
+    fn layer_blocks(
+        layer: &Linear,
+        x: &[f32],
+        xs: usize,
+        n: usize,
+        y: &mut [f32],
+        ys: usize,
+        block: impl Fn(usize, usize, Args<'_>) -> usize,
+    ) {
+        if layer.narrow() {
+            narrow_rows::<true>(layer, x, xs, n, y, ys);
+            return;
+        }
+        check(layer, x, xs, n, y, ys);
+        let op = layer.out_pad;
+        let mut r0 = 0;
+        while r0 < n {
+            let r = (n - r0).min(4);
+            let mut c0 = 0;
+            while c0 < op {
+                let a = Args {
+                    layer,
+                    x: x[r0 * xs..].as_ptr(),
+                    xs,
+                    c0,
+                    y: y[r0 * ys..].as_mut_ptr(),
+                    ys,
+                };
+                c0 += block(r, op - c0, a);
+            }
+            r0 += r;
+        }
+    }
+
+    /// One block: `x` and `y` point at the block's first row.
+    #[derive(Clone, Copy)]
+    struct Args<'a> {
+        layer: &'a Linear,
+        x: *const f32,
+        xs: usize,
+        c0: usize,
+        y: *mut f32,
+        ys: usize,
+    }
+
+    /// A vector of `W` f32 lanes and the few operations the kernel needs.
+    ///
+    /// # Safety
+    /// Every method needs the instruction set of its implementation to be
+    /// available (the callers are `#[target_feature]` functions); `load` and
+    /// `store` need `W` readable / writable values at the pointer.
+    trait Lanes {
+        type V: Copy;
+        /// Lanes per vector.
+        const W: usize;
+        unsafe fn load(p: *const f32) -> Self::V;
+        unsafe fn store(p: *mut f32, v: Self::V);
+        unsafe fn splat(x: f32) -> Self::V;
+        /// `a * b + c`, rounded once.
+        unsafe fn fmadd(a: Self::V, b: Self::V, c: Self::V) -> Self::V;
+        /// `v` where `v >= 0` (or NaN), `v * slope` where `v < 0`.
+        unsafe fn leaky_relu(v: Self::V, slope: f32) -> Self::V;
+    }
+
+    /// AVX2 + FMA: 8 lanes.
+    struct Ymm;
+    /// AVX-512F: 16 lanes.
+    struct Zmm;
+
+    impl Lanes for Ymm {
+        type V = __m256;
+        const W: usize = 8;
+        #[inline(always)]
+        unsafe fn load(p: *const f32) -> __m256 {
+            // SAFETY: the trait's contract (avx available, 8 values at `p`).
+            unsafe { _mm256_loadu_ps(p) }
+        }
+        #[inline(always)]
+        unsafe fn store(p: *mut f32, v: __m256) {
+            // SAFETY: the trait's contract (avx available, 8 values at `p`).
+            unsafe { _mm256_storeu_ps(p, v) }
+        }
+        #[inline(always)]
+        unsafe fn splat(x: f32) -> __m256 {
+            // SAFETY: the trait's contract (avx available).
+            unsafe { _mm256_set1_ps(x) }
+        }
+        #[inline(always)]
+        unsafe fn fmadd(a: __m256, b: __m256, c: __m256) -> __m256 {
+            // SAFETY: the trait's contract (fma available).
+            unsafe { _mm256_fmadd_ps(a, b, c) }
+        }
+        #[inline(always)]
+        unsafe fn leaky_relu(v: __m256, slope: f32) -> __m256 {
+            // SAFETY: the trait's contract (avx available).
+            unsafe {
+                let neg = _mm256_cmp_ps::<_CMP_LT_OQ>(v, _mm256_setzero_ps());
+                let scaled = _mm256_mul_ps(v, _mm256_set1_ps(slope));
+                _mm256_blendv_ps(v, scaled, neg)
+            }
+        }
+    }
+
+    impl Lanes for Zmm {
+        type V = __m512;
+        const W: usize = 16;
+        #[inline(always)]
+        unsafe fn load(p: *const f32) -> __m512 {
+            // SAFETY: the trait's contract (avx512f available, 16 values at `p`).
+            unsafe { _mm512_loadu_ps(p) }
+        }
+        #[inline(always)]
+        unsafe fn store(p: *mut f32, v: __m512) {
+            // SAFETY: the trait's contract (avx512f available, 16 values at `p`).
+            unsafe { _mm512_storeu_ps(p, v) }
+        }
+        #[inline(always)]
+        unsafe fn splat(x: f32) -> __m512 {
+            // SAFETY: the trait's contract (avx512f available).
+            unsafe { _mm512_set1_ps(x) }
+        }
+        #[inline(always)]
+        unsafe fn fmadd(a: __m512, b: __m512, c: __m512) -> __m512 {
+            // SAFETY: the trait's contract (avx512f available).
+            unsafe { _mm512_fmadd_ps(a, b, c) }
+        }
+        #[inline(always)]
+        unsafe fn leaky_relu(v: __m512, slope: f32) -> __m512 {
+            // SAFETY: the trait's contract (avx512f available).
+            unsafe {
+                let neg = _mm512_cmp_ps_mask::<_CMP_LT_OQ>(v, _mm512_setzero_ps());
+                _mm512_mask_mul_ps(v, neg, v, _mm512_set1_ps(slope))
+            }
+        }
+    }
+
+    /// `R` rows x `16 * NV` columns from `c0` with AVX-512; returns the width done.
+    ///
+    /// # Safety
+    /// avx512f and fma are available, and the bounds of [`block`] hold.
+    #[target_feature(enable = "avx512f,avx2,fma")]
+    unsafe fn blk512<const R: usize, const NV: usize>(a: Args<'_>) -> usize {
+        // SAFETY: this function's own contract, which is `block`'s.
+        unsafe { block::<Zmm, R, NV>(a) }
+    }
+
+    /// `R` rows x `8 * NV` columns from `c0` with AVX2; returns the width done.
+    ///
+    /// # Safety
+    /// avx2 and fma are available, and the bounds of [`block`] hold.
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn blk256<const R: usize, const NV: usize>(a: Args<'_>) -> usize {
+        // SAFETY: this function's own contract, which is `block`'s.
+        unsafe { block::<Ymm, R, NV>(a) }
+    }
+
+    /// `R` rows x `S::W * NV` columns from `c0`; returns the width done.
+    ///
+    /// # Safety
+    /// `S`'s instruction set is available; rows `0..R` of `a.x` (stride `a.xs`,
+    /// `in_dim` values each) and of `a.y` (stride `a.ys`, columns `c0..c0 +
+    /// S::W * NV`) are in bounds, and `c0 + S::W * NV <= out_pad`.
+    #[inline(always)]
+    unsafe fn block<S: Lanes, const R: usize, const NV: usize>(a: Args<'_>) -> usize {
+        let l = a.layer;
+        let (din, op) = (l.in_dim, l.out_pad);
+        let w_lanes = S::W;
+        // SAFETY: all offsets are within the bounds stated above.
+        unsafe {
+            let w = l.w.as_ptr().add(a.c0);
+            let b = l.bias.as_ptr().add(a.c0);
+            let bias: [S::V; NV] = std::array::from_fn(|v| S::load(b.add(w_lanes * v)));
+            let mut acc = [bias; R];
+            for i in 0..din {
+                let wr = w.add(i * op);
+                let wv: [S::V; NV] = std::array::from_fn(|v| S::load(wr.add(w_lanes * v)));
+                for (r, acc_r) in acc.iter_mut().enumerate() {
+                    let xv = S::splat(*a.x.add(r * a.xs + i));
+                    for v in 0..NV {
+                        acc_r[v] = S::fmadd(xv, wv[v], acc_r[v]);
+                    }
+                }
+            }
+            for (r, acc_r) in acc.iter().enumerate() {
+                let yr = a.y.add(r * a.ys + a.c0);
+                for (v, &val) in acc_r.iter().enumerate() {
+                    let out = match l.act {
+                        Activation::LeakyRelu { slope } => S::leaky_relu(val, slope),
+                        _ => val,
+                    };
+                    S::store(yr.add(w_lanes * v), out);
+                    if l.act == Activation::Tanh {
+                        for k in 0..w_lanes {
+                            let p = yr.add(w_lanes * v + k);
+                            *p = (*p).tanh();
+                        }
+                    }
+                }
+            }
+        }
+        w_lanes * NV
+    }
+}
+
+#[inline(always)]
+fn madd<const FMA: bool>(a: f32, b: f32, c: f32) -> f32 {
+    if FMA { a.mul_add(b, c) } else { a * b + c }
+}
+
+/// The first `N` values of `s` as an array (callers guarantee the length).
+#[inline(always)]
+fn chunk<const N: usize>(s: &[f32]) -> [f32; N] {
+    match s.first_chunk::<N>() {
+        Some(c) => *c,
+        None => panic!("kernel block past the end of a buffer"),
+    }
+}
+
+/// Layers with fewer than 8 outputs: one dot product per output, 16 lanes of
+/// partial sums reduced in a fixed order.
+#[inline(always)]
+fn narrow_rows<const FMA: bool>(
+    layer: &Linear,
+    x: &[f32],
+    xs: usize,
+    n: usize,
+    y: &mut [f32],
+    ys: usize,
+) {
+    const L: usize = 16;
+    let din = layer.in_dim;
+    for r in 0..n {
+        let xr = &x[r * xs..][..din];
+        for (o, wrow) in layer.w.chunks_exact(din).enumerate() {
+            let mut acc = [0.0f32; L];
+            let xc = xr.chunks_exact(L);
+            let wc = wrow.chunks_exact(L);
+            let (xt, wt) = (xc.remainder(), wc.remainder());
+            for (xv, wv) in xc.zip(wc) {
+                for l in 0..L {
+                    acc[l] = madd::<FMA>(xv[l], wv[l], acc[l]);
+                }
+            }
+            for (l, (&xv, &wv)) in xt.iter().zip(wt).enumerate() {
+                acc[l] = madd::<FMA>(xv, wv, acc[l]);
+            }
+            let mut width = L;
+            while width > 1 {
+                width /= 2;
+                for l in 0..width {
+                    acc[l] += acc[l + width];
+                }
+            }
+            y[r * ys + o] = layer.act.apply(layer.bias[o] + acc[0]);
+        }
+    }
+}
