@@ -30,6 +30,30 @@ impl EnvArgs {
     }
 }
 
+/// The suites a command works on: one env's (one level of it), or all.
+#[derive(clap::Args)]
+pub struct SuiteArgs {
+    #[command(flatten)]
+    pub env: EnvArgs,
+    /// Level (block-s: medium or hard). Without it, every level of the env.
+    #[arg(long)]
+    pub level: Option<String>,
+    /// Every env's suites.
+    #[arg(long)]
+    pub all: bool,
+}
+
+impl SuiteArgs {
+    pub fn suites(&self) -> Result<Vec<elast_runner::suites::SuiteId>> {
+        self.env.check()?;
+        Ok(elast_runner::suites::select(
+            &self.env.env,
+            self.level.as_deref(),
+            self.all,
+        )?)
+    }
+}
+
 /// A built-in env's name (or, with a layout, any name).
 pub fn check_env(name: &str, layout: Option<&Path>) -> Result<()> {
     if layout.is_none() && elast_sim::EnvKind::from_name(name).is_none() {

@@ -2,8 +2,8 @@
 
 use serde::{Deserialize, Serialize};
 
-use elast_sim::Env;
 use elast_sim::testcases::TestCase;
+use elast_sim::{Env, SimError};
 
 use crate::agent::{Agent, AgentError, EpisodeSetup, Observation};
 
@@ -32,6 +32,51 @@ pub struct EpisodeTrace {
     pub latents: Vec<Option<Vec<f32>>>,
 }
 
+/// What an episode starts from: the scene without the agent and the goal
+/// observation, rendered by the episode's env.
+pub struct EpisodeStart {
+    pub scene: Vec<u8>,
+    pub goal_image: Vec<u8>,
+}
+
+impl EpisodeStart {
+    /// Renders the case's scene and goal, and leaves `env` in the case's
+    /// context at its start state.
+    pub fn prepare(env: &mut dyn Env, case: &TestCase) -> Result<EpisodeStart, SimError> {
+        let d = &case.draft;
+        let res = env.resolution();
+        env.set_context(&d.context)?;
+        let mut scene = vec![0u8; res * res * 3];
+        env.render_scene(&mut scene)?;
+        let mut goal_image = vec![0u8; res * res * 3];
+        env.set_state(&d.goal)?;
+        env.render(&mut goal_image)?;
+        env.set_state(&d.start)?;
+        Ok(EpisodeStart { scene, goal_image })
+    }
+
+    /// What the agent learns before the episode (`name`: the env's name).
+    pub fn setup<'a>(
+        &'a self,
+        name: &'a str,
+        env: &dyn Env,
+        case: &'a TestCase,
+        seed: u64,
+    ) -> EpisodeSetup<'a> {
+        EpisodeSetup {
+            env: name,
+            context: &case.draft.context,
+            scene_image: &self.scene,
+            goal_image: &self.goal_image,
+            goal_state: &case.draft.goal,
+            resolution: env.resolution(),
+            action_dim: env.action_dim(),
+            max_steps: env.max_steps(),
+            seed,
+        }
+    }
+}
+
 /// Run `agent` on `case` until success or the env's max steps. Success is
 /// judged on the true state after every step.
 pub fn run_episode(
@@ -42,32 +87,10 @@ pub fn run_episode(
     mut trace: Option<&mut EpisodeTrace>,
 ) -> Result<EpisodeRecord, AgentError> {
     let d = &case.draft;
-    let res = env.resolution();
-    let bytes = res * res * 3;
-    env.set_context(&d.context)?;
-    let mut scene = vec![0u8; bytes];
-    env.render_scene(&mut scene)?;
-    let mut goal_image = vec![0u8; bytes];
-    env.set_state(&d.goal)?;
-    env.render(&mut goal_image)?;
-    env.set_state(&d.start)?;
-    let setup = EpisodeSetup {
-        env: env.name(),
-        context: &d.context,
-        scene_image: &scene,
-        goal_image: &goal_image,
-        goal_state: &d.goal,
-        resolution: res,
-        action_dim: env.action_dim(),
-        max_steps: env.max_steps(),
-        seed,
-    };
+    let bytes = env.resolution() * env.resolution() * 3;
+    let start = EpisodeStart::prepare(env, case)?;
     let name = env.name().to_string();
-    let setup = EpisodeSetup {
-        env: &name,
-        ..setup
-    };
-    agent.begin(&setup)?;
+    agent.begin(&start.setup(&name, env, case, seed))?;
     let mut record = EpisodeRecord {
         case: case.id,
         method: agent.name().to_string(),

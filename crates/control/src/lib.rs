@@ -14,5 +14,5 @@ pub mod episode;
 pub mod true_model;
 
 pub use agent::{Agent, AgentError, Decision, Encoder, EpisodeSetup, Observation, TargetPolicy};
-pub use episode::{EpisodeRecord, EpisodeTrace, run_episode};
+pub use episode::{EpisodeRecord, EpisodeStart, EpisodeTrace, run_episode};
 pub use true_model::TrueModel;

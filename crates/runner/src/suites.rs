@@ -4,7 +4,9 @@
 
 use std::path::Path;
 
-use elast_sim::testcases::{SUITES, TEST_SEED, TestSuite, generate, levels, suite_name};
+use elast_sim::testcases::{
+    SUITES, TEST_SEED, TestSuite, check_level, generate, levels, suite_name,
+};
 
 use crate::layout::suite_file;
 use crate::{Result, RunError};
@@ -51,17 +53,7 @@ pub fn select(env: &str, level: Option<&str>, all: bool) -> Result<Vec<SuiteId>>
     match level {
         None => Ok(suites_of(env)),
         Some(l) => {
-            let lv = levels(env);
-            if !lv.contains(&l) {
-                return Err(RunError::Invalid(format!(
-                    "level '{l}' is not a level of {env} (levels: {})",
-                    if lv.is_empty() {
-                        "none".into()
-                    } else {
-                        lv.join(", ")
-                    }
-                )));
-            }
+            check_level(env, Some(l))?;
             Ok(vec![SuiteId {
                 env: env.to_string(),
                 level: Some(l.to_string()),

@@ -195,6 +195,27 @@ fn sample_arm(
     with_search_witness(env, s, g)
 }
 
+/// Checks that `level` names a suite of `env`: one of its levels, or none
+/// for an env without levels.
+pub fn check_level(env: &str, level: Option<&str>) -> Result<(), SimError> {
+    let allowed = levels(env);
+    match level {
+        Some(l) if !allowed.contains(&l) => Err(SimError::Invalid(format!(
+            "level '{l}' is not a level of {env} (levels: {})",
+            if allowed.is_empty() {
+                "none".to_string()
+            } else {
+                allowed.join(", ")
+            }
+        ))),
+        None if !allowed.is_empty() => Err(SimError::Invalid(format!(
+            "{env} needs a level: {}",
+            allowed.join(", ")
+        ))),
+        _ => Ok(()),
+    }
+}
+
 /// Generate `n` test cases for a suite. Every case is checked: its witness
 /// replays to success within max steps, or the case is rejected and redrawn.
 pub fn generate(
@@ -205,26 +226,7 @@ pub fn generate(
     seed: u64,
     progress: &dyn Fn(usize),
 ) -> Result<TestSuite, SimError> {
-    let allowed = levels(env_name);
-    match level {
-        Some(l) if !allowed.contains(&l) => {
-            return Err(SimError::Invalid(format!(
-                "level '{l}' is not a level of {env_name} (levels: {})",
-                if allowed.is_empty() {
-                    "none".to_string()
-                } else {
-                    allowed.join(", ")
-                }
-            )));
-        }
-        None if !allowed.is_empty() => {
-            return Err(SimError::Invalid(format!(
-                "{env_name} needs a level: {}",
-                allowed.join(", ")
-            )));
-        }
-        _ => {}
-    }
+    check_level(env_name, level)?;
     let mut env = make_env(env_name, layout, crate::DEFAULT_RESOLUTION)?;
     let max_steps = env.max_steps();
     let mut cases = Vec::with_capacity(n);

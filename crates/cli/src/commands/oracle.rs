@@ -7,21 +7,15 @@ use std::time::Instant;
 use anyhow::Result;
 
 use elast_runner::io::write_json;
-use elast_runner::suites::select;
 use elast_runner::{CellSpec, Method, evaluate};
 
 use super::testcases::load_or_build;
-use crate::common::{EnvArgs, bar, default_testcases};
+use crate::common::{SuiteArgs, bar, default_testcases};
 
 #[derive(clap::Args)]
 pub struct Args {
     #[command(flatten)]
-    env: EnvArgs,
-    #[arg(long)]
-    level: Option<String>,
-    /// Every env's suites.
-    #[arg(long)]
-    all: bool,
+    suites: SuiteArgs,
     /// Folder of test-case files; missing suites are generated into it first.
     #[arg(long, default_value_os_t = default_testcases())]
     cases: PathBuf,
@@ -34,14 +28,13 @@ pub struct Args {
 }
 
 pub fn run(a: &Args) -> Result<()> {
-    a.env.check()?;
     let mut cells = Vec::new();
     println!(
         "{:<16} {:>7} {:>8} {:>10} {:>10} {:>9}",
         "suite", "cases", "success", "steps", "witness", "plan s"
     );
-    for id in select(&a.env.env, a.level.as_deref(), a.all)? {
-        let suite = load_or_build(&id, a.env.layout(), &a.cases, a.n)?;
+    for id in a.suites.suites()? {
+        let suite = load_or_build(&id, a.suites.env.layout(), &a.cases, a.n)?;
         let began = Instant::now();
         let pb = bar(suite.cases.len(), "oracle");
         let spec = CellSpec {
@@ -49,7 +42,7 @@ pub fn run(a: &Args) -> Result<()> {
             method: Method::Oracle,
             model: None,
             seed: 0,
-            layout: a.env.layout(),
+            layout: a.suites.env.layout(),
         };
         let cell = evaluate(&spec, &|k| pb.set_position(k as u64))?;
         pb.finish_and_clear();

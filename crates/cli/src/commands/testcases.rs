@@ -6,22 +6,16 @@ use std::time::Instant;
 use anyhow::Result;
 
 use elast_runner::layout::suite_file;
-use elast_runner::suites::{Generate, SuiteId, generate_into, select};
+use elast_runner::suites::{Generate, SuiteId, generate_into};
 use elast_sim::figures::testcase_panels;
 use elast_sim::testcases::{TEST_SEED, TestSuite};
 
-use crate::common::{EnvArgs, bar, default_testcases};
+use crate::common::{SuiteArgs, bar, default_testcases};
 
 #[derive(clap::Args)]
 pub struct Args {
     #[command(flatten)]
-    env: EnvArgs,
-    /// Level (block-s: medium or hard). Without it, every level of the env.
-    #[arg(long)]
-    level: Option<String>,
-    /// Build every env's suites.
-    #[arg(long)]
-    all: bool,
+    suites: SuiteArgs,
     #[arg(long, default_value_t = 100)]
     n: usize,
     #[arg(long, default_value_t = TEST_SEED)]
@@ -33,9 +27,8 @@ pub struct Args {
 }
 
 pub fn run(a: &Args) -> Result<()> {
-    a.env.check()?;
-    for id in select(&a.env.env, a.level.as_deref(), a.all)? {
-        build(&id, a.env.layout(), a.n, a.seed, &a.out)?;
+    for id in a.suites.suites()? {
+        build(&id, a.suites.env.layout(), a.n, a.seed, &a.out)?;
     }
     Ok(())
 }

@@ -5,6 +5,7 @@
 
 use elast_control::agents::GoalPolicyAgent;
 use elast_control::{Agent, AgentError, TargetPolicy};
+use elast_learn::LearnedModel;
 
 use super::Method;
 use super::elast::{Shared, shared};
@@ -26,10 +27,7 @@ pub struct GoalPolicy(pub Shared);
 
 impl TargetPolicy for GoalPolicy {
     fn act(&mut self, z: &[f32], target: &[f32]) -> std::result::Result<Vec<f32>, AgentError> {
-        let mut m = self.0.0.borrow_mut();
-        let mut a = vec![0.0; m.meta().action_dim];
-        m.act_goal(z, target, &mut a).map_err(AgentError::model)?;
-        Ok(a)
+        self.0.act_with(z, target, LearnedModel::act_goal)
     }
 }
 

@@ -3,13 +3,11 @@
 
 use std::cell::RefCell;
 use std::rc::Rc;
-use std::time::Instant;
 
 use elast_control::agents::ElastAgent;
 use elast_control::{AgentError, Encoder, TargetPolicy};
 use elast_learn::{LearnedModel, TrainConfig, train_to_dir};
-use elast_plan::{LatentModel, ModelError, ModelThresholds, PlannerConfig};
-use elast_sim::dataset::Dataset;
+use elast_plan::{PlannerConfig, delegate_latent_model};
 
 use super::TrainPlan;
 use crate::Result;
@@ -60,14 +58,7 @@ pub fn ensure_model(plan: &TrainPlan) -> Result<(std::path::PathBuf, bool)> {
     if path.exists() {
         return Ok((path, true));
     }
-    let ds = Dataset::load(plan.data)?;
-    let mut cfg = if plan.quick {
-        TrainConfig::quick()
-    } else {
-        TrainConfig::full()
-    };
-    cfg.seed = plan.seed;
-    let began = Instant::now();
+    let (ds, cfg, began) = plan.start::<TrainConfig>()?;
     let dir = plan.run.elast_dir();
     train_to_dir(&ds, &cfg, &dir, plan.progress)?;
     write_timing(&timing_file(&dir), began)?;
@@ -102,43 +93,30 @@ impl Encoder for Shared {
     }
 }
 
-impl TargetPolicy for Shared {
-    fn act(&mut self, z: &[f32], target: &[f32]) -> std::result::Result<Vec<f32>, AgentError> {
+impl Shared {
+    /// An action from one of the model's policies (`policy`: the local
+    /// policy or the CPC-BC goal policy).
+    pub fn act_with(
+        &self,
+        z: &[f32],
+        target: &[f32],
+        policy: fn(&mut LearnedModel, &[f32], &[f32], &mut [f32]) -> elast_learn::Result<()>,
+    ) -> std::result::Result<Vec<f32>, AgentError> {
         let mut m = self.0.borrow_mut();
         let mut a = vec![0.0; m.meta().action_dim];
-        m.act(z, target, &mut a).map_err(AgentError::model)?;
+        policy(&mut m, z, target, &mut a).map_err(AgentError::model)?;
         Ok(a)
     }
 }
 
-impl LatentModel for Shared {
-    fn latent_dim(&self) -> usize {
-        self.0.borrow().meta().latent_dim
-    }
-    fn action_dim(&self) -> usize {
-        self.0.borrow().meta().action_dim
-    }
-    fn thresholds(&self) -> ModelThresholds {
-        self.0.borrow().thresholds()
-    }
-    fn expand(
-        &mut self,
-        z: &[f32],
-        a: &[f32],
-        next: &mut [f32],
-        u: &mut [f32],
-    ) -> std::result::Result<(), ModelError> {
-        self.0.borrow_mut().expand(z, a, next, u)
-    }
-    fn log_density(
-        &mut self,
-        z: &[f32],
-        z_next: &[f32],
-        out: &mut [f32],
-    ) -> std::result::Result<(), ModelError> {
-        self.0.borrow_mut().log_density(z, z_next, out)
+impl TargetPolicy for Shared {
+    fn act(&mut self, z: &[f32], target: &[f32]) -> std::result::Result<Vec<f32>, AgentError> {
+        self.act_with(z, target, LearnedModel::act)
     }
 }
+
+// The learned model's own `LatentModel`, through the shared cell.
+delegate_latent_model!(impl for Shared => |s| *s.0.borrow_mut());
 
 /// The runner's ELAST-MPC agent on a shared learned model: the env's
 /// planner settings, searching longer while it holds no exact plan.

@@ -24,7 +24,6 @@ use elast_control::{Agent, AgentError, Decision, EpisodeSetup, Observation};
 use elast_learn::htm::graph::best_node;
 use elast_learn::htm::{HtmConfig, HtmModel, HtmPlan, MemoryGraph, PLAN_SAMPLES, train_htm};
 use elast_sim::SimError;
-use elast_sim::dataset::Dataset;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
@@ -53,14 +52,7 @@ pub fn ensure_model(plan: &TrainPlan) -> Result<(PathBuf, bool)> {
     }
     let out = plan.run.htm_dir();
     std::fs::create_dir_all(&out).map_err(|e| SimError::io(&out, e))?;
-    let ds = Dataset::load(plan.data)?;
-    let mut cfg = if plan.quick {
-        HtmConfig::quick()
-    } else {
-        HtmConfig::full()
-    };
-    cfg.seed = plan.seed;
-    let began = Instant::now();
+    let (ds, cfg, began) = plan.start::<HtmConfig>()?;
     let trained = train_htm(&ds, &cfg, plan.progress)?;
     write_json(&plan.run.htm_metrics(), &trained.report)?;
     write_timing(&timing_file(&out), began)?;

@@ -16,6 +16,7 @@ pub mod visual_bc;
 use std::fmt;
 use std::path::{Path, PathBuf};
 use std::str::FromStr;
+use std::time::Instant;
 
 use serde::{Deserialize, Serialize};
 
@@ -141,6 +142,45 @@ pub struct TrainPlan<'a> {
     pub seed: u64,
     pub quick: bool,
     pub progress: Progress,
+}
+
+/// The quick and full presets of a method's training config.
+pub(crate) trait Presets: Sized {
+    fn quick() -> Self;
+    fn full() -> Self;
+    fn seed(&mut self) -> &mut u64;
+}
+
+macro_rules! presets {
+    ($($t:ty),*) => {$(
+        impl Presets for $t {
+            fn quick() -> Self {
+                <$t>::quick()
+            }
+            fn full() -> Self {
+                <$t>::full()
+            }
+            fn seed(&mut self) -> &mut u64 {
+                &mut self.seed
+            }
+        }
+    )*};
+}
+presets!(
+    elast_learn::TrainConfig,
+    elast_learn::VisualBcConfig,
+    elast_learn::htm::HtmConfig
+);
+
+impl TrainPlan<'_> {
+    /// What a training stage starts from: the run's dataset, the plan's
+    /// preset seeded with the run seed, and the clock.
+    pub(crate) fn start<C: Presets>(&self) -> Result<(elast_sim::dataset::Dataset, C, Instant)> {
+        let ds = elast_sim::dataset::Dataset::load(self.data)?;
+        let mut cfg = if self.quick { C::quick() } else { C::full() };
+        *cfg.seed() = self.seed;
+        Ok((ds, cfg, Instant::now()))
+    }
 }
 
 /// One training stage of a run, in the order a run trains them (Visual-BC

@@ -5,11 +5,9 @@
 //! when that model is there, so that both see the same context code `c`.
 
 use std::path::PathBuf;
-use std::time::Instant;
 
 use elast_control::{Agent, AgentError, Decision, EpisodeSetup, Observation};
 use elast_learn::{LearnedModel, VisualBcConfig, VisualBcModel};
-use elast_sim::dataset::Dataset;
 
 use super::{Method, TrainPlan};
 use crate::Result;
@@ -89,20 +87,13 @@ pub fn ensure_model(plan: &TrainPlan) -> Result<(PathBuf, bool)> {
     if path.exists() {
         return Ok((path, true));
     }
-    let ds = Dataset::load(plan.data)?;
-    let mut cfg = if plan.quick {
-        VisualBcConfig::quick()
-    } else {
-        VisualBcConfig::full()
-    };
-    cfg.seed = plan.seed;
+    let (ds, cfg, began) = plan.start::<VisualBcConfig>()?;
     let elast = plan.run.elast_model();
     let lender = if ds.meta.context_dim > 0 && elast.exists() {
         Some(LearnedModel::load(&elast)?)
     } else {
         None
     };
-    let began = Instant::now();
     let out = plan.run.visual_bc_dir();
     elast_learn::train_visual_bc_to_dir(&ds, &cfg, lender.as_ref(), &out, plan.progress)?;
     write_timing(&timing_file(&out), began)?;

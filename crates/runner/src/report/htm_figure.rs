@@ -2,7 +2,7 @@
 
 use std::path::{Path, PathBuf};
 
-use elast_control::{Agent, AgentError, EpisodeSetup, Observation};
+use elast_control::{Agent, AgentError, EpisodeStart, Observation};
 use elast_learn::htm::HtmModel;
 use elast_sim::render::{Canvas, save_png, tile_images};
 use elast_sim::testcases::{TestCase, TestSuite, suite_name};
@@ -125,26 +125,11 @@ pub fn htm_case_figure(
     let d = &case.draft;
     let res = world.resolution();
     let px = res * res * 3;
-    world.set_context(&d.context)?;
-    let mut scene = vec![0u8; px];
-    world.render_scene(&mut scene)?;
-    let mut goal_image = vec![0u8; px];
-    world.set_state(&d.goal)?;
-    world.render(&mut goal_image)?;
+    let start = EpisodeStart::prepare(world.as_mut(), case)?;
+    let (scene, goal_image) = (&start.scene, &start.goal_image);
     let mut start_image = vec![0u8; px];
-    world.set_state(&d.start)?;
     world.render(&mut start_image)?;
-    let setup = EpisodeSetup {
-        env: env_name,
-        context: &d.context,
-        scene_image: &scene,
-        goal_image: &goal_image,
-        goal_state: &d.goal,
-        resolution: res,
-        action_dim: world.action_dim(),
-        max_steps: world.max_steps(),
-        seed: episode_seed,
-    };
+    let setup = start.setup(env_name, world.as_ref(), case, episode_seed);
     let invalid = |source: AgentError| RunError::Episode {
         method: Method::Htm,
         case: case.id,

@@ -200,28 +200,29 @@ pub fn table1_markdown(summaries: &[Summary]) -> String {
     out
 }
 
+/// Table 1 as CSV, one row per (suite, method), empty fields where a value
+/// is missing.
 pub fn table1_csv(summaries: &[Summary]) -> String {
     let mut out = String::from(
         "suite,method,seeds,episodes,success_mean,success_std,paper_mean,paper_std,mean_steps_successful,planning_median_s,planning_p95_s,train_seconds_mean\n",
     );
     let o = |v: Option<f64>| v.map(|x| format!("{x}")).unwrap_or_default();
     for s in summaries {
-        let _ = writeln!(
-            out,
-            "{},{},{},{},{},{},{},{},{},{},{},{}",
-            s.suite,
-            s.method,
-            s.seeds,
-            s.episodes,
-            s.success_mean,
-            s.success_std,
+        let fields = [
+            s.suite.clone(),
+            s.method.to_string(),
+            s.seeds.to_string(),
+            s.episodes.to_string(),
+            s.success_mean.to_string(),
+            s.success_std.to_string(),
             o(s.paper.map(|p| p.0)),
             o(s.paper.map(|p| p.1)),
             o(s.mean_steps_successful),
             o(s.planning_median_s),
             o(s.planning_p95_s),
-            o(s.train_seconds_mean)
-        );
+            o(s.train_seconds_mean),
+        ];
+        let _ = writeln!(out, "{}", fields.join(","));
     }
     out
 }
