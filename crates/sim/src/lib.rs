@@ -15,7 +15,6 @@ pub mod dataset;
 mod draft;
 pub mod env;
 mod error;
-pub mod figures;
 pub mod io;
 pub mod layout;
 pub mod npz;

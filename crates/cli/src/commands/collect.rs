@@ -6,9 +6,9 @@ use std::time::Instant;
 use anyhow::{Context, Result};
 
 use elast_runner::data::{SizeRequest, collect_to};
+use elast_runner::report::inputs::{MONTAGE_FRAMES, dataset_montage};
 use elast_sim::DEFAULT_RESOLUTION;
 use elast_sim::dataset::CollectSpec;
-use elast_sim::figures::dataset_montage;
 
 use crate::common::{EnvArgs, bar};
 
@@ -65,7 +65,7 @@ pub fn run(a: &Args) -> Result<()> {
         .with_context(|| format!("collecting into {}", out.display()))?;
     pb.finish_and_clear();
     let montage = out.with_extension("png");
-    dataset_montage(&data, DEFAULT_RESOLUTION, &montage)?;
+    dataset_montage(&data, MONTAGE_FRAMES, &montage)?;
     println!(
         "collected {} frames ({} episodes) of {env} in {:.2} s: {}\nmontage: {}",
         data.len(),

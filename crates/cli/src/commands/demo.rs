@@ -6,11 +6,10 @@ use std::time::Instant;
 
 use anyhow::Result;
 
+use elast_runner::report::inputs::{MONTAGE_FRAMES, dataset_montage, testcase_panels};
 use elast_runner::report::write_report;
 use elast_runner::{Grid, Method, Results};
-use elast_sim::DEFAULT_RESOLUTION;
 use elast_sim::dataset::Dataset;
-use elast_sim::figures::{dataset_montage, testcase_panels};
 
 use super::reproduce::run_grid;
 
@@ -54,7 +53,7 @@ pub fn run(a: &Args) -> Result<()> {
     let data = Dataset::load(&grid.out.run(ENV, a.seed).data())?;
     dataset_montage(
         &data,
-        DEFAULT_RESOLUTION,
+        MONTAGE_FRAMES,
         &figs.join(format!("{ENV}-dataset-frames.png")),
     )?;
     for k in 0.. {

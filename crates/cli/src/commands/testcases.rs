@@ -6,8 +6,8 @@ use std::time::Instant;
 use anyhow::Result;
 
 use elast_runner::layout::suite_file;
+use elast_runner::report::inputs::testcase_panels;
 use elast_runner::suites::{Generate, SuiteId, generate_into};
-use elast_sim::figures::testcase_panels;
 use elast_sim::testcases::{TEST_SEED, TestSuite};
 
 use crate::common::{SuiteArgs, bar, default_testcases};

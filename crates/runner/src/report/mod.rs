@@ -2,10 +2,12 @@
 //! CSV; here: the HTML page) and every figure: the Isomap of the latents
 //! with planned trees ([`isomap`], [`figures`]), episode GIFs, the picture of
 //! one plan over the scene ([`plan_picture`]), HTM's graph
-//! ([`htm_figure`]), and the figures of a whole run ([`run_figures`]).
+//! ([`htm_figure`]), the figures of a whole run ([`run_figures`]), and
+//! pictures of the inputs: dataset frames and test cases ([`inputs`]).
 
 pub mod figures;
 pub mod htm_figure;
+pub mod inputs;
 pub mod isomap;
 pub mod plan_picture;
 pub mod run_figures;

@@ -1,12 +1,15 @@
-//! Pictures of datasets and test cases.
+//! Pictures of a run's inputs: a dataset's frames and a suite's test cases.
 
 use std::path::Path;
 
-use crate::dataset::{Dataset, sample_frame_indices};
-use crate::oracle::replay;
-use crate::render::{Canvas, save_png, tile_images};
-use crate::testcases::TestSuite;
-use crate::{SimError, make_env};
+use elast_sim::dataset::{Dataset, sample_frame_indices};
+use elast_sim::oracle::replay;
+use elast_sim::render::{Canvas, save_png, tile_images};
+use elast_sim::testcases::TestSuite;
+use elast_sim::{SimError, make_env};
+
+/// Frames in a dataset montage.
+pub const MONTAGE_FRAMES: usize = 64;
 
 const TRAIL: [u8; 3] = [255, 140, 0];
 const GOAL: [u8; 3] = [140, 0, 200];
