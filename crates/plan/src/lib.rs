@@ -123,6 +123,6 @@ pub use config::{ConfigError, EffectiveThresholds, PlannerConfig, Termination};
 pub use mlp_model::{
     ForwardOutput, MlpLatentModel, MlpModelError, calibrate_thresholds, percentile,
 };
-pub use model::{LatentModel, ModelError, ModelThresholds, dist, dist2};
+pub use model::{LatentModel, ModelError, ModelResult, ModelThresholds, dist, dist2};
 pub use planner::Planner;
 pub use result::{MAX_SAMPLES_PER_ITER, PlanError, PlanResult, PlanStats, StopReason, Tree};

@@ -7,7 +7,7 @@ use std::path::Path;
 use serde::{Deserialize, Serialize};
 
 use crate::mlp::{Mlp, MlpError, MlpScratch, TensorFile, save_mlps};
-use crate::model::{LatentModel, ModelError, ModelThresholds, dist};
+use crate::model::{LatentModel, ModelError, ModelResult, ModelThresholds, dist};
 
 /// What a forward network predicts.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -324,23 +324,17 @@ impl LatentModel for MlpLatentModel {
         self.thresholds
     }
 
-    fn expand(
-        &mut self,
-        z: &[f32],
-        a: &[f32],
-        next: &mut [f32],
-        uncertainty: &mut [f32],
-    ) -> Result<(), ModelError> {
+    fn expand(&mut self, z: &[f32], a: &[f32], next: &mut [f32], unc: &mut [f32]) -> ModelResult {
         let (d, da) = (self.latent_dim, self.action_dim);
         let n = self.check_rows("z", z.len(), d)?;
-        if a.len() != n * da || next.len() != n * d || uncertainty.len() != n {
+        if a.len() != n * da || next.len() != n * d || unc.len() != n {
             return Err(format!(
                 "expand: {n} rows need {} actions, {} next values and {n} uncertainties; got {}, {}, {}",
                 n * da,
                 n * d,
                 a.len(),
                 next.len(),
-                uncertainty.len()
+                unc.len()
             )
             .into());
         }
@@ -364,7 +358,7 @@ impl LatentModel for MlpLatentModel {
         // Mean and population variance over members, in two passes (no
         // cancellation), per row and dimension.
         let kf = k as f32;
-        for (i, u) in uncertainty.iter_mut().enumerate() {
+        for (i, u) in unc.iter_mut().enumerate() {
             let mut var_sum = 0.0;
             for j in 0..d {
                 let idx = i * d + j;
@@ -390,12 +384,7 @@ impl LatentModel for MlpLatentModel {
         Ok(())
     }
 
-    fn log_density(
-        &mut self,
-        z: &[f32],
-        z_next: &[f32],
-        out: &mut [f32],
-    ) -> Result<(), ModelError> {
+    fn log_density(&mut self, z: &[f32], z_next: &[f32], out: &mut [f32]) -> ModelResult {
         let d = self.latent_dim;
         let n = self.check_rows("z", z.len(), d)?;
         if z_next.len() != n * d || out.len() != n {

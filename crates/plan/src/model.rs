@@ -8,6 +8,9 @@ use serde::{Deserialize, Serialize};
 /// whose buffers do not match); the planner passes it on.
 pub type ModelError = Box<dyn std::error::Error + Send + Sync + 'static>;
 
+/// What a [`LatentModel`]'s batched methods return.
+pub type ModelResult = Result<(), ModelError>;
+
 /// The thresholds and radii that come with a model (SPEC §3, paper Table 4).
 ///
 /// A learned model derives them from its training data; a true model states
@@ -73,21 +76,14 @@ pub trait LatentModel {
 
     /// For each row, the predicted next state (ensemble mean) into `next` and
     /// the uncertainty (mean over dims of the per-dim variance across ensemble
-    /// members; 0 for a deterministic model) into `uncertainty`.
+    /// members; 0 for a deterministic model) into `unc`.
     ///
     /// `z`: `n x latent_dim`, `a`: `n x action_dim`, `next`: `n x latent_dim`,
-    /// `uncertainty`: `n`.
-    fn expand(
-        &mut self,
-        z: &[f32],
-        a: &[f32],
-        next: &mut [f32],
-        uncertainty: &mut [f32],
-    ) -> Result<(), ModelError>;
+    /// `unc`: `n`.
+    fn expand(&mut self, z: &[f32], a: &[f32], next: &mut [f32], unc: &mut [f32]) -> ModelResult;
 
     /// For each row, `log p(z_next | z)` into `out` (`n`).
-    fn log_density(&mut self, z: &[f32], z_next: &[f32], out: &mut [f32])
-    -> Result<(), ModelError>;
+    fn log_density(&mut self, z: &[f32], z_next: &[f32], out: &mut [f32]) -> ModelResult;
 }
 
 /// Implements [`LatentModel`] for a type by forwarding every method (the
@@ -143,24 +139,13 @@ macro_rules! delegate_latent_model {
                 let $s = self;
                 $crate::LatentModel::sample_actions(&mut $inner, rng, actions)
             }
-            fn expand(
-                &mut self,
-                z: &[f32],
-                a: &[f32],
-                next: &mut [f32],
-                uncertainty: &mut [f32],
-            ) -> ::std::result::Result<(), $crate::ModelError> {
+            fn expand(&mut self, z: &[f32], a: &[f32], x: &mut [f32], u: &mut [f32]) -> $crate::ModelResult {
                 let $s = self;
-                $crate::LatentModel::expand(&mut $inner, z, a, next, uncertainty)
+                $crate::LatentModel::expand(&mut $inner, z, a, x, u)
             }
-            fn log_density(
-                &mut self,
-                z: &[f32],
-                z_next: &[f32],
-                out: &mut [f32],
-            ) -> ::std::result::Result<(), $crate::ModelError> {
+            fn log_density(&mut self, z: &[f32], z2: &[f32], out: &mut [f32]) -> $crate::ModelResult {
                 let $s = self;
-                $crate::LatentModel::log_density(&mut $inner, z, z_next, out)
+                $crate::LatentModel::log_density(&mut $inner, z, z2, out)
             }
         }
     };

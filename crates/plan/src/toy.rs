@@ -8,7 +8,7 @@
 //! walls: a step through a wall is predicted and then fails the density test,
 //! which is exactly what the planner's density test is for.
 
-use crate::model::{LatentModel, ModelError, ModelThresholds};
+use crate::model::{LatentModel, ModelResult, ModelThresholds};
 
 /// Axis-aligned rectangle `[x0, x1] x [y0, y1]`.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -218,14 +218,8 @@ impl LatentModel for ToyModel {
         self.thresholds
     }
 
-    fn expand(
-        &mut self,
-        z: &[f32],
-        a: &[f32],
-        next: &mut [f32],
-        uncertainty: &mut [f32],
-    ) -> Result<(), ModelError> {
-        for (i, u) in uncertainty.iter_mut().enumerate() {
+    fn expand(&mut self, z: &[f32], a: &[f32], next: &mut [f32], unc: &mut [f32]) -> ModelResult {
+        for (i, u) in unc.iter_mut().enumerate() {
             let q = self.step_from(pt(z, i), pt(a, i));
             next[2 * i] = q[0];
             next[2 * i + 1] = q[1];
@@ -234,12 +228,7 @@ impl LatentModel for ToyModel {
         Ok(())
     }
 
-    fn log_density(
-        &mut self,
-        z: &[f32],
-        z_next: &[f32],
-        out: &mut [f32],
-    ) -> Result<(), ModelError> {
+    fn log_density(&mut self, z: &[f32], z_next: &[f32], out: &mut [f32]) -> ModelResult {
         for (i, o) in out.iter_mut().enumerate() {
             *o = if self.feasible(pt(z, i), pt(z_next, i)) {
                 0.0

@@ -7,7 +7,7 @@ use std::time::Duration;
 use common::*;
 use elast_plan::toy::{Rect, ToyModel};
 use elast_plan::{
-    ConfigError, LatentModel, ModelError, ModelThresholds, PlanError, Planner, PlannerConfig,
+    ConfigError, LatentModel, ModelResult, ModelThresholds, PlanError, Planner, PlannerConfig,
     StopReason, Termination, dist,
 };
 
@@ -430,16 +430,10 @@ impl LatentModel for Failing {
     fn thresholds(&self) -> ModelThresholds {
         ModelThresholds::new(-1.0, 0.5, 0.1)
     }
-    fn expand(
-        &mut self,
-        _: &[f32],
-        _: &[f32],
-        _: &mut [f32],
-        _: &mut [f32],
-    ) -> Result<(), ModelError> {
+    fn expand(&mut self, _: &[f32], _: &[f32], _: &mut [f32], _: &mut [f32]) -> ModelResult {
         Err("simulator refused the state".into())
     }
-    fn log_density(&mut self, _: &[f32], _: &[f32], _: &mut [f32]) -> Result<(), ModelError> {
+    fn log_density(&mut self, _: &[f32], _: &[f32], _: &mut [f32]) -> ModelResult {
         Ok(())
     }
 }
@@ -467,13 +461,7 @@ impl LatentModel for Flaky {
     fn thresholds(&self) -> ModelThresholds {
         self.0.thresholds
     }
-    fn expand(
-        &mut self,
-        z: &[f32],
-        a: &[f32],
-        next: &mut [f32],
-        u: &mut [f32],
-    ) -> Result<(), ModelError> {
+    fn expand(&mut self, z: &[f32], a: &[f32], next: &mut [f32], u: &mut [f32]) -> ModelResult {
         self.0.expand(z, a, next, u)?;
         for v in next.iter_mut() {
             self.1 += 1;
@@ -483,7 +471,7 @@ impl LatentModel for Flaky {
         }
         Ok(())
     }
-    fn log_density(&mut self, z: &[f32], zn: &[f32], out: &mut [f32]) -> Result<(), ModelError> {
+    fn log_density(&mut self, z: &[f32], zn: &[f32], out: &mut [f32]) -> ModelResult {
         self.0.log_density(z, zn, out)
     }
 }

@@ -12,7 +12,7 @@ use parry2d::shape::{Ball, Capsule};
 use rand::RngExt;
 use rand_chacha::ChaCha8Rng;
 
-use crate::render::{ARM, Canvas, OBSTACLE, WALL, WHITE};
+use crate::render::{ARM, OBSTACLE, SceneCanvas, WALL, WHITE};
 use crate::{Env, SimError, StepInfo, sanitize_action};
 
 pub const LINK1: f32 = 0.45;
@@ -42,8 +42,7 @@ pub struct PlanarRobotEnv {
     /// Obstacle `[radius, centre_x, centre_y]`.
     obstacle: [f32; 3],
     q: [f32; 2],
-    background: Canvas,
-    frame: Canvas,
+    canvas: SceneCanvas,
 }
 
 impl PlanarRobotEnv {
@@ -51,8 +50,7 @@ impl PlanarRobotEnv {
         let mut env = PlanarRobotEnv {
             obstacle: [0.15, 0.0, 0.575],
             q: [0.0, 0.0],
-            background: Canvas::new(resolution)?,
-            frame: Canvas::new(resolution)?,
+            canvas: SceneCanvas::new(resolution)?,
         };
         env.redraw_background();
         Ok(env)
@@ -63,10 +61,10 @@ impl PlanarRobotEnv {
     }
 
     fn redraw_background(&mut self) {
-        self.background.clear(WHITE);
+        self.canvas.scene.clear(WHITE);
         let [r, x, y] = self.obstacle;
-        self.background.fill_circle([x, y], r, OBSTACLE);
-        self.background.fill_circle([0.0, 0.0], 0.05, WALL);
+        self.canvas.scene.fill_circle([x, y], r, OBSTACLE);
+        self.canvas.scene.fill_circle([0.0, 0.0], 0.05, WALL);
     }
 
     /// Does the arm at joint angles `q` touch the obstacle?
@@ -221,19 +219,19 @@ impl Env for PlanarRobotEnv {
     }
 
     fn resolution(&self) -> usize {
-        self.frame.size()
+        self.canvas.size()
     }
 
     fn render(&mut self, out: &mut [u8]) -> Result<(), SimError> {
-        self.frame.copy_from(&self.background);
         let (elbow, tip) = forward_kinematics(self.q);
-        self.frame.capsule([0.0, 0.0], elbow, LINK_RADIUS, ARM);
-        self.frame.capsule(elbow, tip, LINK_RADIUS, ARM);
-        self.frame.write_rgb(out)
+        self.canvas.render(out, |frame| {
+            frame.capsule([0.0, 0.0], elbow, LINK_RADIUS, ARM);
+            frame.capsule(elbow, tip, LINK_RADIUS, ARM);
+        })
     }
 
     fn render_scene(&mut self, out: &mut [u8]) -> Result<(), SimError> {
-        self.background.write_rgb(out)
+        self.canvas.render_scene(out)
     }
 
     fn is_success(&self, state: &[f32], goal: &[f32]) -> bool {

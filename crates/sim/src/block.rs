@@ -11,7 +11,7 @@ use rapier2d::parry::shape::Cuboid;
 use rapier2d::prelude::{ColliderBuilder, PhysicsWorld, Pose, RigidBodyBuilder, Vector};
 
 use crate::layout::{Aabb, BlockLayout};
-use crate::render::{AGENT, Canvas, WALL, WHITE};
+use crate::render::{AGENT, SceneCanvas, WALL, WHITE};
 use crate::{Env, SimError, StepInfo, sanitize_action};
 
 /// Gap the character controller keeps from walls. Small against a pixel
@@ -28,8 +28,7 @@ pub struct BlockEnv {
     controller: KinematicCharacterController,
     shape: Cuboid,
     pos: [f32; 2],
-    background: Canvas,
-    frame: Canvas,
+    canvas: SceneCanvas,
 }
 
 impl BlockEnv {
@@ -55,8 +54,7 @@ impl BlockEnv {
             },
             shape: Cuboid::new(Vector::new(half, half)),
             pos: [0.0, 0.0],
-            background: Canvas::new(resolution)?,
-            frame: Canvas::new(resolution)?,
+            canvas: SceneCanvas::new(resolution)?,
             layout,
         };
         if let Some(p) = env.layout.param_wall {
@@ -129,9 +127,9 @@ impl BlockEnv {
         // One step puts the colliders into the broad phase that queries use.
         world.step();
         self.world = world;
-        self.background.clear(WHITE);
+        self.canvas.scene.clear(WHITE);
         for w in &self.walls {
-            self.background.fill_box(w.min, w.max, WALL);
+            self.canvas.scene.fill_box(w.min, w.max, WALL);
         }
     }
 
@@ -334,22 +332,18 @@ impl Env for BlockEnv {
     }
 
     fn resolution(&self) -> usize {
-        self.frame.size()
+        self.canvas.size()
     }
 
     fn render(&mut self, out: &mut [u8]) -> Result<(), SimError> {
-        self.frame.copy_from(&self.background);
-        let h = self.half_size();
-        self.frame.fill_box(
-            [self.pos[0] - h, self.pos[1] - h],
-            [self.pos[0] + h, self.pos[1] + h],
-            AGENT,
-        );
-        self.frame.write_rgb(out)
+        let (h, p) = (self.half_size(), self.pos);
+        self.canvas.render(out, |frame| {
+            frame.fill_box([p[0] - h, p[1] - h], [p[0] + h, p[1] + h], AGENT);
+        })
     }
 
     fn render_scene(&mut self, out: &mut [u8]) -> Result<(), SimError> {
-        self.background.write_rgb(out)
+        self.canvas.render_scene(out)
     }
 
     fn is_success(&self, state: &[f32], goal: &[f32]) -> bool {

@@ -137,6 +137,45 @@ impl Canvas {
     }
 }
 
+/// An env's two canvases: the static scene (walls, obstacles), redrawn only
+/// when it changes (a new context), and the frame each render draws the
+/// agent into, over a copy of the scene.
+pub struct SceneCanvas {
+    /// The static scene.
+    pub scene: Canvas,
+    frame: Canvas,
+}
+
+impl SceneCanvas {
+    pub fn new(resolution: usize) -> Result<Self, SimError> {
+        Ok(SceneCanvas {
+            scene: Canvas::new(resolution)?,
+            frame: Canvas::new(resolution)?,
+        })
+    }
+
+    /// Image side in pixels.
+    pub fn size(&self) -> usize {
+        self.frame.size()
+    }
+
+    /// The scene with the agent drawn by `draw` over it, into `out` (RGB).
+    pub fn render(
+        &mut self,
+        out: &mut [u8],
+        draw: impl FnOnce(&mut Canvas),
+    ) -> Result<(), SimError> {
+        self.frame.copy_from(&self.scene);
+        draw(&mut self.frame);
+        self.frame.write_rgb(out)
+    }
+
+    /// The scene alone, into `out` (RGB).
+    pub fn render_scene(&self, out: &mut [u8]) -> Result<(), SimError> {
+        self.scene.write_rgb(out)
+    }
+}
+
 /// World position to (fractional) pixel coordinates `(column, row)`, matching
 /// [`Canvas`]: pixel `(c, r)` covers `[c, c+1) x [r, r+1)`.
 pub fn world_to_pixel(p: [f32; 2], size: usize) -> [f32; 2] {

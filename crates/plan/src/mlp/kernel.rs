@@ -270,70 +270,86 @@ mod x86 {
     /// AVX-512F: 16 lanes.
     struct Zmm;
 
-    impl Lanes for Ymm {
-        type V = __m256;
-        const W: usize = 8;
-        #[inline(always)]
-        unsafe fn load(p: *const f32) -> __m256 {
-            // SAFETY: the trait's contract (avx available, 8 values at `p`).
-            unsafe { _mm256_loadu_ps(p) }
-        }
-        #[inline(always)]
-        unsafe fn store(p: *mut f32, v: __m256) {
-            // SAFETY: the trait's contract (avx available, 8 values at `p`).
-            unsafe { _mm256_storeu_ps(p, v) }
-        }
-        #[inline(always)]
-        unsafe fn splat(x: f32) -> __m256 {
-            // SAFETY: the trait's contract (avx available).
-            unsafe { _mm256_set1_ps(x) }
-        }
-        #[inline(always)]
-        unsafe fn fmadd(a: __m256, b: __m256, c: __m256) -> __m256 {
-            // SAFETY: the trait's contract (fma available).
-            unsafe { _mm256_fmadd_ps(a, b, c) }
-        }
-        #[inline(always)]
-        unsafe fn leaky_relu(v: __m256, slope: f32) -> __m256 {
-            // SAFETY: the trait's contract (avx available).
-            unsafe {
-                let neg = _mm256_cmp_ps::<_CMP_LT_OQ>(v, _mm256_setzero_ps());
-                let scaled = _mm256_mul_ps(v, _mm256_set1_ps(slope));
-                _mm256_blendv_ps(v, scaled, neg)
+    /// Implements [`Lanes`] by the given intrinsics.
+    macro_rules! lanes {
+        ($lanes:ty, $v:ty, $w:literal, $load:ident, $store:ident, $splat:ident, $fmadd:ident, $leaky:ident) => {
+            impl Lanes for $lanes {
+                type V = $v;
+                const W: usize = $w;
+                #[inline(always)]
+                unsafe fn load(p: *const f32) -> $v {
+                    // SAFETY: the trait's contract (the ISA, `W` values at `p`).
+                    unsafe { $load(p) }
+                }
+                #[inline(always)]
+                unsafe fn store(p: *mut f32, v: $v) {
+                    // SAFETY: the trait's contract (the ISA, `W` values at `p`).
+                    unsafe { $store(p, v) }
+                }
+                #[inline(always)]
+                unsafe fn splat(x: f32) -> $v {
+                    // SAFETY: the trait's contract (the ISA).
+                    unsafe { $splat(x) }
+                }
+                #[inline(always)]
+                unsafe fn fmadd(a: $v, b: $v, c: $v) -> $v {
+                    // SAFETY: the trait's contract (the ISA).
+                    unsafe { $fmadd(a, b, c) }
+                }
+                #[inline(always)]
+                unsafe fn leaky_relu(v: $v, slope: f32) -> $v {
+                    // SAFETY: the trait's contract (the ISA).
+                    unsafe { $leaky(v, slope) }
+                }
             }
+        };
+    }
+
+    lanes!(
+        Ymm,
+        __m256,
+        8,
+        _mm256_loadu_ps,
+        _mm256_storeu_ps,
+        _mm256_set1_ps,
+        _mm256_fmadd_ps,
+        leaky_relu_256
+    );
+    lanes!(
+        Zmm,
+        __m512,
+        16,
+        _mm512_loadu_ps,
+        _mm512_storeu_ps,
+        _mm512_set1_ps,
+        _mm512_fmadd_ps,
+        leaky_relu_512
+    );
+
+    /// LeakyReLU on 8 lanes: compare, scale, blend.
+    ///
+    /// # Safety
+    /// avx is available.
+    #[inline(always)]
+    unsafe fn leaky_relu_256(v: __m256, slope: f32) -> __m256 {
+        // SAFETY: the caller's contract (avx).
+        unsafe {
+            let neg = _mm256_cmp_ps::<_CMP_LT_OQ>(v, _mm256_setzero_ps());
+            let scaled = _mm256_mul_ps(v, _mm256_set1_ps(slope));
+            _mm256_blendv_ps(v, scaled, neg)
         }
     }
 
-    impl Lanes for Zmm {
-        type V = __m512;
-        const W: usize = 16;
-        #[inline(always)]
-        unsafe fn load(p: *const f32) -> __m512 {
-            // SAFETY: the trait's contract (avx512f available, 16 values at `p`).
-            unsafe { _mm512_loadu_ps(p) }
-        }
-        #[inline(always)]
-        unsafe fn store(p: *mut f32, v: __m512) {
-            // SAFETY: the trait's contract (avx512f available, 16 values at `p`).
-            unsafe { _mm512_storeu_ps(p, v) }
-        }
-        #[inline(always)]
-        unsafe fn splat(x: f32) -> __m512 {
-            // SAFETY: the trait's contract (avx512f available).
-            unsafe { _mm512_set1_ps(x) }
-        }
-        #[inline(always)]
-        unsafe fn fmadd(a: __m512, b: __m512, c: __m512) -> __m512 {
-            // SAFETY: the trait's contract (avx512f available).
-            unsafe { _mm512_fmadd_ps(a, b, c) }
-        }
-        #[inline(always)]
-        unsafe fn leaky_relu(v: __m512, slope: f32) -> __m512 {
-            // SAFETY: the trait's contract (avx512f available).
-            unsafe {
-                let neg = _mm512_cmp_ps_mask::<_CMP_LT_OQ>(v, _mm512_setzero_ps());
-                _mm512_mask_mul_ps(v, neg, v, _mm512_set1_ps(slope))
-            }
+    /// LeakyReLU on 16 lanes: a masked multiply of the negative lanes.
+    ///
+    /// # Safety
+    /// avx512f is available.
+    #[inline(always)]
+    unsafe fn leaky_relu_512(v: __m512, slope: f32) -> __m512 {
+        // SAFETY: the caller's contract (avx512f).
+        unsafe {
+            let neg = _mm512_cmp_ps_mask::<_CMP_LT_OQ>(v, _mm512_setzero_ps());
+            _mm512_mask_mul_ps(v, neg, v, _mm512_set1_ps(slope))
         }
     }
 

@@ -40,11 +40,11 @@ impl CableEnv {
     pub fn new(resolution: usize) -> Result<Self, SimError> {
         let mut env = CableEnv {
             nodes: fallback_cable(),
-            background: Canvas::new(resolution)?,
-            frame: Canvas::new(resolution)?,
+            canvas: SceneCanvas::new(resolution)?,
         };
-        env.background.clear(WHITE);
-        env.background
+        env.canvas.scene.clear(WHITE);
+        env.canvas
+            .scene
             .fill_circle([0.0, 0.0], POLE_RADIUS, OBSTACLE);
         Ok(env)
     }
@@ -128,22 +128,21 @@ impl Env for CableEnv {
     }
 
     fn resolution(&self) -> usize {
-        self.frame.size()
+        self.canvas.size()
     }
 
     fn render(&mut self, out: &mut [u8]) -> Result<(), SimError> {
-        self.frame.copy_from(&self.background);
-        for k in 0..SEGMENTS {
-            self.frame
-                .capsule(self.nodes[k], self.nodes[k + 1], CABLE_RADIUS, AGENT);
-        }
-        self.frame
-            .fill_circle(self.nodes[0], GRIPPER_DRAW_RADIUS, GRIPPER);
-        self.frame.write_rgb(out)
+        let nodes = &self.nodes;
+        self.canvas.render(out, |frame| {
+            for k in 0..SEGMENTS {
+                frame.capsule(nodes[k], nodes[k + 1], CABLE_RADIUS, AGENT);
+            }
+            frame.fill_circle(nodes[0], GRIPPER_DRAW_RADIUS, GRIPPER);
+        })
     }
 
     fn render_scene(&mut self, out: &mut [u8]) -> Result<(), SimError> {
-        self.background.write_rgb(out)
+        self.canvas.render_scene(out)
     }
 
     fn is_success(&self, state: &[f32], goal: &[f32]) -> bool {

@@ -29,7 +29,7 @@ mod tests;
 
 use rapier2d::prelude::Group;
 
-use crate::render::Canvas;
+use crate::render::SceneCanvas;
 
 pub use testcase::sample_test_case;
 
@@ -89,6 +89,5 @@ const STATIC_GROUP: Group = Group::GROUP_2;
 
 pub struct CableEnv {
     nodes: Nodes,
-    background: Canvas,
-    frame: Canvas,
+    canvas: SceneCanvas,
 }
