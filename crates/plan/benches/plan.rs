@@ -13,8 +13,8 @@ use divan::Bencher;
 use elast_plan::mlp::{LayerWeights, Mlp};
 use elast_plan::toy::ToyModel;
 use elast_plan::{
-    Cem, CemConfig, ForwardOutput, LatentModel, MlpLatentModel, ModelThresholds, Planner,
-    PlannerConfig, calibrate_thresholds,
+    Cem, CemConfig, ForwardOutput, LatentModel, MlpLatentModel, ModelThresholds, PlanResult,
+    Planner, PlannerConfig, calibrate_thresholds,
 };
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -155,12 +155,7 @@ fn elast_query_latent8_k5(b: Bencher) {
     let mut seed = 0;
     b.bench_local(|| {
         seed += 1;
-        let cfg = PlannerConfig {
-            seed,
-            ..PlannerConfig::default()
-        };
-        let mut p = Planner::new(cfg).expect("valid config");
-        p.solve_default(&mut model, &start, &goal).expect("plans")
+        query(&mut model, &start, &goal, seed)
     });
 }
 
@@ -171,14 +166,18 @@ fn elast_query_toy_s_corridor(b: Bencher) {
     let mut seed = 0;
     b.bench_local(|| {
         seed += 1;
-        let cfg = PlannerConfig {
-            seed,
-            ..PlannerConfig::default()
-        };
-        let mut p = Planner::new(cfg).expect("valid config");
-        p.solve_default(&mut model, &[-0.8, -0.8], &[0.8, 0.8])
-            .expect("plans")
+        query(&mut model, &[-0.8, -0.8], &[0.8, 0.8], seed)
     });
+}
+
+/// One query with the default configuration and `seed`.
+fn query(model: &mut impl LatentModel, start: &[f32], goal: &[f32], seed: u64) -> PlanResult {
+    let cfg = PlannerConfig {
+        seed,
+        ..PlannerConfig::default()
+    };
+    let mut p = Planner::new(cfg).expect("valid config");
+    p.solve_default(model, start, goal).expect("plans")
 }
 
 /// One CEM call (horizon 25, 100 samples, 5 iterations) on the paper-sized model.

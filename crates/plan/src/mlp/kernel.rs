@@ -99,9 +99,9 @@ fn rows<const FMA: bool, const R: usize>(
 /// in_dim`, column block `c0 .. c0 + width` lies within `out_pad`, and `w` is
 /// `in_dim x out_pad`.
 ///
-/// The generic parts are `#[inline(always)]` and only ever called from the
-/// `#[target_feature]` functions `layer_avx2` / `layer_avx512` and
-/// `blk256` / `blk512`, so they are compiled with those features and the
+/// The generic parts (`layer_blocks`, `Blocks`, `Lanes`, `block`) are
+/// `#[inline(always)]` and only ever called from the `#[target_feature]`
+/// functions `layer_avx2` / `layer_avx512` and `blk256` / `blk512`, so they are compiled with those features and the
 /// intrinsics inline: the code is the same as two hand-written copies, and
 /// the arithmetic (one fused multiply-add per input, in input order) is
 /// exactly that of the copies it replaces.
@@ -134,38 +134,10 @@ mod x86 {
         y: &mut [f32],
         ys: usize,
     ) {
-        layer_blocks(layer, x, xs, n, y, ys, |r, left, a| {
-            // SAFETY: `layer_blocks` passes the block's rows `r <= 4` (all
-            // below `n`) and the `left` columns from `c0` to `out_pad`; each
-            // arm's width (16 * NV, or 8 for the ymm block) is at most `left`,
-            // so the block stays in bounds (see the module docs and `check`).
-            // avx512f, avx2 and fma are enabled in this function, whose
-            // caller `run_layer` checked them at run time.
-            unsafe {
-                match (r, left / 16) {
-                    (4, 4..) => blk512::<4, 4>(a),
-                    (4, 3) => blk512::<4, 3>(a),
-                    (4, 2) => blk512::<4, 2>(a),
-                    (4, 1) => blk512::<4, 1>(a),
-                    (3, 4..) => blk512::<3, 4>(a),
-                    (3, 3) => blk512::<3, 3>(a),
-                    (3, 2) => blk512::<3, 2>(a),
-                    (3, 1) => blk512::<3, 1>(a),
-                    (2, 4..) => blk512::<2, 4>(a),
-                    (2, 3) => blk512::<2, 3>(a),
-                    (2, 2) => blk512::<2, 2>(a),
-                    (2, 1) => blk512::<2, 1>(a),
-                    (1, 4..) => blk512::<1, 4>(a),
-                    (1, 3) => blk512::<1, 3>(a),
-                    (1, 2) => blk512::<1, 2>(a),
-                    (1, 1) => blk512::<1, 1>(a),
-                    (4, _) => blk256::<4, 1>(a),
-                    (3, _) => blk256::<3, 1>(a),
-                    (2, _) => blk256::<2, 1>(a),
-                    _ => blk256::<1, 1>(a),
-                }
-            }
-        })
+        // SAFETY: avx512f, avx2 and fma, what `Zmm`'s blocks need, are
+        // enabled in this function, whose caller `run_layer` checked them at
+        // run time.
+        unsafe { layer_blocks::<Zmm>(layer, x, xs, n, y, ys) }
     }
 
     #[target_feature(enable = "avx2,fma")]
@@ -177,38 +149,24 @@ mod x86 {
         y: &mut [f32],
         ys: usize,
     ) {
-        layer_blocks(layer, x, xs, n, y, ys, |r, left, a| {
-            // SAFETY: as in `layer_avx512`, with width 8 * NV <= left; avx2
-            // and fma are enabled here and were checked at run time.
-            unsafe {
-                match (r, left / 8) {
-                    (4, 2..) => blk256::<4, 2>(a),
-                    (4, _) => blk256::<4, 1>(a),
-                    (3, 2..) => blk256::<3, 2>(a),
-                    (3, _) => blk256::<3, 1>(a),
-                    (2, 2..) => blk256::<2, 2>(a),
-                    (2, _) => blk256::<2, 1>(a),
-                    (1, 2..) => blk256::<1, 2>(a),
-                    _ => blk256::<1, 1>(a),
-                }
-            }
-        })
+        // SAFETY: as in `layer_avx512`, with avx2 and fma for `Ymm`.
+        unsafe { layer_blocks::<Ymm>(layer, x, xs, n, y, ys) }
     }
 
     /// The block loop both SIMD layers share: narrow layers go to
     /// `narrow_rows`; wide ones are covered by blocks of up to 4 rows, each
-    /// row block swept left to right by `block(rows, columns_left, args)`,
-    /// which computes one block and returns its width (at most
-    /// `columns_left`, a positive multiple of 8).
+    /// row block swept left to right by the widest blocks that fit.
+    ///
+    /// # Safety
+    /// `B`'s instruction set is available.
     #[inline(always)]
-    fn layer_blocks(
+    unsafe fn layer_blocks<B: Blocks>(
         layer: &Linear,
         x: &[f32],
         xs: usize,
         n: usize,
         y: &mut [f32],
         ys: usize,
-        block: impl Fn(usize, usize, Args<'_>) -> usize,
     ) {
         if layer.narrow() {
             narrow_rows::<true>(layer, x, xs, n, y, ys);
@@ -221,17 +179,73 @@ mod x86 {
             let r = (n - r0).min(4);
             let mut c0 = 0;
             while c0 < op {
-                let a = Args {
-                    layer,
-                    x: x[r0 * xs..].as_ptr(),
-                    xs,
-                    c0,
-                    y: y[r0 * ys..].as_mut_ptr(),
-                    ys,
+                let (left, a) = (
+                    op - c0,
+                    Args {
+                        layer,
+                        x: x[r0 * xs..].as_ptr(),
+                        xs,
+                        c0,
+                        y: y[r0 * ys..].as_mut_ptr(),
+                        ys,
+                    },
+                );
+                // SAFETY: rows r0..r0 + r are below `n`, `left` columns
+                // remain from `c0` to `out_pad`, and `widest` computes a block
+                // no wider than `left` (see the module docs and `check`); the
+                // instruction set is this function's contract.
+                c0 += unsafe {
+                    match r {
+                        4 => B::widest::<4>(left, a),
+                        3 => B::widest::<3>(left, a),
+                        2 => B::widest::<2>(left, a),
+                        _ => B::widest::<1>(left, a),
+                    }
                 };
-                c0 += block(r, op - c0, a);
             }
             r0 += r;
+        }
+    }
+
+    /// The block shapes of an instruction set.
+    trait Blocks {
+        /// Computes the widest block of `R` rows that fits in `left` (a
+        /// positive multiple of 8) columns from `a.c0`; returns its width.
+        ///
+        /// # Safety
+        /// The instruction set is available, and rows `0..R` and columns
+        /// `c0..c0 + left` of the block are in bounds (as for [`block`]).
+        unsafe fn widest<const R: usize>(left: usize, a: Args<'_>) -> usize;
+    }
+
+    impl Blocks for Zmm {
+        #[inline(always)]
+        unsafe fn widest<const R: usize>(left: usize, a: Args<'_>) -> usize {
+            // SAFETY: each arm's width (16 * NV, or 8 for the ymm block) is at
+            // most `left`; the rest is the caller's contract.
+            unsafe {
+                match left / 16 {
+                    4.. => blk512::<R, 4>(a),
+                    3 => blk512::<R, 3>(a),
+                    2 => blk512::<R, 2>(a),
+                    1 => blk512::<R, 1>(a),
+                    _ => blk256::<R, 1>(a),
+                }
+            }
+        }
+    }
+
+    impl Blocks for Ymm {
+        #[inline(always)]
+        unsafe fn widest<const R: usize>(left: usize, a: Args<'_>) -> usize {
+            // SAFETY: each arm's width (8 * NV) is at most `left`; the rest is
+            // the caller's contract.
+            unsafe {
+                match left / 8 {
+                    2.. => blk256::<R, 2>(a),
+                    _ => blk256::<R, 1>(a),
+                }
+            }
         }
     }
 
