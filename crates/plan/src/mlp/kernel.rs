@@ -101,7 +101,8 @@ fn rows<const FMA: bool, const R: usize>(
 ///
 /// The generic parts (`layer_blocks`, `Blocks`, `Lanes`, `block`) are
 /// `#[inline(always)]` and only ever called from the `#[target_feature]`
-/// functions `layer_avx2` / `layer_avx512` and `blk256` / `blk512`, so they are compiled with those features and the
+/// functions `layer_avx2` / `layer_avx512` and `blk256` / `blk512` (made by
+/// `entry_points!`), so they are compiled with those features and the
 /// intrinsics inline: the code is the same as two hand-written copies, and
 /// the arithmetic (one fused multiply-add per input, in input order) is
 /// exactly that of the copies it replaces.
@@ -125,33 +126,39 @@ mod x86 {
         }
     }
 
-    #[target_feature(enable = "avx512f,avx2,fma")]
-    pub(super) fn layer_avx512(
-        layer: &Linear,
-        x: &[f32],
-        xs: usize,
-        n: usize,
-        y: &mut [f32],
-        ys: usize,
-    ) {
-        // SAFETY: avx512f, avx2 and fma, what `Zmm`'s blocks need, are
-        // enabled in this function, whose caller `run_layer` checked them at
-        // run time.
-        unsafe { layer_blocks::<Zmm>(layer, x, xs, n, y, ys) }
+    /// The entry points of one instruction set, both compiled with its
+    /// features: the layer, which `run_layer` calls once it has detected them
+    /// at run time, and the block function the layer's blocks run in.
+    macro_rules! entry_points {
+        ($features:literal, $lanes:ty, $layer:ident, $blk:ident) => {
+            #[target_feature(enable = $features)]
+            pub(super) fn $layer(
+                layer: &Linear,
+                x: &[f32],
+                xs: usize,
+                n: usize,
+                y: &mut [f32],
+                ys: usize,
+            ) {
+                // SAFETY: the features the lanes need are enabled in this
+                // function, whose caller `run_layer` checked them at run time.
+                unsafe { layer_blocks::<$lanes>(layer, x, xs, n, y, ys) }
+            }
+
+            /// `R` rows x `W * NV` columns from `c0`; returns the width done.
+            ///
+            /// # Safety
+            /// The features are available, and the bounds of [`block`] hold.
+            #[target_feature(enable = $features)]
+            unsafe fn $blk<const R: usize, const NV: usize>(a: Args<'_>) -> usize {
+                // SAFETY: this function's own contract, which is `block`'s.
+                unsafe { block::<$lanes, R, NV>(a) }
+            }
+        };
     }
 
-    #[target_feature(enable = "avx2,fma")]
-    pub(super) fn layer_avx2(
-        layer: &Linear,
-        x: &[f32],
-        xs: usize,
-        n: usize,
-        y: &mut [f32],
-        ys: usize,
-    ) {
-        // SAFETY: as in `layer_avx512`, with avx2 and fma for `Ymm`.
-        unsafe { layer_blocks::<Ymm>(layer, x, xs, n, y, ys) }
-    }
+    entry_points!("avx512f,avx2,fma", Zmm, layer_avx512, blk512);
+    entry_points!("avx2,fma", Ymm, layer_avx2, blk256);
 
     /// The block loop both SIMD layers share: narrow layers go to
     /// `narrow_rows`; wide ones are covered by blocks of up to 4 rows, each
@@ -365,26 +372,6 @@ mod x86 {
             let neg = _mm512_cmp_ps_mask::<_CMP_LT_OQ>(v, _mm512_setzero_ps());
             _mm512_mask_mul_ps(v, neg, v, _mm512_set1_ps(slope))
         }
-    }
-
-    /// `R` rows x `16 * NV` columns from `c0` with AVX-512; returns the width done.
-    ///
-    /// # Safety
-    /// avx512f and fma are available, and the bounds of [`block`] hold.
-    #[target_feature(enable = "avx512f,avx2,fma")]
-    unsafe fn blk512<const R: usize, const NV: usize>(a: Args<'_>) -> usize {
-        // SAFETY: this function's own contract, which is `block`'s.
-        unsafe { block::<Zmm, R, NV>(a) }
-    }
-
-    /// `R` rows x `8 * NV` columns from `c0` with AVX2; returns the width done.
-    ///
-    /// # Safety
-    /// avx2 and fma are available, and the bounds of [`block`] hold.
-    #[target_feature(enable = "avx2,fma")]
-    unsafe fn blk256<const R: usize, const NV: usize>(a: Args<'_>) -> usize {
-        // SAFETY: this function's own contract, which is `block`'s.
-        unsafe { block::<Ymm, R, NV>(a) }
     }
 
     /// `R` rows x `S::W * NV` columns from `c0`; returns the width done.
