@@ -5,6 +5,9 @@
 use super::Isa;
 use super::network::Linear;
 
+// Inlined into `Mlp::forward` as when both lived in one module (one codegen
+// unit): the portable path is measurably slower behind a call.
+#[inline]
 pub(super) fn run_layer(
     isa: Isa,
     layer: &Linear,
