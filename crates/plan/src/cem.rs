@@ -120,7 +120,7 @@ impl CemConfig {
         ]
     }
 
-    /// Checks every parameter against its range ([`CemConfig::params`]), and
+    /// Checks every parameter against its range (the table in `CemConfig::params`), and
     /// that there are no more elites than samples.
     pub fn validate(&self) -> Result<(), CemConfigError> {
         let params = self.params();

@@ -164,7 +164,7 @@ impl PlannerConfig {
         ]
     }
 
-    /// Checks every parameter against its range ([`PlannerConfig::params`]),
+    /// Checks every parameter against its range (the table in `PlannerConfig::params`),
     /// and that the three node-picking probabilities sum to 1; see
     /// [`ConfigError`].
     pub fn validate(&self) -> Result<(), ConfigError> {

@@ -17,9 +17,9 @@
 //! may cross over itself); it collides with the pole and the workspace walls.
 //!
 //! The module is split by concept: `physics` (the rapier world of one env
-//! step and the node read-out), `env` (the [`Env`] implementation and the
-//! random walks of data collection) and `testcase` (the test-case sampler
-//! with its witness route).
+//! step and the node read-out), `env` (the [`Env`](crate::Env)
+//! implementation and the random walks of data collection) and `testcase`
+//! (the test-case sampler with its witness route).
 
 mod env;
 mod physics;
