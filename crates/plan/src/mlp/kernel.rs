@@ -5,6 +5,9 @@
 use super::Isa;
 use super::network::Linear;
 
+// Inlined into `Mlp::forward` as when both lived in one module (one codegen
+// unit): the portable path is measurably slower behind a call.
+#[inline]
 pub(super) fn run_layer(
     isa: Isa,
     layer: &Linear,
@@ -99,9 +102,10 @@ fn rows<const FMA: bool, const R: usize>(
 /// in_dim`, column block `c0 .. c0 + width` lies within `out_pad`, and `w` is
 /// `in_dim x out_pad`.
 ///
-/// The generic parts are `#[inline(always)]` and only ever called from the
-/// `#[target_feature]` functions `layer_avx2` / `layer_avx512` and
-/// `blk256` / `blk512`, so they are compiled with those features and the
+/// The generic parts (`layer_blocks`, `Blocks`, `Lanes`, `block`) are
+/// `#[inline(always)]` and only ever called from the `#[target_feature]`
+/// functions `layer_avx2` / `layer_avx512` and `blk256` / `blk512` (made by
+/// `entry_points!`), so they are compiled with those features and the
 /// intrinsics inline: the code is the same as two hand-written copies, and
 /// the arithmetic (one fused multiply-add per input, in input order) is
 /// exactly that of the copies it replaces.
@@ -125,90 +129,54 @@ mod x86 {
         }
     }
 
-    #[target_feature(enable = "avx512f,avx2,fma")]
-    pub(super) fn layer_avx512(
-        layer: &Linear,
-        x: &[f32],
-        xs: usize,
-        n: usize,
-        y: &mut [f32],
-        ys: usize,
-    ) {
-        layer_blocks(layer, x, xs, n, y, ys, |r, left, a| {
-            // SAFETY: `layer_blocks` passes the block's rows `r <= 4` (all
-            // below `n`) and the `left` columns from `c0` to `out_pad`; each
-            // arm's width (16 * NV, or 8 for the ymm block) is at most `left`,
-            // so the block stays in bounds (see the module docs and `check`).
-            // avx512f, avx2 and fma are enabled in this function, whose
-            // caller `run_layer` checked them at run time.
-            unsafe {
-                match (r, left / 16) {
-                    (4, 4..) => blk512::<4, 4>(a),
-                    (4, 3) => blk512::<4, 3>(a),
-                    (4, 2) => blk512::<4, 2>(a),
-                    (4, 1) => blk512::<4, 1>(a),
-                    (3, 4..) => blk512::<3, 4>(a),
-                    (3, 3) => blk512::<3, 3>(a),
-                    (3, 2) => blk512::<3, 2>(a),
-                    (3, 1) => blk512::<3, 1>(a),
-                    (2, 4..) => blk512::<2, 4>(a),
-                    (2, 3) => blk512::<2, 3>(a),
-                    (2, 2) => blk512::<2, 2>(a),
-                    (2, 1) => blk512::<2, 1>(a),
-                    (1, 4..) => blk512::<1, 4>(a),
-                    (1, 3) => blk512::<1, 3>(a),
-                    (1, 2) => blk512::<1, 2>(a),
-                    (1, 1) => blk512::<1, 1>(a),
-                    (4, _) => blk256::<4, 1>(a),
-                    (3, _) => blk256::<3, 1>(a),
-                    (2, _) => blk256::<2, 1>(a),
-                    _ => blk256::<1, 1>(a),
-                }
+    /// The entry points of one instruction set, both compiled with its
+    /// features: the layer, which `run_layer` calls once it has detected them
+    /// at run time, and the block function the layer's blocks run in.
+    macro_rules! entry_points {
+        ($features:literal, $lanes:ty, $layer:ident, $blk:ident) => {
+            #[target_feature(enable = $features)]
+            pub(super) fn $layer(
+                layer: &Linear,
+                x: &[f32],
+                xs: usize,
+                n: usize,
+                y: &mut [f32],
+                ys: usize,
+            ) {
+                // SAFETY: the features the lanes need are enabled in this
+                // function, whose caller `run_layer` checked them at run time.
+                unsafe { layer_blocks::<$lanes>(layer, x, xs, n, y, ys) }
             }
-        })
+
+            /// `R` rows x `W * NV` columns from `c0`; returns the width done.
+            ///
+            /// # Safety
+            /// The features are available, and the bounds of [`block`] hold.
+            #[target_feature(enable = $features)]
+            unsafe fn $blk<const R: usize, const NV: usize>(a: Args<'_>) -> usize {
+                // SAFETY: this function's own contract, which is `block`'s.
+                unsafe { block::<$lanes, R, NV>(a) }
+            }
+        };
     }
 
-    #[target_feature(enable = "avx2,fma")]
-    pub(super) fn layer_avx2(
-        layer: &Linear,
-        x: &[f32],
-        xs: usize,
-        n: usize,
-        y: &mut [f32],
-        ys: usize,
-    ) {
-        layer_blocks(layer, x, xs, n, y, ys, |r, left, a| {
-            // SAFETY: as in `layer_avx512`, with width 8 * NV <= left; avx2
-            // and fma are enabled here and were checked at run time.
-            unsafe {
-                match (r, left / 8) {
-                    (4, 2..) => blk256::<4, 2>(a),
-                    (4, _) => blk256::<4, 1>(a),
-                    (3, 2..) => blk256::<3, 2>(a),
-                    (3, _) => blk256::<3, 1>(a),
-                    (2, 2..) => blk256::<2, 2>(a),
-                    (2, _) => blk256::<2, 1>(a),
-                    (1, 2..) => blk256::<1, 2>(a),
-                    _ => blk256::<1, 1>(a),
-                }
-            }
-        })
-    }
+    entry_points!("avx512f,avx2,fma", Zmm, layer_avx512, blk512);
+    entry_points!("avx2,fma", Ymm, layer_avx2, blk256);
 
     /// The block loop both SIMD layers share: narrow layers go to
     /// `narrow_rows`; wide ones are covered by blocks of up to 4 rows, each
-    /// row block swept left to right by `block(rows, columns_left, args)`,
-    /// which computes one block and returns its width (at most
-    /// `columns_left`, a positive multiple of 8).
+    /// row block swept left to right by the widest blocks that fit.
+    ///
+    /// # Safety
+    /// `B`'s instruction set is available.
     #[inline(always)]
-    fn layer_blocks(
+    unsafe fn layer_blocks<B: Blocks>(
         layer: &Linear,
         x: &[f32],
         xs: usize,
         n: usize,
         y: &mut [f32],
         ys: usize,
-        block: impl Fn(usize, usize, Args<'_>) -> usize,
     ) {
         if layer.narrow() {
             narrow_rows::<true>(layer, x, xs, n, y, ys);
@@ -221,17 +189,73 @@ mod x86 {
             let r = (n - r0).min(4);
             let mut c0 = 0;
             while c0 < op {
-                let a = Args {
-                    layer,
-                    x: x[r0 * xs..].as_ptr(),
-                    xs,
-                    c0,
-                    y: y[r0 * ys..].as_mut_ptr(),
-                    ys,
+                let (left, a) = (
+                    op - c0,
+                    Args {
+                        layer,
+                        x: x[r0 * xs..].as_ptr(),
+                        xs,
+                        c0,
+                        y: y[r0 * ys..].as_mut_ptr(),
+                        ys,
+                    },
+                );
+                // SAFETY: rows r0..r0 + r are below `n`, `left` columns
+                // remain from `c0` to `out_pad`, and `widest` computes a block
+                // no wider than `left` (see the module docs and `check`); the
+                // instruction set is this function's contract.
+                c0 += unsafe {
+                    match r {
+                        4 => B::widest::<4>(left, a),
+                        3 => B::widest::<3>(left, a),
+                        2 => B::widest::<2>(left, a),
+                        _ => B::widest::<1>(left, a),
+                    }
                 };
-                c0 += block(r, op - c0, a);
             }
             r0 += r;
+        }
+    }
+
+    /// The block shapes of an instruction set.
+    trait Blocks {
+        /// Computes the widest block of `R` rows that fits in `left` (a
+        /// positive multiple of 8) columns from `a.c0`; returns its width.
+        ///
+        /// # Safety
+        /// The instruction set is available, and rows `0..R` and columns
+        /// `c0..c0 + left` of the block are in bounds (as for [`block`]).
+        unsafe fn widest<const R: usize>(left: usize, a: Args<'_>) -> usize;
+    }
+
+    impl Blocks for Zmm {
+        #[inline(always)]
+        unsafe fn widest<const R: usize>(left: usize, a: Args<'_>) -> usize {
+            // SAFETY: each arm's width (16 * NV, or 8 for the ymm block) is at
+            // most `left`; the rest is the caller's contract.
+            unsafe {
+                match left / 16 {
+                    4.. => blk512::<R, 4>(a),
+                    3 => blk512::<R, 3>(a),
+                    2 => blk512::<R, 2>(a),
+                    1 => blk512::<R, 1>(a),
+                    _ => blk256::<R, 1>(a),
+                }
+            }
+        }
+    }
+
+    impl Blocks for Ymm {
+        #[inline(always)]
+        unsafe fn widest<const R: usize>(left: usize, a: Args<'_>) -> usize {
+            // SAFETY: each arm's width (8 * NV) is at most `left`; the rest is
+            // the caller's contract.
+            unsafe {
+                match left / 8 {
+                    2.. => blk256::<R, 2>(a),
+                    _ => blk256::<R, 1>(a),
+                }
+            }
         }
     }
 
@@ -270,91 +294,87 @@ mod x86 {
     /// AVX-512F: 16 lanes.
     struct Zmm;
 
-    impl Lanes for Ymm {
-        type V = __m256;
-        const W: usize = 8;
-        #[inline(always)]
-        unsafe fn load(p: *const f32) -> __m256 {
-            // SAFETY: the trait's contract (avx available, 8 values at `p`).
-            unsafe { _mm256_loadu_ps(p) }
-        }
-        #[inline(always)]
-        unsafe fn store(p: *mut f32, v: __m256) {
-            // SAFETY: the trait's contract (avx available, 8 values at `p`).
-            unsafe { _mm256_storeu_ps(p, v) }
-        }
-        #[inline(always)]
-        unsafe fn splat(x: f32) -> __m256 {
-            // SAFETY: the trait's contract (avx available).
-            unsafe { _mm256_set1_ps(x) }
-        }
-        #[inline(always)]
-        unsafe fn fmadd(a: __m256, b: __m256, c: __m256) -> __m256 {
-            // SAFETY: the trait's contract (fma available).
-            unsafe { _mm256_fmadd_ps(a, b, c) }
-        }
-        #[inline(always)]
-        unsafe fn leaky_relu(v: __m256, slope: f32) -> __m256 {
-            // SAFETY: the trait's contract (avx available).
-            unsafe {
-                let neg = _mm256_cmp_ps::<_CMP_LT_OQ>(v, _mm256_setzero_ps());
-                let scaled = _mm256_mul_ps(v, _mm256_set1_ps(slope));
-                _mm256_blendv_ps(v, scaled, neg)
+    /// Implements [`Lanes`] by the given intrinsics.
+    macro_rules! lanes {
+        ($lanes:ty, $v:ty, $w:literal, $load:ident, $store:ident, $splat:ident, $fmadd:ident, $leaky:ident) => {
+            impl Lanes for $lanes {
+                type V = $v;
+                const W: usize = $w;
+                #[inline(always)]
+                unsafe fn load(p: *const f32) -> $v {
+                    // SAFETY: the trait's contract (the ISA, `W` values at `p`).
+                    unsafe { $load(p) }
+                }
+                #[inline(always)]
+                unsafe fn store(p: *mut f32, v: $v) {
+                    // SAFETY: the trait's contract (the ISA, `W` values at `p`).
+                    unsafe { $store(p, v) }
+                }
+                #[inline(always)]
+                unsafe fn splat(x: f32) -> $v {
+                    // SAFETY: the trait's contract (the ISA).
+                    unsafe { $splat(x) }
+                }
+                #[inline(always)]
+                unsafe fn fmadd(a: $v, b: $v, c: $v) -> $v {
+                    // SAFETY: the trait's contract (the ISA).
+                    unsafe { $fmadd(a, b, c) }
+                }
+                #[inline(always)]
+                unsafe fn leaky_relu(v: $v, slope: f32) -> $v {
+                    // SAFETY: the trait's contract (the ISA).
+                    unsafe { $leaky(v, slope) }
+                }
             }
-        }
+        };
     }
 
-    impl Lanes for Zmm {
-        type V = __m512;
-        const W: usize = 16;
-        #[inline(always)]
-        unsafe fn load(p: *const f32) -> __m512 {
-            // SAFETY: the trait's contract (avx512f available, 16 values at `p`).
-            unsafe { _mm512_loadu_ps(p) }
-        }
-        #[inline(always)]
-        unsafe fn store(p: *mut f32, v: __m512) {
-            // SAFETY: the trait's contract (avx512f available, 16 values at `p`).
-            unsafe { _mm512_storeu_ps(p, v) }
-        }
-        #[inline(always)]
-        unsafe fn splat(x: f32) -> __m512 {
-            // SAFETY: the trait's contract (avx512f available).
-            unsafe { _mm512_set1_ps(x) }
-        }
-        #[inline(always)]
-        unsafe fn fmadd(a: __m512, b: __m512, c: __m512) -> __m512 {
-            // SAFETY: the trait's contract (avx512f available).
-            unsafe { _mm512_fmadd_ps(a, b, c) }
-        }
-        #[inline(always)]
-        unsafe fn leaky_relu(v: __m512, slope: f32) -> __m512 {
-            // SAFETY: the trait's contract (avx512f available).
-            unsafe {
-                let neg = _mm512_cmp_ps_mask::<_CMP_LT_OQ>(v, _mm512_setzero_ps());
-                _mm512_mask_mul_ps(v, neg, v, _mm512_set1_ps(slope))
-            }
-        }
-    }
+    lanes!(
+        Ymm,
+        __m256,
+        8,
+        _mm256_loadu_ps,
+        _mm256_storeu_ps,
+        _mm256_set1_ps,
+        _mm256_fmadd_ps,
+        leaky_relu_256
+    );
+    lanes!(
+        Zmm,
+        __m512,
+        16,
+        _mm512_loadu_ps,
+        _mm512_storeu_ps,
+        _mm512_set1_ps,
+        _mm512_fmadd_ps,
+        leaky_relu_512
+    );
 
-    /// `R` rows x `16 * NV` columns from `c0` with AVX-512; returns the width done.
+    /// LeakyReLU on 8 lanes: compare, scale, blend.
     ///
     /// # Safety
-    /// avx512f and fma are available, and the bounds of [`block`] hold.
-    #[target_feature(enable = "avx512f,avx2,fma")]
-    unsafe fn blk512<const R: usize, const NV: usize>(a: Args<'_>) -> usize {
-        // SAFETY: this function's own contract, which is `block`'s.
-        unsafe { block::<Zmm, R, NV>(a) }
+    /// avx is available.
+    #[inline(always)]
+    unsafe fn leaky_relu_256(v: __m256, slope: f32) -> __m256 {
+        // SAFETY: the caller's contract (avx).
+        unsafe {
+            let neg = _mm256_cmp_ps::<_CMP_LT_OQ>(v, _mm256_setzero_ps());
+            let scaled = _mm256_mul_ps(v, _mm256_set1_ps(slope));
+            _mm256_blendv_ps(v, scaled, neg)
+        }
     }
 
-    /// `R` rows x `8 * NV` columns from `c0` with AVX2; returns the width done.
+    /// LeakyReLU on 16 lanes: a masked multiply of the negative lanes.
     ///
     /// # Safety
-    /// avx2 and fma are available, and the bounds of [`block`] hold.
-    #[target_feature(enable = "avx2,fma")]
-    unsafe fn blk256<const R: usize, const NV: usize>(a: Args<'_>) -> usize {
-        // SAFETY: this function's own contract, which is `block`'s.
-        unsafe { block::<Ymm, R, NV>(a) }
+    /// avx512f is available.
+    #[inline(always)]
+    unsafe fn leaky_relu_512(v: __m512, slope: f32) -> __m512 {
+        // SAFETY: the caller's contract (avx512f).
+        unsafe {
+            let neg = _mm512_cmp_ps_mask::<_CMP_LT_OQ>(v, _mm512_setzero_ps());
+            _mm512_mask_mul_ps(v, neg, v, _mm512_set1_ps(slope))
+        }
     }
 
     /// `R` rows x `S::W * NV` columns from `c0`; returns the width done.

@@ -17,9 +17,9 @@
 //! may cross over itself); it collides with the pole and the workspace walls.
 //!
 //! The module is split by concept: `physics` (the rapier world of one env
-//! step and the node read-out), `env` (the [`Env`] implementation and the
-//! random walks of data collection) and `testcase` (the test-case sampler
-//! with its witness route).
+//! step and the node read-out), `env` (the [`Env`](crate::Env)
+//! implementation and the random walks of data collection) and `testcase`
+//! (the test-case sampler with its witness route).
 
 mod env;
 mod physics;
@@ -29,7 +29,7 @@ mod tests;
 
 use rapier2d::prelude::Group;
 
-use crate::render::Canvas;
+use crate::render::SceneCanvas;
 
 pub use testcase::sample_test_case;
 
@@ -89,6 +89,5 @@ const STATIC_GROUP: Group = Group::GROUP_2;
 
 pub struct CableEnv {
     nodes: Nodes,
-    background: Canvas,
-    frame: Canvas,
+    canvas: SceneCanvas,
 }
