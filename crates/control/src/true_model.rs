@@ -1,6 +1,6 @@
 //! An environment's true model as a planner latent model.
 
-use elast_plan::{LatentModel, ModelError, ModelThresholds};
+use elast_plan::{LatentModel, ModelResult, ModelThresholds};
 use elast_sim::dataset::{derived_rng, random_actions};
 use elast_sim::{Env, SimError};
 
@@ -144,15 +144,9 @@ impl LatentModel for TrueModel {
         self.thresholds
     }
 
-    fn expand(
-        &mut self,
-        z: &[f32],
-        a: &[f32],
-        next: &mut [f32],
-        uncertainty: &mut [f32],
-    ) -> Result<(), ModelError> {
+    fn expand(&mut self, z: &[f32], a: &[f32], next: &mut [f32], unc: &mut [f32]) -> ModelResult {
         let (dz, da) = (self.latent_dim(), self.action_dim());
-        for (i, u) in uncertainty.iter_mut().enumerate() {
+        for (i, u) in unc.iter_mut().enumerate() {
             self.embedding
                 .to_state(&z[i * dz..(i + 1) * dz], &mut self.state);
             self.env.set_state(&self.state)?;
@@ -165,12 +159,7 @@ impl LatentModel for TrueModel {
         Ok(())
     }
 
-    fn log_density(
-        &mut self,
-        z: &[f32],
-        z_next: &[f32],
-        out: &mut [f32],
-    ) -> Result<(), ModelError> {
+    fn log_density(&mut self, z: &[f32], z_next: &[f32], out: &mut [f32]) -> ModelResult {
         let dz = self.latent_dim();
         let mut to = Vec::new();
         for (i, o) in out.iter_mut().enumerate() {

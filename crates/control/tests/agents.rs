@@ -3,7 +3,7 @@
 
 use elast_control::agents::{ElastAgent, OracleAgent, RandomAgent};
 use elast_control::{AgentError, Encoder, EpisodeTrace, TargetPolicy, TrueModel, run_episode};
-use elast_plan::PlannerConfig;
+use elast_plan::{ModelResult, PlannerConfig};
 use elast_sim::make_env;
 use elast_sim::render::world_to_pixel;
 use elast_sim::testcases::generate;
@@ -138,21 +138,10 @@ impl elast_plan::LatentModel for Switchable {
     fn thresholds(&self) -> elast_plan::ModelThresholds {
         self.inner.thresholds()
     }
-    fn expand(
-        &mut self,
-        z: &[f32],
-        a: &[f32],
-        next: &mut [f32],
-        u: &mut [f32],
-    ) -> Result<(), elast_plan::ModelError> {
+    fn expand(&mut self, z: &[f32], a: &[f32], next: &mut [f32], u: &mut [f32]) -> ModelResult {
         self.inner.expand(z, a, next, u)
     }
-    fn log_density(
-        &mut self,
-        z: &[f32],
-        z_next: &[f32],
-        out: &mut [f32],
-    ) -> Result<(), elast_plan::ModelError> {
+    fn log_density(&mut self, z: &[f32], z_next: &[f32], out: &mut [f32]) -> ModelResult {
         self.inner.log_density(z, z_next, out)?;
         if !self.open.get() {
             out.fill(elast_plan::toy::ToyModel::IMPOSSIBLE);

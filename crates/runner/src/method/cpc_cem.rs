@@ -4,7 +4,7 @@
 
 use elast_control::Agent;
 use elast_control::agents::CemAgent;
-use elast_plan::{CemConfig, LatentModel, ModelError, ModelThresholds};
+use elast_plan::{CemConfig, LatentModel, ModelError, ModelResult, ModelThresholds};
 
 use super::elast::{Shared, shared};
 use crate::Result;
@@ -33,13 +33,7 @@ impl LatentModel for ForwardModel {
     fn thresholds(&self) -> ModelThresholds {
         self.0.thresholds()
     }
-    fn expand(
-        &mut self,
-        z: &[f32],
-        a: &[f32],
-        next: &mut [f32],
-        u: &mut [f32],
-    ) -> std::result::Result<(), ModelError> {
+    fn expand(&mut self, z: &[f32], a: &[f32], next: &mut [f32], u: &mut [f32]) -> ModelResult {
         self.0
             .0
             .borrow_mut()
@@ -48,12 +42,7 @@ impl LatentModel for ForwardModel {
         u.fill(0.0);
         Ok(())
     }
-    fn log_density(
-        &mut self,
-        _z: &[f32],
-        _z_next: &[f32],
-        out: &mut [f32],
-    ) -> std::result::Result<(), ModelError> {
+    fn log_density(&mut self, _z: &[f32], _z_next: &[f32], out: &mut [f32]) -> ModelResult {
         out.fill(0.0);
         Ok(())
     }

@@ -93,6 +93,9 @@ impl Encoder for Shared {
     }
 }
 
+/// One of the learned model's policies: `(model, z, target, action out)`.
+pub type PolicyFn = fn(&mut LearnedModel, &[f32], &[f32], &mut [f32]) -> elast_learn::Result<()>;
+
 impl Shared {
     /// An action from one of the model's policies (`policy`: the local
     /// policy or the CPC-BC goal policy).
@@ -100,7 +103,7 @@ impl Shared {
         &self,
         z: &[f32],
         target: &[f32],
-        policy: fn(&mut LearnedModel, &[f32], &[f32], &mut [f32]) -> elast_learn::Result<()>,
+        policy: PolicyFn,
     ) -> std::result::Result<Vec<f32>, AgentError> {
         let mut m = self.0.borrow_mut();
         let mut a = vec![0.0; m.meta().action_dim];

@@ -152,7 +152,7 @@ pub fn htm_case_figure(
         });
     };
     let index = PlaceIndex::new(world.as_mut(), 3000, 17)?;
-    let empty = thumbnail(&scene, res);
+    let empty = thumbnail(scene, res);
     let n = memory.graph.len();
     // A sample nearer the empty scene than any rendering shows no agent
     // (drawn light red, at its nearest rendering's position all the same).
@@ -213,7 +213,7 @@ pub fn htm_case_figure(
             .iter()
             .map(|&i| memory.images[i * px..(i + 1) * px].to_vec()),
     );
-    tiles.push(frame(&goal_image, GOAL));
+    tiles.push(frame(goal_image, GOAL));
     let cols = (draw_size / (res + 2)).max(1);
     let (tw, th, montage) = tile_images(&tiles, res, cols);
     let width = draw_size.max(tw);
