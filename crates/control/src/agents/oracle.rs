@@ -8,13 +8,17 @@ use elast_sim::oracle::{Plan, SearchConfig, search};
 use crate::agent::{Agent, AgentError, Decision, EpisodeSetup, Observation};
 
 /// The oracle: A* on the true state with the true dynamics (privileged),
-/// replanned whenever the state leaves the plan.
+/// replanned whenever the state leaves the plan. When a search finds no
+/// route it stands still for the rest of the episode: the state no longer
+/// changes and fewer steps are left, so searching again could only fail
+/// again, and on the cable each failed search costs seconds.
 pub struct OracleAgent {
     model: Box<dyn Env>,
     search: SearchConfig,
     goal: Vec<f32>,
     plan: Option<(Plan, usize)>,
     steps_left: usize,
+    gave_up: bool,
 }
 
 impl OracleAgent {
@@ -27,6 +31,7 @@ impl OracleAgent {
             goal: Vec::new(),
             plan: None,
             steps_left: 0,
+            gave_up: false,
         }
     }
 }
@@ -40,6 +45,7 @@ impl Agent for OracleAgent {
         self.goal = setup.goal_state.to_vec();
         self.plan = None;
         self.steps_left = setup.max_steps;
+        self.gave_up = false;
         Ok(())
     }
     fn act(&mut self, obs: &Observation) -> Result<Decision, AgentError> {
@@ -51,7 +57,7 @@ impl Agent for OracleAgent {
                     .all(|(a, b)| (a - b).abs() <= 1e-5)
         });
         let mut planning_seconds = None;
-        if !on_plan {
+        if !on_plan && !self.gave_up {
             let began = Instant::now();
             let left = self.steps_left.saturating_sub(obs.step).max(1);
             self.plan = search(
@@ -62,6 +68,7 @@ impl Agent for OracleAgent {
                 &self.search,
             )?
             .map(|p| (p, 0));
+            self.gave_up = self.plan.is_none();
             planning_seconds = Some(began.elapsed().as_secs_f64());
         }
         let action = match self.plan.as_mut() {
@@ -69,7 +76,7 @@ impl Agent for OracleAgent {
                 *k += 1;
                 p.actions[*k - 1].clone()
             }
-            // No plan found: stand still rather than wander.
+            // No route found: stand still rather than wander.
             None => vec![0.0; self.model.action_dim()],
         };
         let plan = self
