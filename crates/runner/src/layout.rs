@@ -104,7 +104,9 @@ impl RunLayout {
     /// The checkpoint a method acts with, if it needs one.
     pub fn model_of(&self, method: Method) -> Option<PathBuf> {
         match method {
-            Method::Elast | Method::CpcCem | Method::CpcBc => Some(self.elast_model()),
+            Method::Elast | Method::ElastPaper | Method::CpcCem | Method::CpcBc => {
+                Some(self.elast_model())
+            }
             Method::VisualBc => Some(self.visual_bc_model()),
             Method::Htm => Some(self.htm_model()),
             Method::Random | Method::Oracle => None,

@@ -19,7 +19,7 @@ fn quick_grid_produces_records_table_and_resumes() {
     let grid = Grid {
         envs: vec!["block-s".into()],
         seeds: vec![0],
-        methods: Method::ALL.to_vec(),
+        methods: Method::TABLE1.to_vec(),
         quick: true,
         episodes: None,
         cases: 2,
@@ -34,7 +34,7 @@ fn quick_grid_produces_records_table_and_resumes() {
     assert!(run.visual_bc_model().exists());
     let cells = load_cells(&grid.out).unwrap();
     // Two suites (medium, hard) x every method, two episodes each.
-    assert_eq!(cells.len(), 2 * Method::ALL.len());
+    assert_eq!(cells.len(), 2 * Method::TABLE1.len());
     for c in &cells {
         assert_eq!(c.episodes.len(), 2, "{} {}", c.suite, c.method);
         for e in &c.episodes {
@@ -72,7 +72,7 @@ fn quick_grid_produces_records_table_and_resumes() {
     assert!(grid_figures(&grid).unwrap().is_empty());
     let report = write_report(&grid.out).unwrap();
     let table = std::fs::read_to_string(report.join("TABLE1.md")).unwrap();
-    for m in Method::ALL {
+    for m in Method::TABLE1 {
         assert!(
             table.contains(&format!("| {m} |")),
             "{m} missing from\n{table}"

@@ -40,7 +40,7 @@ pub fn run(a: &Args) -> Result<()> {
     let grid = Grid {
         envs: vec![ENV.into()],
         seeds: vec![a.seed],
-        methods: Method::ALL.to_vec(),
+        methods: Method::TABLE1.to_vec(),
         quick: true,
         episodes: Some(DEMO_EPISODES),
         cases: a.cases,

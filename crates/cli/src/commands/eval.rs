@@ -18,7 +18,7 @@ pub struct Args {
     /// Level for block-s (medium, hard); without it, every level.
     #[arg(long)]
     level: Option<String>,
-    /// elast, cpc-cem, cpc-bc, htm, visual-bc, random or oracle.
+    /// elast, elast-paper, cpc-cem, cpc-bc, htm, visual-bc, random or oracle.
     #[arg(long, default_value = "elast")]
     method: Method,
     /// Run folder holding model/model.safetensors (from `elast reproduce` or

@@ -20,7 +20,8 @@ pub struct Args {
     #[arg(long, value_delimiter = ',')]
     env: Option<Vec<String>>,
     /// Methods, comma-separated (default: every method of Table 1:
-    /// elast,cpc-cem,cpc-bc,htm,visual-bc,random,oracle).
+    /// elast,cpc-cem,cpc-bc,htm,visual-bc,random,oracle; also known:
+    /// elast-paper, ELAST with the paper's Table 4 settings unchanged).
     #[arg(long, value_delimiter = ',')]
     methods: Option<Vec<Method>>,
     /// Seeds, comma-separated: each is an independent run (data, training).
@@ -59,7 +60,7 @@ pub fn run(a: &Args) -> Result<()> {
     let grid = Grid {
         envs,
         seeds: a.seeds.clone(),
-        methods: a.methods.clone().unwrap_or_else(|| Method::ALL.to_vec()),
+        methods: a.methods.clone().unwrap_or_else(|| Method::TABLE1.to_vec()),
         quick: a.quick,
         episodes: a.episodes,
         cases: a.cases,

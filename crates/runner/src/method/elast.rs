@@ -9,7 +9,7 @@ use elast_control::{AgentError, Encoder, TargetPolicy};
 use elast_learn::{LearnedModel, TrainConfig, train_to_dir};
 use elast_plan::{PlannerConfig, delegate_latent_model};
 
-use super::TrainPlan;
+use super::{Method, TrainPlan};
 use crate::Result;
 use crate::io::write_timing;
 use crate::layout::timing_file;
@@ -121,11 +121,40 @@ impl TargetPolicy for Shared {
 // The learned model's own `LatentModel`, through the shared cell.
 delegate_latent_model!(impl for Shared => |s| *s.0.borrow_mut());
 
+/// Which ELAST-MPC settings an agent uses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Variant {
+    /// The runner's: `r_discard` = [`ELAST_DISCARD_FACTOR`] `r_neigh`, deeper
+    /// queries while no exact plan is held
+    /// ([`ELAST_UNSOLVED_ITERATIONS_FACTOR`]), an exact plan kept over an
+    /// approximate replan (README, "Design choices", has the measurements).
+    Tuned,
+    /// Paper Table 4 and Fig. 1c as written: `r_discard = 0.25 r_neigh`,
+    /// every query `n_iter` iterations, every replan followed.
+    Paper,
+}
+
 /// The runner's ELAST-MPC agent on a shared learned model: the env's
 /// planner settings, searching longer while it holds no exact plan.
 pub fn agent(m: Shared, env: &str) -> ElastAgent<Shared, Shared, Shared> {
-    let cfg = planner_config(env);
+    agent_with(m, env, Variant::Tuned)
+}
+
+/// An ELAST-MPC agent with the given settings.
+pub fn agent_with(m: Shared, env: &str, variant: Variant) -> ElastAgent<Shared, Shared, Shared> {
+    let mut cfg = planner_config(env);
+    if variant == Variant::Paper {
+        cfg.r_discard_factor = None;
+    }
     let mut agent = ElastAgent::new(m.clone(), m.clone(), m, cfg.clone());
-    agent.unsolved_iterations = Some(ELAST_UNSOLVED_ITERATIONS_FACTOR * cfg.n_iter);
+    match variant {
+        Variant::Tuned => {
+            agent.unsolved_iterations = Some(ELAST_UNSOLVED_ITERATIONS_FACTOR * cfg.n_iter);
+        }
+        Variant::Paper => {
+            agent.keep_exact_plan = false;
+            agent = agent.named(Method::ElastPaper.name());
+        }
+    }
     agent
 }

@@ -31,6 +31,9 @@ use crate::{Result, RunError};
 #[serde(rename_all = "kebab-case")]
 pub enum Method {
     Elast,
+    /// ELAST with Table 4's settings unchanged: the runner's deviations off
+    /// ([`elast::Variant::Paper`]). Not a Table 1 row; for comparison.
+    ElastPaper,
     CpcCem,
     CpcBc,
     Htm,
@@ -40,9 +43,22 @@ pub enum Method {
 }
 
 impl Method {
-    /// Every method, in Table 1's row order (ours first, the oracle last).
-    pub const ALL: [Method; 7] = [
+    /// The methods of Table 1, in its row order (ours first, the oracle
+    /// last): what a grid runs unless told otherwise.
+    pub const TABLE1: [Method; 7] = [
         Method::Elast,
+        Method::CpcCem,
+        Method::CpcBc,
+        Method::Htm,
+        Method::VisualBc,
+        Method::Random,
+        Method::Oracle,
+    ];
+
+    /// Every method the runner knows.
+    pub const ALL: [Method; 8] = [
+        Method::Elast,
+        Method::ElastPaper,
         Method::CpcCem,
         Method::CpcBc,
         Method::Htm,
@@ -54,6 +70,7 @@ impl Method {
     pub fn name(self) -> &'static str {
         match self {
             Method::Elast => "elast",
+            Method::ElastPaper => "elast-paper",
             Method::CpcCem => "cpc-cem",
             Method::CpcBc => "cpc-bc",
             Method::Htm => "htm",
@@ -70,14 +87,17 @@ impl Method {
 
     /// Whether it runs on the ELAST checkpoint (encoder `phi` and its heads).
     pub fn uses_elast_model(self) -> bool {
-        matches!(self, Method::Elast | Method::CpcCem | Method::CpcBc)
+        matches!(
+            self,
+            Method::Elast | Method::ElastPaper | Method::CpcCem | Method::CpcBc
+        )
     }
 
     /// The paper's Table 1 row of the method (mean, std per column), if the
     /// paper has one.
     pub fn paper_row(self) -> Option<[(f64, f64); 6]> {
         match self {
-            Method::Elast => Some(elast::PAPER),
+            Method::Elast | Method::ElastPaper => Some(elast::PAPER),
             Method::CpcCem => Some(cpc_cem::PAPER),
             Method::CpcBc => Some(cpc_bc::PAPER),
             Method::Htm => Some(htm::PAPER),
@@ -105,6 +125,11 @@ impl Method {
         };
         Ok(match self {
             Method::Elast => Box::new(elast::agent(elast::shared(bytes()?)?, env)),
+            Method::ElastPaper => Box::new(elast::agent_with(
+                elast::shared(bytes()?)?,
+                env,
+                elast::Variant::Paper,
+            )),
             Method::CpcCem => cpc_cem::agent(bytes()?)?,
             Method::CpcBc => cpc_bc::agent(bytes()?)?,
             Method::VisualBc => visual_bc::agent(bytes()?)?,
