@@ -5,7 +5,7 @@ mod common;
 
 use clap::{Parser, Subcommand};
 
-use commands::{collect, demo, eval, oracle, plan, report, reproduce, testcases, train};
+use commands::{collect, demo, eval, inspect, oracle, plan, report, reproduce, testcases, train};
 
 #[derive(Parser)]
 #[command(
@@ -41,6 +41,10 @@ enum Command {
     /// Evaluate one method on one env's test cases with a run folder's trained
     /// model; writes one JSON record per episode (success, steps, planning time).
     Eval(eval::Args),
+    /// The model health report of an ELAST checkpoint: which learned piece
+    /// works (encoder probe, context share, density, ensemble, policy), on
+    /// its training data and on fresh held-out data; writes health.json.
+    Inspect(inspect::Args),
     /// Reproduce Table 1: for every env and seed collect data, train every
     /// model and evaluate every method. Resumable; `--shard i/n` for job arrays.
     Reproduce(reproduce::Args),
@@ -62,6 +66,7 @@ fn main() {
         Command::Oracle(a) => oracle::run(a),
         Command::Plan(a) => plan::run(a),
         Command::Eval(a) => eval::run(a),
+        Command::Inspect(a) => inspect::run(a),
         Command::Reproduce(a) => reproduce::run(a),
         Command::Report(a) => report::run(a),
         Command::Train(a) => train::run(a),

@@ -11,6 +11,7 @@ use elast_sim::testcases::TestSuite;
 
 use crate::data::{SizeRequest, ensure_data};
 use crate::evaluate::ensure_cell;
+use crate::inspect::{HEALTH_FILE, held_out_seed, inspect_to_file};
 use crate::io::read_json;
 use crate::layout::Results;
 use crate::method::{Method, Stage, TrainPlan};
@@ -113,8 +114,18 @@ pub fn reproduce(grid: &Grid, on: &dyn Fn(Event)) -> Result<()> {
             progress: Progress::Bars,
         };
         for s in Stage::needed_by(&grid.methods) {
-            let (_, had) = s.ensure(&plan)?;
+            let (model, had) = s.ensure(&plan)?;
             stage(s.label(), had);
+            if s == Stage::Elast {
+                // The model health report, beside the checkpoint.
+                let health = model.with_file_name(HEALTH_FILE);
+                let had = health.exists();
+                if !had {
+                    let ds = elast_sim::dataset::Dataset::load(&data)?;
+                    inspect_to_file(&model, &ds, held_out_seed(ds.meta.seed))?;
+                }
+                stage("inspect", had);
+            }
         }
         for id in suites_of(env) {
             let (suite, _) =

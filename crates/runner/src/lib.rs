@@ -5,6 +5,7 @@
 //! - [`layout`]: every path of a results folder and of a run, in one place.
 //! - [`data`], [`suites`]: datasets and test suites, made or found.
 //! - [`evaluate`]: one method on one suite, in parallel, as a record.
+//! - [`inspect`]: the model health report of an ELAST checkpoint.
 //! - [`grid`]: the resumable, shardable (env, seed) grid behind
 //!   `elast reproduce`.
 //! - [`report`]: Table 1 (Markdown, CSV, HTML) and every figure.
@@ -13,6 +14,7 @@ pub mod data;
 pub mod error;
 pub mod evaluate;
 pub mod grid;
+pub mod inspect;
 pub mod io;
 pub mod layout;
 pub mod method;

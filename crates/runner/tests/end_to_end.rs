@@ -85,6 +85,15 @@ fn quick_grid_produces_records_table_and_resumes() {
     assert!(report.join("index.html").exists() && report.join("table1.csv").exists());
     let html = std::fs::read_to_string(report.join("index.html")).unwrap();
     assert!(html.contains("isomap.png") && html.contains(".gif"));
+    // The model health report was written beside the checkpoint and shown.
+    let health: elast_runner::inspect::HealthReport = serde_json::from_str(
+        &std::fs::read_to_string(model.with_file_name(elast_runner::inspect::HEALTH_FILE)).unwrap(),
+    )
+    .unwrap();
+    assert!(health.held_out.transitions > 0 && health.training.transitions > 0);
+    // On block-s even a quick model tells real successors from shuffled ones.
+    assert!(health.training.density_auc_shuffled > 0.8, "{health:?}");
+    assert!(html.contains("Model health"));
     // A rerun finds every stage done: nothing is rewritten.
     let cell = run.cell("block-s-medium", Method::Elast);
     let (m0, c0) = (mtime(&model), mtime(&cell));

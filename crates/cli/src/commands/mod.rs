@@ -3,6 +3,7 @@
 pub mod collect;
 pub mod demo;
 pub mod eval;
+pub mod inspect;
 pub mod oracle;
 pub mod plan;
 pub mod report;

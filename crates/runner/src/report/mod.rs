@@ -3,9 +3,11 @@
 //! with planned trees ([`isomap`], [`figures`]), episode GIFs, the picture of
 //! one plan over the scene ([`plan_picture`]), HTM's graph
 //! ([`htm_figure`]), the figures of a whole run ([`run_figures`]), and
-//! pictures of the inputs: dataset frames and test cases ([`inputs`]).
+//! pictures of the inputs: dataset frames and test cases ([`inputs`]); and
+//! the runs' model health reports ([`health`]).
 
 pub mod figures;
+pub mod health;
 pub mod htm_figure;
 pub mod inputs;
 pub mod isomap;
@@ -50,6 +52,9 @@ pub fn write_report(out: &Results) -> Result<PathBuf> {
          td,th{border:1px solid #ccc;padding:3px 6px}img{max-width:100%;margin:6px;border:1px solid #ddd}</style>\n<h1>elast: Table 1</h1>\n",
     );
     html.push_str(&markdown_tables_to_html(&md));
+    html.push_str(&markdown_tables_to_html(&health::health_markdown(
+        &health::load_health(out),
+    )));
     if !figures.is_empty() {
         html.push_str("<h2>Figures</h2>\n");
         for f in &figures {

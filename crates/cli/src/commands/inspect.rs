@@ -1,0 +1,87 @@
+//! `elast inspect`: the model health report of an ELAST checkpoint, printed
+//! and written as `health.json` beside it.
+
+use std::path::PathBuf;
+
+use anyhow::{Result, bail};
+
+use elast_runner::RunLayout;
+use elast_runner::inspect::{HEALTH_FILE, HealthMetrics, held_out_seed, inspect_to_file};
+use elast_sim::dataset::Dataset;
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Run folder (from `elast reproduce`): model/model.safetensors and data.npz.
+    #[arg(long, required_unless_present = "model")]
+    run_dir: Option<PathBuf>,
+    /// The checkpoint, instead of the run folder's.
+    #[arg(long, requires = "data")]
+    model: Option<PathBuf>,
+    /// The dataset the checkpoint was trained on, instead of the run folder's.
+    #[arg(long)]
+    data: Option<PathBuf>,
+}
+
+pub fn run(a: &Args) -> Result<()> {
+    let run = a.run_dir.as_ref().map(RunLayout::new);
+    let (Some(model), Some(data)) = (
+        a.model
+            .clone()
+            .or_else(|| run.as_ref().map(|r| r.elast_model())),
+        a.data.clone().or_else(|| run.as_ref().map(|r| r.data())),
+    ) else {
+        bail!("give --run-dir, or --model and --data");
+    };
+    let ds = Dataset::load(&data)?;
+    let seed = held_out_seed(ds.meta.seed);
+    let r = inspect_to_file(&model, &ds, seed)?;
+    println!(
+        "{} (latent {}), {}: training data | held-out data (seed {seed})",
+        r.env,
+        r.latent_dim,
+        model.display()
+    );
+    let (t, h) = (&r.training, &r.held_out);
+    let row = |name: &str, f: &dyn Fn(&HealthMetrics) -> String| {
+        println!("  {name:<44} {:>18} | {:>18}", f(t), f(h));
+    };
+    let num = |v: f64| format!("{v:.3}");
+    row("transitions / contexts", &|m| {
+        format!("{} / {}", m.transitions, m.contexts)
+    });
+    row("linear probe R² of agent x, y (per context)", &|m| {
+        format!("{:.2}, {:.2}", m.probe_r2[0], m.probe_r2[1])
+    });
+    row("latent variance explained by context", &|m| {
+        m.context_variance_share.map_or("–".into(), num)
+    });
+    row("density AUC vs shuffled successors", &|m| {
+        num(m.density_auc_shuffled)
+    });
+    row("density AUC vs reversed transitions", &|m| {
+        num(m.density_auc_reversed)
+    });
+    row("density AUC vs Gaussian steps", &|m| {
+        num(m.density_auc_noise)
+    });
+    row("real transitions passing tau_t", &|m| {
+        num(m.density_pass_rate)
+    });
+    row("ensemble MSE / mean squared step", &|m| {
+        format!("{:.4} / {:.4}", m.ensemble_mse, m.mean_sq_step)
+    });
+    row("forward model h_f MSE", &|m| {
+        format!("{:.4}", m.forward_mse)
+    });
+    row("policy MSE / zero-action MSE", &|m| {
+        format!("{:.3} / {:.3}", m.policy_mse, m.zero_action_mse)
+    });
+    row("mean |a|: policy / data", &|m| {
+        format!(
+            "{:.3} / {:.3}",
+            m.policy_mean_abs_action, m.data_mean_abs_action
+        )
+    });
+    println!("report: {}", model.with_file_name(HEALTH_FILE).display());
+    Ok(())
+}

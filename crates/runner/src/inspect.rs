@@ -1,0 +1,493 @@
+//! The model health report (`elast inspect`): which learned piece of an
+//! ELAST checkpoint works and which does not, in numbers a researcher can
+//! compare across envs and runs.
+//!
+//! Every number is measured twice: on a sample of the run's own (training)
+//! data, and on a fresh held-out dataset of the quick size collected with
+//! another seed (new contexts on the context envs, as the test cases have).
+//! A gap between the two is a generalisation failure; a bad number on both
+//! is a learning failure.
+//!
+//! - **probe R²**: how much of the agent's true workspace position a linear
+//!   map from `z` recovers, fitted and scored within each context (half the
+//!   samples each), averaged over contexts. Near 1: the encoder represents
+//!   the agent.
+//! - **context variance share**: the part of the latents' variance that the
+//!   context alone explains (between-context over total). Near 1: the
+//!   encoder encodes the scene, not the agent.
+//! - **density AUCs**: how well `psi(z, z')` ranks real transitions above
+//!   shuffled successors (another sample of the same context), reversed ones
+//!   (`z' -> z`) and Gaussian steps of the mean step length; 0.5 is chance.
+//!   The pass rate is the share of real transitions at or above `tau_t`.
+//! - **ensemble / forward MSE** against the mean squared latent step (the
+//!   MSE of predicting "no change"): a ratio near 1 predicts nothing.
+//! - **policy MSE** of `pi(z_t, z_{t+k})` (k in 1..=3) against `a_t`, beside
+//!   the zero-action MSE `E[a^2]` of the data; and the mean |a| of both.
+
+use std::path::{Path, PathBuf};
+
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use elast_learn::LearnedModel;
+use elast_plan::LatentModel;
+use elast_sim::dataset::{CollectSize, CollectSpec, Dataset, collect};
+use elast_sim::make_env;
+
+use crate::io::write_json;
+use crate::{Result, RunError};
+
+/// The health report's file, beside the checkpoint.
+pub const HEALTH_FILE: &str = "health.json";
+
+/// Transitions sampled per dataset.
+const SAMPLES: usize = 2000;
+
+/// Numbers measured on one dataset.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct HealthMetrics {
+    pub transitions: usize,
+    pub contexts: usize,
+    /// R² of a linear probe `z -> (x, y)` of the agent, within each context.
+    pub probe_r2: [f64; 2],
+    /// Between-context share of the latent variance (`None`: one context).
+    pub context_variance_share: Option<f64>,
+    pub density_auc_shuffled: f64,
+    pub density_auc_reversed: f64,
+    pub density_auc_noise: f64,
+    /// Share of real transitions with `psi >= tau_t`.
+    pub density_pass_rate: f64,
+    /// Mean squared latent step `E ||z' - z||^2`: the "no change" MSE.
+    pub mean_sq_step: f64,
+    /// `E ||H_f(z, a) - z'||^2` of the ensemble mean.
+    pub ensemble_mse: f64,
+    /// The same of the forward model `h_f` of Eq. 1.
+    pub forward_mse: f64,
+    /// Per action dimension, `E (pi(z_t, z_{t+k}) - a_t)^2`.
+    pub policy_mse: f64,
+    /// Per action dimension, `E a_t^2`.
+    pub zero_action_mse: f64,
+    pub policy_mean_abs_action: f64,
+    pub data_mean_abs_action: f64,
+}
+
+/// The report of one checkpoint.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct HealthReport {
+    pub env: String,
+    pub model: PathBuf,
+    pub latent_dim: usize,
+    /// On a sample of the run's own dataset.
+    pub training: HealthMetrics,
+    /// On a fresh quick-size dataset (seed [`HealthReport::held_out_seed`]).
+    pub held_out: HealthMetrics,
+    pub held_out_seed: u64,
+}
+
+/// The seed of the held-out dataset of a run whose data has seed `seed`:
+/// far from every training seed a grid uses.
+pub fn held_out_seed(seed: u64) -> u64 {
+    elast_sim::seed::mix(seed, 0x4845_414c_5448)
+}
+
+/// Measures a checkpoint on its training data and on a fresh held-out
+/// dataset of the quick size with seed `held_out_seed`.
+pub fn inspect(model_path: &Path, data: &Dataset, held_out_seed: u64) -> Result<HealthReport> {
+    let mut model = LearnedModel::load(model_path)?;
+    model.check_fits(&data.meta)?;
+    let env = data.meta.env.clone();
+    let context_env = data.meta.context_dim > 0;
+    let fresh = collect(
+        &CollectSpec {
+            env: &env,
+            layout: None,
+            resolution: data.meta.image_size,
+            size: CollectSize::quick(context_env),
+            seed: held_out_seed,
+        },
+        &|_| {},
+    )?;
+    let training = measure(&mut model, data, 1)?;
+    let held_out = measure(&mut model, &fresh, 2)?;
+    Ok(HealthReport {
+        env,
+        model: model_path.to_path_buf(),
+        latent_dim: model.meta().latent_dim,
+        training,
+        held_out,
+        held_out_seed,
+    })
+}
+
+/// [`inspect`], written as [`HEALTH_FILE`] beside the checkpoint.
+pub fn inspect_to_file(
+    model_path: &Path,
+    data: &Dataset,
+    held_out_seed: u64,
+) -> Result<HealthReport> {
+    let report = inspect(model_path, data, held_out_seed)?;
+    write_json(&model_path.with_file_name(HEALTH_FILE), &report)?;
+    Ok(report)
+}
+
+/// One sampled transition `t -> t + 1` and a later frame `t + k` of its episode.
+struct Sample {
+    t: usize,
+    later: usize,
+    context: usize,
+}
+
+fn sample(data: &Dataset, rng: &mut ChaCha8Rng) -> Vec<Sample> {
+    let transitions: Vec<usize> = data.transitions().collect();
+    let n = transitions.len().min(SAMPLES);
+    let mut picked: Vec<Sample> = (0..n)
+        .map(|_| {
+            let t = transitions[rng.random_range(0..transitions.len())];
+            let mut later = t + 1;
+            for _ in 0..rng.random_range(0..3usize) {
+                if later + 1 < data.len() && data.episode[later + 1] == data.episode[t] {
+                    later += 1;
+                }
+            }
+            Sample {
+                t,
+                later,
+                context: data.context_id[t].max(0) as usize,
+            }
+        })
+        .collect();
+    picked.sort_by_key(|s| s.context);
+    picked
+}
+
+/// Encodes frames `ts` (all of one context, already set).
+fn encode(model: &LearnedModel, data: &Dataset, ts: &[usize]) -> Result<Vec<f32>> {
+    let mut images = Vec::with_capacity(ts.len() * data.frame(0).len());
+    for &t in ts {
+        images.extend_from_slice(data.frame(t));
+    }
+    Ok(model.encode(&images)?)
+}
+
+/// Everything measured on one context's samples (the context-conditioned
+/// networks see that context's code).
+#[derive(Default)]
+struct Measured {
+    z: Vec<f32>,
+    real: Vec<f32>,
+    shuffled: Vec<f32>,
+    reversed: Vec<f32>,
+    noise: Vec<f32>,
+    sq_step: f64,
+    sq_ensemble: f64,
+    sq_forward: f64,
+    policy: Vec<f32>,
+}
+
+fn density(m: &mut LearnedModel, from: &[f32], to: &[f32]) -> Result<Vec<f32>> {
+    let mut out = vec![0.0f32; from.len() / m.meta().latent_dim];
+    m.log_density(from, to, &mut out)
+        .map_err(|e| RunError::Invalid(format!("density: {e}")))?;
+    Ok(out)
+}
+
+fn sum_sq_dist(a: &[f32], b: &[f32]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| f64::from(x - y).powi(2)).sum()
+}
+
+/// Measures one context's samples into `acc`.
+fn measure_group(
+    model: &mut LearnedModel,
+    data: &Dataset,
+    group: &[Sample],
+    rng: &mut ChaCha8Rng,
+    acc: &mut Measured,
+) -> Result<()> {
+    let dz = model.meta().latent_dim;
+    let n = group.len();
+    let frames = |f: fn(&Sample) -> usize| group.iter().map(f).collect::<Vec<_>>();
+    let z = encode(model, data, &frames(|s| s.t))?;
+    let z1 = encode(model, data, &frames(|s| s.t + 1))?;
+    let zk = encode(model, data, &frames(|s| s.later))?;
+    let actions: Vec<f32> = group
+        .iter()
+        .flat_map(|s| data.action(s.t).to_vec())
+        .collect();
+    acc.real.extend(density(model, &z, &z1)?);
+    let mut shuffled = vec![0.0f32; n * dz];
+    for row in shuffled.chunks_mut(dz) {
+        let j = rng.random_range(0..n);
+        row.copy_from_slice(&z1[j * dz..(j + 1) * dz]);
+    }
+    acc.shuffled.extend(density(model, &z, &shuffled)?);
+    acc.reversed.extend(density(model, &z1, &z)?);
+    let step = sum_sq_dist(&z, &z1);
+    acc.sq_step += step;
+    // Gaussian steps of the group's mean step length, in a random direction.
+    let sd = (step / (n * dz) as f64).sqrt() as f32;
+    let noisy: Vec<f32> = z.iter().map(|v| v + sd * gaussian(rng)).collect();
+    acc.noise.extend(density(model, &z, &noisy)?);
+    let mut pred = vec![0.0f32; n * dz];
+    let mut unc = vec![0.0f32; n];
+    model
+        .expand(&z, &actions, &mut pred, &mut unc)
+        .map_err(|e| RunError::Invalid(format!("ensemble: {e}")))?;
+    acc.sq_ensemble += sum_sq_dist(&pred, &z1);
+    model.predict_forward(&z, &actions, &mut pred)?;
+    acc.sq_forward += sum_sq_dist(&pred, &z1);
+    let mut policy = vec![0.0f32; actions.len()];
+    model.act(&z, &zk, &mut policy)?;
+    acc.policy.extend(policy);
+    acc.z.extend(z);
+    Ok(())
+}
+
+fn measure(model: &mut LearnedModel, data: &Dataset, stream: u64) -> Result<HealthMetrics> {
+    if data.transitions().next().is_none() {
+        return Err(RunError::Invalid(format!(
+            "{}: no transitions to measure on",
+            data.meta.env
+        )));
+    }
+    let mut rng = ChaCha8Rng::seed_from_u64(elast_sim::seed::mix(data.meta.seed, stream));
+    let samples = sample(data, &mut rng);
+    let dz = model.meta().latent_dim;
+    let px = data.meta.image_size * data.meta.image_size * 3;
+    let mut acc = Measured::default();
+    let mut groups: Vec<(usize, usize)> = Vec::new();
+    let mut start = 0;
+    while start < samples.len() {
+        let c = samples[start].context;
+        let end = start
+            + samples[start..]
+                .iter()
+                .take_while(|s| s.context == c)
+                .count();
+        if data.meta.context_dim > 0 {
+            model.set_scene(&data.context_images[c * px..(c + 1) * px])?;
+        }
+        measure_group(model, data, &samples[start..end], &mut rng, &mut acc)?;
+        groups.push((start, end));
+        start = end;
+    }
+    let n = samples.len() as f64;
+    let probe_env = make_env(&data.meta.env, None, 8)?;
+    let positions: Vec<[f32; 2]> = samples
+        .iter()
+        .map(|s| probe_env.agent_position(data.state(s.t)))
+        .collect();
+    let actions: Vec<f32> = samples
+        .iter()
+        .flat_map(|s| data.action(s.t).to_vec())
+        .collect();
+    // The probe, within each context large enough to fit it.
+    let mut r2 = [0.0f64; 2];
+    let mut weight = 0.0;
+    for &(a, b) in &groups {
+        if b - a < 2 * (dz + 2) {
+            continue;
+        }
+        for (k, r) in r2.iter_mut().enumerate() {
+            let y: Vec<f64> = positions[a..b].iter().map(|p| f64::from(p[k])).collect();
+            *r += probe_r2(&acc.z[a * dz..b * dz], dz, &y) * (b - a) as f64;
+        }
+        weight += (b - a) as f64;
+    }
+    let tau_t = model.thresholds().tau_t;
+    let mean = |v: &[f32], f: &dyn Fn(f32) -> f32| {
+        v.iter().map(|&x| f64::from(f(x))).sum::<f64>() / v.len().max(1) as f64
+    };
+    let policy_err: Vec<f32> = acc
+        .policy
+        .iter()
+        .zip(&actions)
+        .map(|(p, a)| p - a)
+        .collect();
+    Ok(HealthMetrics {
+        transitions: samples.len(),
+        contexts: groups.len(),
+        probe_r2: r2.map(|r| if weight > 0.0 { r / weight } else { f64::NAN }),
+        context_variance_share: (groups.len() > 1).then(|| between_share(&acc.z, dz, &groups)),
+        density_auc_shuffled: auc(&acc.real, &acc.shuffled),
+        density_auc_reversed: auc(&acc.real, &acc.reversed),
+        density_auc_noise: auc(&acc.real, &acc.noise),
+        density_pass_rate: acc.real.iter().filter(|&&r| r >= tau_t).count() as f64 / n,
+        mean_sq_step: acc.sq_step / n,
+        ensemble_mse: acc.sq_ensemble / n,
+        forward_mse: acc.sq_forward / n,
+        policy_mse: mean(&policy_err, &|x| x * x),
+        zero_action_mse: mean(&actions, &|x| x * x),
+        policy_mean_abs_action: mean(&acc.policy, &f32::abs),
+        data_mean_abs_action: mean(&actions, &f32::abs),
+    })
+}
+
+/// A standard normal draw (Box-Muller).
+fn gaussian(rng: &mut ChaCha8Rng) -> f32 {
+    let u1: f32 = rng.random_range(f32::EPSILON..1.0);
+    let u2: f32 = rng.random_range(0.0..1.0);
+    (-2.0 * u1.ln()).sqrt() * (std::f32::consts::TAU * u2).cos()
+}
+
+/// The probability that a positive scores above a negative (ties half).
+pub fn auc(positives: &[f32], negatives: &[f32]) -> f64 {
+    let mut all: Vec<(f32, bool)> = positives
+        .iter()
+        .map(|&p| (p, true))
+        .chain(negatives.iter().map(|&q| (q, false)))
+        .collect();
+    all.sort_by(|a, b| a.0.total_cmp(&b.0));
+    // Mann-Whitney U from average ranks.
+    let mut rank_sum = 0.0;
+    let mut i = 0;
+    while i < all.len() {
+        let j = i + all[i..].iter().take_while(|x| x.0 == all[i].0).count();
+        let avg = (i + j + 1) as f64 / 2.0;
+        rank_sum += avg * all[i..j].iter().filter(|x| x.1).count() as f64;
+        i = j;
+    }
+    let (np, nn) = (positives.len() as f64, negatives.len() as f64);
+    if np == 0.0 || nn == 0.0 {
+        return f64::NAN;
+    }
+    (rank_sum - np * (np + 1.0) / 2.0) / (np * nn)
+}
+
+/// Held-out R² of a least-squares linear map (with intercept) from the rows
+/// of `x` (`dim` wide) to `y`: fitted on the even rows, scored on the odd.
+pub fn probe_r2(x: &[f32], dim: usize, y: &[f64]) -> f64 {
+    let p = dim + 1;
+    let row = |i: usize| -> Vec<f64> {
+        let mut r: Vec<f64> = x[i * dim..(i + 1) * dim]
+            .iter()
+            .map(|&v| f64::from(v))
+            .collect();
+        r.push(1.0);
+        r
+    };
+    // Normal equations with a tiny ridge, solved by Gaussian elimination.
+    let mut a = vec![0.0f64; p * p];
+    let mut b = vec![0.0f64; p];
+    for i in (0..y.len()).step_by(2) {
+        let r = row(i);
+        for j in 0..p {
+            b[j] += r[j] * y[i];
+            for k in 0..p {
+                a[j * p + k] += r[j] * r[k];
+            }
+        }
+    }
+    for j in 0..p {
+        a[j * p + j] += 1e-6;
+    }
+    let Some(w) = solve(&mut a, &mut b, p) else {
+        return f64::NAN;
+    };
+    let test: Vec<usize> = (1..y.len()).step_by(2).collect();
+    let mean = test.iter().map(|&i| y[i]).sum::<f64>() / test.len().max(1) as f64;
+    let (mut ss_res, mut ss_tot) = (0.0, 0.0);
+    for &i in &test {
+        let pred: f64 = row(i).iter().zip(&w).map(|(a, b)| a * b).sum();
+        ss_res += (y[i] - pred).powi(2);
+        ss_tot += (y[i] - mean).powi(2);
+    }
+    if ss_tot <= 0.0 {
+        return f64::NAN;
+    }
+    1.0 - ss_res / ss_tot
+}
+
+/// Solves `a w = b` (`p x p`, row-major) in place; `None` if singular.
+fn solve(a: &mut [f64], b: &mut [f64], p: usize) -> Option<Vec<f64>> {
+    for col in 0..p {
+        let pivot =
+            (col..p).max_by(|&i, &j| a[i * p + col].abs().total_cmp(&a[j * p + col].abs()))?;
+        if a[pivot * p + col].abs() < 1e-12 {
+            return None;
+        }
+        for k in 0..p {
+            a.swap(col * p + k, pivot * p + k);
+        }
+        b.swap(col, pivot);
+        for i in col + 1..p {
+            let f = a[i * p + col] / a[col * p + col];
+            for k in col..p {
+                a[i * p + k] -= f * a[col * p + k];
+            }
+            b[i] -= f * b[col];
+        }
+    }
+    let mut w = vec![0.0; p];
+    for i in (0..p).rev() {
+        let s: f64 = (i + 1..p).map(|k| a[i * p + k] * w[k]).sum();
+        w[i] = (b[i] - s) / a[i * p + i];
+    }
+    Some(w)
+}
+
+/// Between-group share of the total variance of the rows of `z`.
+fn between_share(z: &[f32], dim: usize, groups: &[(usize, usize)]) -> f64 {
+    let n = z.len() / dim;
+    let mut total_mean = vec![0.0f64; dim];
+    for i in 0..n {
+        for d in 0..dim {
+            total_mean[d] += f64::from(z[i * dim + d]) / n as f64;
+        }
+    }
+    let total: f64 = (0..n)
+        .map(|i| {
+            (0..dim)
+                .map(|d| (f64::from(z[i * dim + d]) - total_mean[d]).powi(2))
+                .sum::<f64>()
+        })
+        .sum();
+    let mut between = 0.0;
+    for &(a, b) in groups {
+        let m = (b - a) as f64;
+        for d in 0..dim {
+            let gm = (a..b).map(|i| f64::from(z[i * dim + d])).sum::<f64>() / m;
+            between += m * (gm - total_mean[d]).powi(2);
+        }
+    }
+    if total > 0.0 {
+        between / total
+    } else {
+        f64::NAN
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn auc_orders_and_ties() {
+        assert_eq!(auc(&[2.0, 3.0], &[0.0, 1.0]), 1.0);
+        assert_eq!(auc(&[0.0, 1.0], &[2.0, 3.0]), 0.0);
+        assert_eq!(auc(&[1.0], &[1.0]), 0.5);
+    }
+
+    #[test]
+    fn a_linear_target_is_probed_exactly_and_noise_is_not() {
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let x: Vec<f32> = (0..400 * 3)
+            .map(|_| rng.random_range(-1.0f32..1.0))
+            .collect();
+        let linear: Vec<f64> = x
+            .chunks(3)
+            .map(|r| f64::from(2.0 * r[0] - r[2] + 0.5))
+            .collect();
+        assert!(probe_r2(&x, 3, &linear) > 0.999);
+        let noise: Vec<f64> = (0..400).map(|_| rng.random_range(-1.0f64..1.0)).collect();
+        assert!(probe_r2(&x, 3, &noise) < 0.1);
+    }
+
+    #[test]
+    fn context_share_is_one_for_constant_groups_and_small_for_mixed() {
+        let z = [0.0f32, 0.0, 1.0, 1.0];
+        assert!((between_share(&z, 1, &[(0, 2), (2, 4)]) - 1.0).abs() < 1e-12);
+        let z = [0.0f32, 1.0, 0.0, 1.0];
+        assert!(between_share(&z, 1, &[(0, 2), (2, 4)]) < 1e-12);
+    }
+}
