@@ -122,7 +122,8 @@ pub fn reproduce(grid: &Grid, on: &dyn Fn(Event)) -> Result<()> {
                 let had = health.exists();
                 if !had {
                     let ds = elast_sim::dataset::Dataset::load(&data)?;
-                    inspect_to_file(&model, &ds, held_out_seed(ds.meta.seed))?;
+                    let suite = grid.suite(env, 0)?;
+                    inspect_to_file(&model, &ds, held_out_seed(ds.meta.seed), suite.as_ref())?;
                 }
                 stage("inspect", had);
             }

@@ -23,19 +23,30 @@
 //!   MSE of predicting "no change"): a ratio near 1 predicts nothing.
 //! - **policy MSE** of `pi(z_t, z_{t+k})` (k in 1..=3) against `a_t`, beside
 //!   the zero-action MSE `E[a^2]` of the data; and the mean |a| of both.
+//! - **witness following**: on test cases, the encoded states of the case's
+//!   witness route are handed to the local policy as the path (ELAST-MPC's
+//!   control half without the planner): the share that reaches the goal.
+//!   Low here means the encoder and policy fail, whatever the planner does.
 
+use std::cell::RefCell;
 use std::path::{Path, PathBuf};
+use std::rc::Rc;
 
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
+use elast_control::agents::PathFollowerAgent;
+use elast_control::{Encoder, EpisodeStart, run_episode};
 use elast_learn::LearnedModel;
 use elast_plan::LatentModel;
 use elast_sim::dataset::{CollectSize, CollectSpec, Dataset, collect};
 use elast_sim::make_env;
+use elast_sim::testcases::{TestSuite, suite_name};
 
 use crate::io::write_json;
+use crate::method::Method;
+use crate::method::elast::Shared;
 use crate::{Result, RunError};
 
 /// The health report's file, beside the checkpoint.
@@ -83,7 +94,22 @@ pub struct HealthReport {
     /// On a fresh quick-size dataset (seed [`HealthReport::held_out_seed`]).
     pub held_out: HealthMetrics,
     pub held_out_seed: u64,
+    /// The policy following encoded witness routes, if test cases were given.
+    pub witness: Option<WitnessFollowing>,
 }
+
+/// The local policy on encoded witness routes.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct WitnessFollowing {
+    pub suite: String,
+    pub cases: usize,
+    pub successes: usize,
+    /// Mean env distance to the goal at the end of the episodes.
+    pub mean_final_distance: f64,
+}
+
+/// Cases of a suite the witness following runs on (at most).
+pub const WITNESS_CASES: usize = 20;
 
 /// The seed of the held-out dataset of a run whose data has seed `seed`:
 /// far from every training seed a grid uses.
@@ -93,7 +119,12 @@ pub fn held_out_seed(seed: u64) -> u64 {
 
 /// Measures a checkpoint on its training data and on a fresh held-out
 /// dataset of the quick size with seed `held_out_seed`.
-pub fn inspect(model_path: &Path, data: &Dataset, held_out_seed: u64) -> Result<HealthReport> {
+pub fn inspect(
+    model_path: &Path,
+    data: &Dataset,
+    held_out_seed: u64,
+    suite: Option<&TestSuite>,
+) -> Result<HealthReport> {
     let mut model = LearnedModel::load(model_path)?;
     model.check_fits(&data.meta)?;
     let env = data.meta.env.clone();
@@ -110,14 +141,76 @@ pub fn inspect(model_path: &Path, data: &Dataset, held_out_seed: u64) -> Result<
     )?;
     let training = measure(&mut model, data, 1)?;
     let held_out = measure(&mut model, &fresh, 2)?;
+    let latent_dim = model.meta().latent_dim;
+    let witness = match suite {
+        Some(s) => Some(follow_witnesses(model, s, data.meta.image_size)?),
+        None => None,
+    };
     Ok(HealthReport {
         env,
         model: model_path.to_path_buf(),
-        latent_dim: model.meta().latent_dim,
+        latent_dim,
         training,
         held_out,
         held_out_seed,
+        witness,
     })
+}
+
+/// The local policy following the encoded witness route of the first
+/// [`WITNESS_CASES`] cases of `suite`, in closed loop in the simulator.
+pub fn follow_witnesses(
+    model: LearnedModel,
+    suite: &TestSuite,
+    resolution: usize,
+) -> Result<WitnessFollowing> {
+    let shared = Shared(Rc::new(RefCell::new(model)));
+    let reach = shared.thresholds().r_neigh;
+    let mut agent = PathFollowerAgent::new(shared.clone(), shared.clone(), reach);
+    let mut env = make_env(&suite.env, None, resolution)?;
+    let mut image = vec![0u8; resolution * resolution * 3];
+    let (mut successes, mut distance) = (0, 0.0);
+    let cases = &suite.cases[..suite.cases.len().min(WITNESS_CASES)];
+    for case in cases {
+        let d = &case.draft;
+        let start = EpisodeStart::prepare(env.as_mut(), case)?;
+        let mut encoder = shared.clone();
+        encoder
+            .set_scene(&start.scene)
+            .map_err(|source| agent_error(case.id, source))?;
+        // The witness route's states, encoded: the path to follow.
+        let mut path = Vec::new();
+        for a in std::iter::once(None).chain(d.witness.iter().take(case.witness_steps).map(Some)) {
+            if let Some(a) = a {
+                env.step(a)?;
+            }
+            env.render(&mut image)?;
+            path.push(
+                encoder
+                    .encode(&image, 1)
+                    .map_err(|source| agent_error(case.id, source))?,
+            );
+        }
+        agent.path = path;
+        let rec = run_episode(env.as_mut(), &mut agent, case, 0, None)
+            .map_err(|source| agent_error(case.id, source))?;
+        successes += usize::from(rec.success);
+        distance += f64::from(rec.final_distance);
+    }
+    Ok(WitnessFollowing {
+        suite: suite_name(&suite.env, suite.level.as_deref()),
+        cases: cases.len(),
+        successes,
+        mean_final_distance: distance / cases.len().max(1) as f64,
+    })
+}
+
+fn agent_error(case: usize, source: elast_control::AgentError) -> RunError {
+    RunError::Episode {
+        method: Method::Elast,
+        case,
+        source,
+    }
 }
 
 /// [`inspect`], written as [`HEALTH_FILE`] beside the checkpoint.
@@ -125,8 +218,9 @@ pub fn inspect_to_file(
     model_path: &Path,
     data: &Dataset,
     held_out_seed: u64,
+    suite: Option<&TestSuite>,
 ) -> Result<HealthReport> {
-    let report = inspect(model_path, data, held_out_seed)?;
+    let report = inspect(model_path, data, held_out_seed, suite)?;
     write_json(&model_path.with_file_name(HEALTH_FILE), &report)?;
     Ok(report)
 }

@@ -6,8 +6,14 @@ use std::path::PathBuf;
 use anyhow::{Result, bail};
 
 use elast_runner::RunLayout;
-use elast_runner::inspect::{HEALTH_FILE, HealthMetrics, held_out_seed, inspect_to_file};
+use elast_runner::inspect::{
+    HEALTH_FILE, HealthMetrics, WITNESS_CASES, held_out_seed, inspect_to_file,
+};
+use elast_runner::layout::suite_file;
+use elast_runner::suites::{Generate, generate_into, load, suites_of};
 use elast_sim::dataset::Dataset;
+
+use crate::common::default_testcases;
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -20,6 +26,10 @@ pub struct Args {
     /// The dataset the checkpoint was trained on, instead of the run folder's.
     #[arg(long)]
     data: Option<PathBuf>,
+    /// Folder of the test-case files for the witness following (the env's
+    /// first suite; generated there when missing).
+    #[arg(long, default_value_os_t = default_testcases())]
+    cases: PathBuf,
 }
 
 pub fn run(a: &Args) -> Result<()> {
@@ -34,7 +44,13 @@ pub fn run(a: &Args) -> Result<()> {
     };
     let ds = Dataset::load(&data)?;
     let seed = held_out_seed(ds.meta.seed);
-    let r = inspect_to_file(&model, &ds, seed)?;
+    let id = suites_of(&ds.meta.env).remove(0);
+    let suite = if suite_file(&a.cases, &id.name()).exists() {
+        load(&a.cases, &id)?
+    } else {
+        generate_into(&a.cases, &id, WITNESS_CASES, &Generate::default())?
+    };
+    let r = inspect_to_file(&model, &ds, seed, Some(&suite))?;
     println!(
         "{} (latent {}), {}: training data | held-out data (seed {seed})",
         r.env,
@@ -82,6 +98,12 @@ pub fn run(a: &Args) -> Result<()> {
             m.policy_mean_abs_action, m.data_mean_abs_action
         )
     });
+    if let Some(w) = &r.witness {
+        println!(
+            "  policy on encoded witness routes: {} of {} {} cases reach the goal (mean final distance {:.3})",
+            w.successes, w.cases, w.suite, w.mean_final_distance
+        );
+    }
     println!("report: {}", model.with_file_name(HEALTH_FILE).display());
     Ok(())
 }

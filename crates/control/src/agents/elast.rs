@@ -2,7 +2,9 @@
 
 use std::time::Instant;
 
-use elast_plan::{LatentModel, Planner, PlannerConfig, Termination, dist};
+use elast_plan::{LatentModel, Planner, PlannerConfig, Termination};
+
+use super::path_follower::subgoal;
 
 use crate::agent::{Agent, AgentError, Decision, Encoder, EpisodeSetup, Observation, TargetPolicy};
 
@@ -76,18 +78,9 @@ impl<E: Encoder, M: LatentModel, P: TargetPolicy> ElastAgent<E, M, P> {
         self
     }
 
-    /// The subgoal: the first path node not yet reached. Progress along the
-    /// path only moves forward, so that a node left behind between replans
-    /// never pulls the agent back.
     fn subgoal(&mut self, z: &[f32]) -> Vec<f32> {
         let reach = self.reach_radius.unwrap_or(self.model.thresholds().r_neigh);
-        while self.cursor + 1 < self.path.len() && dist(&self.path[self.cursor], z) <= reach {
-            self.cursor += 1;
-        }
-        self.path
-            .get(self.cursor)
-            .cloned()
-            .unwrap_or_else(|| self.goal.clone())
+        subgoal(&self.path, &mut self.cursor, z, reach, &self.goal)
     }
 }
 

@@ -47,14 +47,14 @@ pub fn health_markdown(reports: &[(String, HealthReport)]) -> String {
         let _ = writeln!(out, "\n## Model health ({split}; `elast inspect`)\n");
         let _ = writeln!(
             out,
-            "| run | probe R² x, y | context share | density AUC shuffled / reversed / noise | pass tau_t | ensemble MSE / step² | h_f MSE | policy MSE / zero-action |"
+            "| run | probe R² x, y | context share | density AUC shuffled / reversed / noise | pass tau_t | ensemble MSE / step² | h_f MSE | policy MSE / zero-action | witness followed |"
         );
-        let _ = writeln!(out, "|---|---|---|---|---|---|---|---|");
+        let _ = writeln!(out, "|---|---|---|---|---|---|---|---|---|");
         for (name, r) in reports {
             let m: &HealthMetrics = if held_out { &r.held_out } else { &r.training };
             let _ = writeln!(
                 out,
-                "| {name} | {:.2}, {:.2} | {} | {:.3} / {:.3} / {:.3} | {:.3} | {:.4} / {:.4} | {:.4} | {:.3} / {:.3} |",
+                "| {name} | {:.2}, {:.2} | {} | {:.3} / {:.3} / {:.3} | {:.3} | {:.4} / {:.4} | {:.4} | {:.3} / {:.3} | {} |",
                 m.probe_r2[0],
                 m.probe_r2[1],
                 m.context_variance_share
@@ -68,6 +68,10 @@ pub fn health_markdown(reports: &[(String, HealthReport)]) -> String {
                 m.forward_mse,
                 m.policy_mse,
                 m.zero_action_mse,
+                r.witness.as_ref().map_or("–".to_string(), |w| format!(
+                    "{} of {} {}",
+                    w.successes, w.cases, w.suite
+                )),
             );
         }
     }

@@ -1,0 +1,74 @@
+//! Following a fixed latent path with the local policy: ELAST-MPC's control
+//! half alone. Given the encoded states of a known-good route (a test case's
+//! witness), it tells whether the encoder and the policy can carry the agent
+//! along a path once the planner has found one.
+
+use elast_plan::dist;
+
+use crate::agent::{Agent, AgentError, Decision, Encoder, EpisodeSetup, Observation, TargetPolicy};
+
+/// The subgoal on `path`: the first node not yet within `reach` of `z`,
+/// from `cursor` on (the goal once the path is used up). Progress only
+/// moves forward, so that a node left behind never pulls the agent back.
+pub fn subgoal(
+    path: &[Vec<f32>],
+    cursor: &mut usize,
+    z: &[f32],
+    reach: f32,
+    goal: &[f32],
+) -> Vec<f32> {
+    while *cursor + 1 < path.len() && dist(&path[*cursor], z) <= reach {
+        *cursor += 1;
+    }
+    path.get(*cursor).cloned().unwrap_or_else(|| goal.to_vec())
+}
+
+/// Follows [`PathFollowerAgent::path`] (set before each episode; its first
+/// node is the start) with the policy.
+pub struct PathFollowerAgent<E, P> {
+    pub encoder: E,
+    pub policy: P,
+    /// The latent path of the next episode.
+    pub path: Vec<Vec<f32>>,
+    /// A node closer than this to the current latent counts as reached.
+    pub reach: f32,
+    goal: Vec<f32>,
+    cursor: usize,
+}
+
+impl<E: Encoder, P: TargetPolicy> PathFollowerAgent<E, P> {
+    pub fn new(encoder: E, policy: P, reach: f32) -> Self {
+        PathFollowerAgent {
+            encoder,
+            policy,
+            path: Vec::new(),
+            reach,
+            goal: Vec::new(),
+            cursor: 0,
+        }
+    }
+}
+
+impl<E: Encoder, P: TargetPolicy> Agent for PathFollowerAgent<E, P> {
+    fn name(&self) -> &str {
+        "path-follower"
+    }
+    fn begin(&mut self, setup: &EpisodeSetup) -> Result<(), AgentError> {
+        self.encoder.set_scene(setup.scene_image)?;
+        self.goal = self.encoder.encode(setup.goal_image, 1)?;
+        // Node 0 is the start, where the agent already is.
+        self.cursor = 1.min(self.path.len().saturating_sub(1));
+        Ok(())
+    }
+    fn act(&mut self, obs: &Observation) -> Result<Decision, AgentError> {
+        let z = self.encoder.encode(obs.image, 1)?;
+        let target = subgoal(&self.path, &mut self.cursor, &z, self.reach, &self.goal);
+        let action = self.policy.act(&z, &target)?;
+        Ok(Decision {
+            action,
+            plan: Some(self.path.clone()),
+            latent: Some(z),
+            ..Decision::default()
+        })
+    }
+}
