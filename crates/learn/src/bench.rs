@@ -9,9 +9,9 @@ use serde::{Deserialize, Serialize};
 use tch::nn::{self, OptimizerConfig, VarStore};
 use tch::{Device, Kind, Tensor};
 
+use crate::common::nets::{Encoder, MlpNet, OutAct, images_to_tensor};
 use crate::config::Precision;
 use crate::error::Result;
-use crate::nets::{Encoder, MlpNet, OutAct, images_to_tensor};
 use crate::train::infonce;
 
 /// One measurement.

@@ -31,21 +31,23 @@
 //! build scripts as `DEP_ELAST_TORCH_LIBTORCH_LIB` (see `crates/cli/build.rs`).
 
 pub mod bench;
-mod checkpoint;
-pub mod config;
-pub mod data;
+pub mod common;
+pub mod cpc_bc;
+pub mod elast;
 mod error;
 pub mod htm;
-pub mod model;
-pub mod nets;
 pub mod plot;
 mod progress;
 pub mod stats;
-pub mod train;
 pub mod visual_bc;
+
+// The module paths of before the split by method.
+pub use common::{data, nets};
+pub use elast::{config, model, train};
 
 use std::path::Path;
 
+pub use common::io::write_atomic;
 pub use config::{Precision, TrainConfig};
 pub use error::{LearnError, Result};
 pub use model::{LearnedModel, ModelMeta, TorchNets};
@@ -104,7 +106,7 @@ pub fn train_to_dir(
     out_dir: &Path,
     progress: Progress,
 ) -> Result<Trained> {
-    std::fs::create_dir_all(out_dir).map_err(|e| LearnError::io(out_dir, e))?;
+    common::io::create_dir(out_dir)?;
     let trained = train(ds, cfg, progress)?;
     save_trained(trained, out_dir)
 }
@@ -117,16 +119,15 @@ pub fn retrain_heads_to_dir(
     out_dir: &Path,
     progress: Progress,
 ) -> Result<Trained> {
-    std::fs::create_dir_all(out_dir).map_err(|e| LearnError::io(out_dir, e))?;
+    common::io::create_dir(out_dir)?;
     let trained = retrain_heads(base, ds, cfg, progress)?;
     save_trained(trained, out_dir)
 }
 
 fn save_trained(trained: Trained, out_dir: &Path) -> Result<Trained> {
-    trained.model.save(out_dir.join(MODEL_FILE))?;
-    let json = serde_json::to_vec_pretty(&trained.report)
-        .map_err(|e| LearnError::Config(e.to_string()))?;
-    model::write_atomic(&out_dir.join(METRICS_FILE), &json)?;
+    common::io::write_json(&out_dir.join(METRICS_FILE), &trained.report)?;
     plot::training_curves(&trained.report, &out_dir.join(CURVES_FILE))?;
+    // Last: a checkpoint on disk means the training finished.
+    trained.model.save(out_dir.join(MODEL_FILE))?;
     Ok(trained)
 }

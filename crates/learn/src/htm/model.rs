@@ -24,9 +24,11 @@ use tch::{Device, Tensor};
 
 use super::HtmConfig;
 use super::nets::{Cvae, Energy, image_bytes, unit_images};
-use crate::checkpoint;
+use crate::common::checkpoint;
+use crate::common::io::write_atomic;
+use crate::common::meta::{self, Header, MetaReader, MetaWriter};
+use crate::common::nets::{MlpNet, OutAct, tensor_to_vec};
 use crate::error::{LearnError, Result};
-use crate::nets::{MlpNet, OutAct, tensor_to_vec};
 
 /// `elast.kind` of an HTM checkpoint.
 pub const HTM_KIND: &str = "elast-htm-model";
@@ -57,85 +59,37 @@ pub struct HtmMeta {
     pub elast_version: String,
 }
 
-const K_KIND: &str = "elast.kind";
-const K_FORMAT: &str = "elast.format_version";
-const K_VERSION: &str = "elast.version";
-const K_ENV: &str = "elast.env";
-const K_LAYOUT: &str = "elast.layout";
-const K_IMAGE: &str = "elast.image_size";
-const K_ACTION: &str = "elast.action_dim";
-const K_LATENT: &str = "elast.latent_dim";
-const K_CONTEXT: &str = "elast.context";
-const K_CONFIG: &str = "elast.config";
-
 impl HtmMeta {
     fn to_metadata(&self) -> Result<HashMap<String, String>> {
-        let mut m: HashMap<String, String> = [
-            (K_KIND, HTM_KIND.to_string()),
-            (K_FORMAT, HTM_FORMAT.to_string()),
-            (K_VERSION, self.elast_version.clone()),
-            (K_ENV, self.env.clone()),
-            (K_IMAGE, self.image_size.to_string()),
-            (K_ACTION, self.action_dim.to_string()),
-            (K_LATENT, self.latent_dim.to_string()),
-            (K_CONTEXT, self.context.to_string()),
-            (
-                K_CONFIG,
-                serde_json::to_string(&self.config)
-                    .map_err(|e| LearnError::Config(e.to_string()))?,
-            ),
-        ]
-        .into_iter()
-        .map(|(k, v)| (k.to_string(), v))
-        .collect();
-        if let Some(l) = &self.layout {
-            m.insert(K_LAYOUT.into(), l.clone());
-        }
-        Ok(m)
+        let header = Header {
+            kind: HTM_KIND,
+            format: HTM_FORMAT,
+            elast_version: &self.elast_version,
+            env: &self.env,
+            layout: self.layout.as_deref(),
+        };
+        let mut w = MetaWriter::new(&header, &self.config)?;
+        w.put(meta::IMAGE_SIZE, self.image_size)
+            .put(meta::ACTION_DIM, self.action_dim)
+            .put(meta::LATENT_DIM, self.latent_dim)
+            .put(meta::CONTEXT_IMAGE, self.context);
+        Ok(w.finish())
     }
 
-    fn from_metadata(m: &HashMap<String, String>) -> std::result::Result<Self, String> {
-        let get = |k: &str| m.get(k).ok_or_else(|| format!("metadata `{k}` is missing"));
-        let kind = get(K_KIND)?;
-        if kind != HTM_KIND {
-            return Err(format!(
-                "metadata `{K_KIND}` is `{kind}`, not `{HTM_KIND}` (not an HTM checkpoint)"
-            ));
-        }
-        let format: u32 = get(K_FORMAT)?
-            .parse()
-            .map_err(|_| format!("metadata `{K_FORMAT}` is not a number"))?;
-        if format != HTM_FORMAT {
-            return Err(format!(
-                "HTM checkpoint format {format}; this elast reads format {HTM_FORMAT}"
-            ));
-        }
-        let count = |k: &str| -> std::result::Result<usize, String> {
-            let v = get(k)?;
-            v.parse()
-                .map_err(|_| format!("metadata `{k}` is `{v}`, not a count"))
-        };
-        let context = match get(K_CONTEXT)?.as_str() {
-            "true" => true,
-            "false" => false,
-            other => {
-                return Err(format!(
-                    "metadata `{K_CONTEXT}` is `{other}`, not a boolean"
-                ));
-            }
-        };
-        let config: HtmConfig = serde_json::from_str(get(K_CONFIG)?)
-            .map_err(|e| format!("metadata `{K_CONFIG}`: {e}"))?;
-        config.validate().map_err(|e| e.to_string())?;
+    fn from_metadata(m: &HashMap<String, String>) -> Result<Self> {
+        let r = MetaReader::open(m, HTM_KIND, HTM_FORMAT, "an HTM checkpoint")?;
+        let context = r.boolean(meta::CONTEXT_IMAGE)?;
+        let config: HtmConfig = r.config()?;
+        config.validate().map_err(config_problem)?;
         let meta = HtmMeta {
-            env: get(K_ENV)?.clone(),
-            layout: m.get(K_LAYOUT).cloned(),
-            image_size: count(K_IMAGE)?,
-            action_dim: count(K_ACTION)?,
-            latent_dim: count(K_LATENT)?,
+            env: r.env()?,
+            layout: r.layout(),
+            image_size: r.count(meta::IMAGE_SIZE)?,
+            action_dim: r.count(meta::ACTION_DIM)?,
+            latent_dim: r.count(meta::LATENT_DIM)?,
             context,
             config,
-            elast_version: get(K_VERSION)?.clone(),
+            elast_version: r.elast_version()?,
         };
         // Upper bounds too: the networks are allocated from these numbers
         // before any tensor is compared.
@@ -145,7 +99,7 @@ impl HtmMeta {
             || meta.config.actor_layers > 64
             || meta.config.actor_width > 4096
         {
-            return Err(format!(
+            return Err(checkpoint::problem(format!(
                 "implausible dims: image {}, action {}, latent {} (config {}), actor {} x {}",
                 meta.image_size,
                 meta.action_dim,
@@ -153,13 +107,18 @@ impl HtmMeta {
                 meta.config.latent_dim,
                 meta.config.actor_layers,
                 meta.config.actor_width
-            ));
+            )));
         }
         meta.config
             .check_image_size(meta.image_size)
-            .map_err(|e| e.to_string())?;
+            .map_err(config_problem)?;
         Ok(meta)
     }
+}
+
+/// A config the checkpoint holds but this elast rejects, as a checkpoint error.
+fn config_problem(e: LearnError) -> LearnError {
+    checkpoint::problem(e.to_string())
 }
 
 /// The networks of HTM, each in its own `VarStore` (trained separately).
@@ -410,7 +369,7 @@ impl HtmModel {
 
     /// Writes the checkpoint (atomically: a temporary file, then a rename).
     pub fn save(&self, path: impl AsRef<Path>) -> Result<()> {
-        crate::model::write_atomic(path.as_ref(), &self.to_bytes()?)
+        write_atomic(path.as_ref(), &self.to_bytes()?)
     }
 
     /// The checkpoint as bytes.
@@ -429,7 +388,7 @@ impl HtmModel {
     pub fn from_bytes(bytes: &[u8]) -> Result<Self> {
         let bad = checkpoint::problem;
         let checkpoint::Decoded { metadata, tensors } = checkpoint::from_bytes(bytes)?;
-        let meta = HtmMeta::from_metadata(&metadata).map_err(bad)?;
+        let meta = HtmMeta::from_metadata(&metadata)?;
         let nets = HtmNets::new(&meta);
         let wanted = nets.variables();
         for (name, src) in &tensors {

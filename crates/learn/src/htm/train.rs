@@ -9,23 +9,25 @@ use std::path::Path;
 use std::time::Instant;
 
 use elast_sim::dataset::Dataset;
-use indicatif::ProgressBar;
 use rand::seq::SliceRandom;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 use serde::{Deserialize, Serialize};
-use tch::nn::{self, OptimizerConfig, VarStore};
+use tch::nn::VarStore;
 use tch::{Device, Kind, Tensor};
 
 use super::model::{HtmMeta, HtmModel, HtmNets};
 use super::nets::{Cvae, Energy, image_bytes, unit_images};
 use super::{HTM_METRICS_FILE, HTM_MODEL_FILE, HtmConfig};
-use crate::config::StageConfig;
-use crate::data;
+use crate::common::data;
+use crate::common::io::{create_dir, write_json};
+use crate::common::memory::peak_rss_mib;
+use crate::common::metrics::{Mean, Metrics, median_train, scalar};
+use crate::common::seed::{HtmStream, stream, torch_seed};
+use crate::common::stage::{Restore, Stage, StageReport, run_stage};
 use crate::error::{LearnError, Result};
 use crate::progress::Progress;
-use crate::train::{EpochRecord, Metrics, StageReport, peak_rss_mib};
 
 /// The KL warm-up's hold ends once this fraction of validation
 /// reconstructions is nearer its own frame than another ([`own_frame_match`]).
@@ -81,131 +83,6 @@ pub struct HtmTrained {
     pub model: HtmModel,
     /// The report.
     pub report: HtmReport,
-}
-
-fn seed_stream(seed: u64, stage: u64) -> ChaCha8Rng {
-    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x4854_4d00);
-    rng.set_stream(stage);
-    rng
-}
-
-fn torch_seed(seed: u64, stage: u64) {
-    tch::manual_seed((seed.wrapping_mul(1000).wrapping_add(700 + stage) & 0x7fff_ffff_ffff) as i64);
-}
-
-fn scalar(t: &Tensor) -> f64 {
-    t.double_value(&[])
-}
-
-fn fmt_metrics(m: &Metrics) -> String {
-    m.iter()
-        .map(|(k, v)| format!("{k} {v:.4}"))
-        .collect::<Vec<_>>()
-        .join(" ")
-}
-
-/// Mean of each metric over batches.
-#[derive(Default)]
-struct Mean {
-    sums: Metrics,
-    n: f64,
-}
-
-impl Mean {
-    fn add(&mut self, items: &[(&str, f64)]) {
-        for (k, v) in items {
-            *self.sums.entry((*k).to_string()).or_default() += v;
-        }
-        self.n += 1.0;
-    }
-    fn finish(self) -> Metrics {
-        let n = self.n.max(1.0);
-        self.sums.into_iter().map(|(k, v)| (k, v / n)).collect()
-    }
-}
-
-/// Epochs with early stopping on the validation `loss`; the best epoch's
-/// variables (batch-norm statistics included) are restored at the end. An
-/// epoch whose validation metrics hold `warmup` = 1 (the CVAE's KL warm-up)
-/// neither counts for patience nor stays the best once a later epoch exists.
-fn run_stage(
-    name: &str,
-    cfg: &StageConfig,
-    steps_per_epoch: usize,
-    vs: &VarStore,
-    progress: Progress,
-    mut train_epoch: impl FnMut(&mut nn::Optimizer, &ProgressBar) -> Result<Metrics>,
-    mut validate: impl FnMut() -> Result<Metrics>,
-) -> Result<StageReport> {
-    let t0 = Instant::now();
-    let mut opt = nn::Adam::default().build(vs, cfg.lr)?;
-    let vars: Vec<Tensor> = {
-        let mut v: Vec<(String, Tensor)> = vs.variables().into_iter().collect();
-        v.sort_by(|a, b| a.0.cmp(&b.0));
-        v.into_iter().map(|(_, t)| t).collect()
-    };
-    let max_epochs = cfg.epochs(steps_per_epoch);
-    let bar = progress.bar(name, (max_epochs * steps_per_epoch) as u64);
-    // (loss, epoch, in warm-up, variables)
-    let mut best: Option<(f64, usize, bool, Vec<Tensor>)> = None;
-    let mut epochs = Vec::new();
-    let mut stopped_early = false;
-    for epoch in 1..=max_epochs {
-        let te = Instant::now();
-        bar.set_message(format!("epoch {epoch}/{max_epochs}"));
-        let train = train_epoch(&mut opt, &bar)?;
-        let val = tch::no_grad(&mut validate)?;
-        let loss = val.get("loss").copied().unwrap_or(f64::INFINITY);
-        if !loss.is_finite() {
-            return Err(LearnError::Data(format!(
-                "htm {name}: validation loss became {loss} in epoch {epoch} (diverged)"
-            )));
-        }
-        let warming = val.get("warmup").is_some_and(|&w| w > 0.5);
-        let improved = best
-            .as_ref()
-            .is_none_or(|(b, _, w, _)| loss < *b || (*w && !warming));
-        if improved {
-            let snap = tch::no_grad(|| vars.iter().map(|p| p.detach().copy()).collect());
-            best = Some((loss, epoch, warming, snap));
-        }
-        let seconds = te.elapsed().as_secs_f64();
-        progress.line(
-            &bar,
-            &format!(
-                "{name:>10} epoch {epoch:>3}/{max_epochs}  train: {} | val: {}{}  ({seconds:.1} s)",
-                fmt_metrics(&train),
-                fmt_metrics(&val),
-                if improved { " *" } else { "" }
-            ),
-        );
-        epochs.push(EpochRecord {
-            epoch,
-            train,
-            val,
-            seconds,
-        });
-        let best_epoch = best.as_ref().map_or(epoch, |b| b.1);
-        if !warming && epoch - best_epoch >= cfg.patience && epoch < max_epochs {
-            stopped_early = true;
-            break;
-        }
-    }
-    bar.finish_and_clear();
-    let (_, best_epoch, _, snap) =
-        best.ok_or_else(|| LearnError::Data(format!("htm {name}: no epoch ran")))?;
-    tch::no_grad(|| {
-        for (p, s) in vars.iter().zip(&snap) {
-            p.shallow_clone().copy_(s);
-        }
-    });
-    Ok(StageReport {
-        name: name.to_string(),
-        epochs,
-        best_epoch,
-        stopped_early,
-        seconds: t0.elapsed().as_secs_f64(),
-    })
 }
 
 /// Images `idx` of a `[T, H, W, 3]` byte array as `[n, 3, H, W]` in `[0, 1]`.
@@ -335,9 +212,9 @@ pub fn train_htm(ds: &Dataset, cfg: &HtmConfig, progress: Progress) -> Result<Ht
         config: cfg.clone(),
         elast_version: crate::VERSION.to_string(),
     };
-    torch_seed(cfg.seed, 0);
+    torch_seed(cfg.seed, HtmStream::Init);
     let nets = HtmNets::new(&meta);
-    let split = data::split(ds, cfg.val_fraction, &mut seed_stream(cfg.seed, 0))?;
+    let split = data::split(ds, cfg.val_fraction, &mut stream(cfg.seed, HtmStream::Init))?;
     let ctx = Contexts::new(ds)?;
     let mut stages = Vec::new();
 
@@ -429,11 +306,10 @@ pub fn train_htm_to_dir(
     out_dir: &Path,
     progress: Progress,
 ) -> Result<HtmTrained> {
-    std::fs::create_dir_all(out_dir).map_err(|e| LearnError::io(out_dir, e))?;
+    create_dir(out_dir)?;
     let trained = train_htm(ds, cfg, progress)?;
-    let json = serde_json::to_vec_pretty(&trained.report)
-        .map_err(|e| LearnError::Config(e.to_string()))?;
-    crate::model::write_atomic(&out_dir.join(HTM_METRICS_FILE), &json)?;
+    write_json(&out_dir.join(HTM_METRICS_FILE), &trained.report)?;
+    // Last: a checkpoint on disk means the training finished.
     trained.model.save(out_dir.join(HTM_MODEL_FILE))?;
     Ok(trained)
 }
@@ -458,8 +334,8 @@ fn train_cvae(
 ) -> Result<CvaeOutcome> {
     let size = ds.meta.image_size;
     let st = &cfg.cvae;
-    torch_seed(cfg.seed, 1);
-    let mut rng = seed_stream(cfg.seed, 1);
+    torch_seed(cfg.seed, HtmStream::Cvae);
+    let mut rng = stream(cfg.seed, HtmStream::Cvae);
     let mut order = episode_frames(ds, &split.train_episodes);
     let mut val = episode_frames(ds, &split.val_episodes);
     val.shuffle(&mut rng);
@@ -535,9 +411,12 @@ fn train_cvae(
         Ok(m)
     };
     let report = run_stage(
-        "htm-cvae",
-        st,
-        steps,
+        Stage {
+            name: "htm-cvae",
+            cfg: st,
+            steps_per_epoch: steps,
+            restore: Restore::AllVariables,
+        },
         vs,
         progress,
         |opt, bar| {
@@ -567,20 +446,15 @@ fn train_cvae(
             );
             Ok(m)
         },
-        validate_cvae,
+        |_| validate_cvae(),
     )?;
     let best = report.best().cloned().unwrap_or_default();
-    let ips: Vec<f64> = report
-        .epochs
-        .iter()
-        .filter_map(|e| e.train.get("images_per_s").copied())
-        .collect();
     Ok(CvaeOutcome {
         bce_initial: initial.get("bce").copied().unwrap_or(f64::NAN),
         bce: best.get("bce").copied().unwrap_or(f64::NAN),
         kl: best.get("kl").copied().unwrap_or(f64::NAN),
         floor,
-        images_per_second: crate::stats::median(&ips),
+        images_per_second: median_train(&report, "images_per_s"),
         report,
     })
 }
@@ -792,8 +666,8 @@ fn train_energy(
     progress: Progress,
 ) -> Result<EnergyOutcome> {
     let st = &cfg.energy;
-    torch_seed(cfg.seed, 2);
-    let mut rng = seed_stream(cfg.seed, 2);
+    torch_seed(cfg.seed, HtmStream::Energy);
+    let mut rng = stream(cfg.seed, HtmStream::Energy);
     let groups = if ctx.images.is_some() {
         cfg.context_groups
     } else {
@@ -827,7 +701,7 @@ fn train_energy(
     };
     let b = st.batch_size;
     // Validation: fixed batches, a fixed pool and fixed negatives.
-    let mut vrng = seed_stream(cfg.seed, 20);
+    let mut vrng = stream(cfg.seed, HtmStream::EnergyVal);
     let mut val_batches = energy_batches(&split.val, ctx, b, groups, &mut vrng);
     val_batches.truncate(8);
     if val_batches.is_empty() {
@@ -838,16 +712,26 @@ fn train_energy(
     }
     let val_pool = draw_pool(cvae, ctx, pool_size, &mut vrng)?;
     let val_seed = vrng.random::<u64>();
-    let steps = energy_batches(&split.train, ctx, b, groups, &mut seed_stream(cfg.seed, 21)).len();
+    let steps = energy_batches(
+        &split.train,
+        ctx,
+        b,
+        groups,
+        &mut stream(cfg.seed, HtmStream::EnergySteps),
+    )
+    .len();
     if steps == 0 {
         return Err(LearnError::Data(format!(
             "htm energy: too few training transitions for one batch of {b}"
         )));
     }
     let report = run_stage(
-        "htm-energy",
-        st,
-        steps,
+        Stage {
+            name: "htm-energy",
+            cfg: st,
+            steps_per_epoch: steps,
+            restore: Restore::AllVariables,
+        },
         vs,
         progress,
         |opt, bar| {
@@ -865,7 +749,7 @@ fn train_energy(
             }
             Ok(mean.finish())
         },
-        || {
+        |_| {
             let mut r = ChaCha8Rng::seed_from_u64(val_seed);
             let mut mean = Mean::default();
             for idx in &val_batches {
@@ -891,15 +775,15 @@ fn train_energy(
 fn train_actor(
     ds: &Dataset,
     cfg: &HtmConfig,
-    actor: &mut crate::nets::MlpNet,
+    actor: &mut crate::common::nets::MlpNet,
     vs: &VarStore,
     split: &data::Split,
     z_all: &Tensor,
     progress: Progress,
 ) -> Result<(StageReport, f64)> {
     let st = &cfg.actor;
-    torch_seed(cfg.seed, 3);
-    let mut rng = seed_stream(cfg.seed, 3);
+    torch_seed(cfg.seed, HtmStream::Actor);
+    let mut rng = stream(cfg.seed, HtmStream::Actor);
     let actions = data::actions(ds);
     let io = |idx: &[usize]| {
         let nxt: Vec<usize> = idx.iter().map(|t| t + 1).collect();
@@ -920,9 +804,12 @@ fn train_actor(
     let b = st.batch_size.min(order.len());
     let steps = order.len() / b;
     let report = run_stage(
-        "htm-actor",
-        st,
-        steps,
+        Stage {
+            name: "htm-actor",
+            cfg: st,
+            steps_per_epoch: steps,
+            restore: Restore::AllVariables,
+        },
         vs,
         progress,
         |opt, bar| {
@@ -937,7 +824,7 @@ fn train_actor(
             }
             Ok(m.finish())
         },
-        || {
+        |_| {
             let loss = actor.forward1(&vx).mse_loss(&vy, tch::Reduction::Mean);
             Ok(Metrics::from([("loss".to_string(), scalar(&loss))]))
         },

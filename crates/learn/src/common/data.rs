@@ -1,13 +1,14 @@
 //! A dataset seen as training material: the train/validation split by
 //! trajectory, transition indices, and batch tensors.
 
-use elast_sim::dataset::Dataset;
+use elast_sim::Env;
+use elast_sim::dataset::{Dataset, DatasetMeta};
 use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
 use tch::{Kind, Tensor};
 
+use crate::common::nets::images_to_tensor;
 use crate::error::{LearnError, Result};
-use crate::nets::images_to_tensor;
 
 /// The split of a dataset into training and validation trajectories.
 #[derive(Clone, Debug)]
@@ -150,4 +151,20 @@ pub fn episode_last(ds: &Dataset) -> Vec<usize> {
         }
     }
     last
+}
+
+/// The environment a dataset or checkpoint describes (its recorded layout
+/// for block envs).
+pub fn env_for(meta: &DatasetMeta) -> Result<Box<dyn Env>> {
+    env_named(&meta.env, meta.layout.as_deref(), meta.image_size)
+}
+
+fn env_named(env: &str, layout: Option<&str>, size: usize) -> Result<Box<dyn Env>> {
+    match layout {
+        Some(text) => {
+            let layout = elast_sim::layout::BlockLayout::parse(text, env)?;
+            Ok(Box::new(elast_sim::block::BlockEnv::new(layout, size)?))
+        }
+        None => Ok(elast_sim::make_env(env, None, size)?),
+    }
 }

@@ -26,20 +26,20 @@ use std::path::Path;
 
 use elast_plan::mlp::{Mlp, MlpScratch};
 use elast_plan::{ForwardOutput, LatentModel, MlpLatentModel, ModelError, ModelThresholds};
-use elast_sim::Env;
 use elast_sim::dataset::DatasetMeta;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use tch::nn::VarStore;
 use tch::{Device, Tensor};
 
-use crate::checkpoint;
+use crate::common::checkpoint::{self, problem as bad};
+use crate::common::meta::{self, Header, MetaReader, MetaWriter};
+use crate::common::nets::{ContextAe, Encoder, MlpNet, OutAct, images_to_tensor, tensor_to_vec};
 use crate::config::{Precision, TrainConfig};
 use crate::error::{LearnError, Result};
-use crate::nets::{ContextAe, Encoder, MlpNet, OutAct, images_to_tensor, tensor_to_vec};
 
-mod goal;
-pub use goal::GOAL_POLICY_PREFIX;
+pub use crate::cpc_bc::model::GOAL_POLICY_PREFIX;
+use crate::cpc_bc::model::{GoalDims, GoalPolicy};
 
 /// `elast.kind` of a checkpoint.
 pub const CHECKPOINT_KIND: &str = "elast-learned-model";
@@ -75,126 +75,70 @@ pub struct ModelMeta {
     pub elast_version: String,
 }
 
-const K_KIND: &str = "elast.kind";
-const K_FORMAT: &str = "elast.format_version";
-const K_VERSION: &str = "elast.version";
-const K_ENV: &str = "elast.env";
-const K_LAYOUT: &str = "elast.layout";
-const K_LATENT: &str = "elast.latent_dim";
-const K_ACTION: &str = "elast.action_dim";
-const K_CONTEXT: &str = "elast.context_dim";
-const K_IMAGE: &str = "elast.image_size";
-const K_FRAMES: &str = "elast.frames_per_observation";
-const K_ENSEMBLE: &str = "elast.ensemble_size";
-const K_OUTPUT: &str = "elast.forward_output";
-const K_TAU_T: &str = "elast.tau_t";
-const K_TAU_E: &str = "elast.tau_e";
-const K_R_NEIGH: &str = "elast.r_neigh";
-const K_R_DISCARD: &str = "elast.r_discard";
-const K_SIGMA: &str = "elast.noise_sigma";
-const K_CONFIG: &str = "elast.config";
+const K_FRAMES: &str = "frames_per_observation";
+const K_ENSEMBLE: &str = "ensemble_size";
+const K_OUTPUT: &str = "forward_output";
+const K_TAU_T: &str = "tau_t";
+const K_TAU_E: &str = "tau_e";
+const K_R_NEIGH: &str = "r_neigh";
+const K_R_DISCARD: &str = "r_discard";
+const K_SIGMA: &str = "noise_sigma";
 
 impl ModelMeta {
     fn to_metadata(&self) -> Result<HashMap<String, String>> {
         let t = self.thresholds;
-        let mut m: HashMap<String, String> = [
-            (K_KIND, CHECKPOINT_KIND.to_string()),
-            (K_FORMAT, CHECKPOINT_VERSION.to_string()),
-            (K_VERSION, self.elast_version.clone()),
-            (K_ENV, self.env.clone()),
-            (K_LATENT, self.latent_dim.to_string()),
-            (K_ACTION, self.action_dim.to_string()),
-            (K_CONTEXT, self.context_dim.to_string()),
-            (K_IMAGE, self.image_size.to_string()),
-            (K_FRAMES, self.frames_per_observation.to_string()),
-            (K_ENSEMBLE, self.ensemble_size.to_string()),
-            (K_OUTPUT, "delta".to_string()),
-            // Rust prints the shortest text that parses back to the same
-            // float, so the thresholds round-trip exactly.
-            (K_TAU_T, t.tau_t.to_string()),
-            (K_TAU_E, t.tau_e.to_string()),
-            (K_R_NEIGH, t.r_neigh.to_string()),
-            (K_R_DISCARD, t.r_discard.to_string()),
-            (K_SIGMA, self.noise_sigma.to_string()),
-            (
-                K_CONFIG,
-                serde_json::to_string(&self.config)
-                    .map_err(|e| LearnError::Config(e.to_string()))?,
-            ),
-        ]
-        .into_iter()
-        .map(|(k, v)| (k.to_string(), v))
-        .collect();
-        if let Some(l) = &self.layout {
-            m.insert(K_LAYOUT.into(), l.clone());
-        }
-        Ok(m)
+        let header = Header {
+            kind: CHECKPOINT_KIND,
+            format: CHECKPOINT_VERSION,
+            elast_version: &self.elast_version,
+            env: &self.env,
+            layout: self.layout.as_deref(),
+        };
+        let mut w = MetaWriter::new(&header, &self.config)?;
+        w.put(meta::LATENT_DIM, self.latent_dim)
+            .put(meta::ACTION_DIM, self.action_dim)
+            .put(meta::CONTEXT_DIM, self.context_dim)
+            .put(meta::IMAGE_SIZE, self.image_size)
+            .put(K_FRAMES, self.frames_per_observation)
+            .put(K_ENSEMBLE, self.ensemble_size)
+            .put(K_OUTPUT, "delta")
+            .put(K_TAU_T, t.tau_t)
+            .put(K_TAU_E, t.tau_e)
+            .put(K_R_NEIGH, t.r_neigh)
+            .put(K_R_DISCARD, t.r_discard)
+            .put(K_SIGMA, self.noise_sigma);
+        Ok(w.finish())
     }
 
-    fn from_metadata(m: &HashMap<String, String>, path: &str) -> Result<Self> {
-        let bad = |problem: String| LearnError::Checkpoint {
-            path: path.to_string(),
-            problem,
-        };
-        let get = |k: &str| {
-            m.get(k)
-                .ok_or_else(|| bad(format!("metadata `{k}` is missing")))
-        };
-        let kind = get(K_KIND)?;
-        if kind != CHECKPOINT_KIND {
-            return Err(bad(format!(
-                "metadata `{K_KIND}` is `{kind}`, not `{CHECKPOINT_KIND}`"
-            )));
+    fn from_metadata(m: &HashMap<String, String>) -> Result<Self> {
+        let r = MetaReader::open(m, CHECKPOINT_KIND, CHECKPOINT_VERSION, "an ELAST model")?;
+        if r.text(K_OUTPUT)? != "delta" {
+            return Err(bad(format!("metadata `elast.{K_OUTPUT}` must be `delta`")));
         }
-        let format: u32 = get(K_FORMAT)?
-            .parse()
-            .map_err(|_| bad(format!("metadata `{K_FORMAT}` is not a number")))?;
-        if format != CHECKPOINT_VERSION {
-            return Err(bad(format!(
-                "checkpoint format {format}; this elast reads format {CHECKPOINT_VERSION}"
-            )));
-        }
-        let count = |k: &str| -> Result<usize> {
-            get(k)?
-                .parse()
-                .map_err(|_| bad(format!("metadata `{k}` is not a count")))
-        };
-        let float = |k: &str| -> Result<f32> {
-            let v: f32 = get(k)?
-                .parse()
-                .map_err(|_| bad(format!("metadata `{k}` is not a number")))?;
-            if v.is_nan() {
-                return Err(bad(format!("metadata `{k}` is NaN")));
-            }
-            Ok(v)
-        };
-        if get(K_OUTPUT)? != "delta" {
-            return Err(bad(format!("metadata `{K_OUTPUT}` must be `delta`")));
-        }
-        let config: TrainConfig = serde_json::from_str(get(K_CONFIG)?)
-            .map_err(|e| bad(format!("metadata `{K_CONFIG}`: {e}")))?;
         let meta = ModelMeta {
-            env: get(K_ENV)?.clone(),
-            layout: m.get(K_LAYOUT).cloned(),
-            latent_dim: count(K_LATENT)?,
-            action_dim: count(K_ACTION)?,
-            context_dim: count(K_CONTEXT)?,
-            image_size: count(K_IMAGE)?,
-            frames_per_observation: count(K_FRAMES)?,
-            ensemble_size: count(K_ENSEMBLE)?,
+            env: r.env()?,
+            layout: r.layout(),
+            latent_dim: r.count(meta::LATENT_DIM)?,
+            action_dim: r.count(meta::ACTION_DIM)?,
+            context_dim: r.count(meta::CONTEXT_DIM)?,
+            image_size: r.count(meta::IMAGE_SIZE)?,
+            frames_per_observation: r.count(K_FRAMES)?,
+            ensemble_size: r.count(K_ENSEMBLE)?,
             thresholds: ModelThresholds {
-                tau_t: float(K_TAU_T)?,
-                tau_e: float(K_TAU_E)?,
-                r_neigh: float(K_R_NEIGH)?,
-                r_discard: float(K_R_DISCARD)?,
+                tau_t: r.number(K_TAU_T)?,
+                tau_e: r.number(K_TAU_E)?,
+                r_neigh: r.number(K_R_NEIGH)?,
+                r_discard: r.number(K_R_DISCARD)?,
             },
-            noise_sigma: get(K_SIGMA)?
-                .parse::<f64>()
-                .ok()
+            noise_sigma: Some(r.number::<f64>(K_SIGMA)?)
                 .filter(|v| v.is_finite() && *v > 0.0)
-                .ok_or_else(|| bad(format!("metadata `{K_SIGMA}` is not a positive number")))?,
-            config,
-            elast_version: get(K_VERSION)?.clone(),
+                .ok_or_else(|| {
+                    bad(format!(
+                        "metadata `elast.{K_SIGMA}` is not a positive number"
+                    ))
+                })?,
+            config: r.config()?,
+            elast_version: r.elast_version()?,
         };
         // Upper bounds too: the networks are allocated from these numbers
         // before any tensor is compared, and a corrupt header must not make
@@ -227,21 +171,7 @@ impl ModelMeta {
     }
 }
 
-/// The environment a dataset or checkpoint describes (its recorded layout
-/// for block envs).
-pub fn env_for(meta: &DatasetMeta) -> Result<Box<dyn Env>> {
-    env_named(&meta.env, meta.layout.as_deref(), meta.image_size)
-}
-
-fn env_named(env: &str, layout: Option<&str>, size: usize) -> Result<Box<dyn Env>> {
-    match layout {
-        Some(text) => {
-            let layout = elast_sim::layout::BlockLayout::parse(text, env)?;
-            Ok(Box::new(elast_sim::block::BlockEnv::new(layout, size)?))
-        }
-        None => Ok(elast_sim::make_env(env, None, size)?),
-    }
-}
+pub use crate::common::data::env_for;
 
 /// The small networks in libtorch (what training produced; the kernel
 /// versions are exported from these).
@@ -353,8 +283,8 @@ pub struct LearnedModel {
     context: Vec<f32>,
     input: Vec<f32>,
     scratch: MlpScratch,
-    /// The CPC-BC goal policy (see `model/goal.rs`), if trained.
-    goal_policy: Option<goal::GoalPolicy>,
+    /// The CPC-BC goal policy (see `cpc_bc/model.rs`), if trained.
+    goal_policy: Option<GoalPolicy>,
 }
 
 impl std::fmt::Debug for LearnedModel {
@@ -593,6 +523,54 @@ impl LearnedModel {
         Ok(())
     }
 
+    fn goal_dims(&self) -> GoalDims {
+        let m = &self.meta;
+        GoalDims {
+            latent: m.latent_dim,
+            context: m.context_dim,
+            action: m.action_dim,
+            mlp_layers: m.config.mlp_layers,
+            mlp_width: m.config.mlp_width,
+        }
+    }
+
+    /// Whether the checkpoint holds the CPC-BC goal policy.
+    pub fn has_goal_policy(&self) -> bool {
+        self.goal_policy.is_some()
+    }
+
+    /// The CPC-BC goal policy in the kernel (`[z, z_goal, c] -> a`, tanh),
+    /// if the checkpoint has one.
+    pub fn goal_policy_net(&self) -> Option<&Mlp> {
+        self.goal_policy.as_ref().map(GoalPolicy::kernel)
+    }
+
+    /// The same policy in libtorch (normalisation folded in).
+    pub fn goal_policy_torch(&self) -> Option<&MlpNet> {
+        self.goal_policy.as_ref().map(GoalPolicy::torch)
+    }
+
+    /// Installs a trained goal policy (`[z, z_goal, c] -> a`, tanh out).
+    pub(crate) fn set_goal_policy(&mut self, net: MlpNet) -> Result<()> {
+        self.goal_policy = Some(GoalPolicy::new(net, self.goal_dims())?);
+        Ok(())
+    }
+
+    /// The CPC-BC policy's actions for rows of `z` and goals `z_goal` (each
+    /// `n x latent_dim`) under the context in force, into `actions`
+    /// (`n x action_dim`).
+    pub fn act_goal(&mut self, z: &[f32], z_goal: &[f32], actions: &mut [f32]) -> Result<()> {
+        let Some(goal) = self.goal_policy.as_mut() else {
+            return Err(LearnError::Input(format!(
+                "this {} model has no goal-conditioned (CPC-BC) policy: it was trained before \
+                 the `{GOAL_POLICY_PREFIX}` stage existed; retrain it, or add the policy with \
+                 elast_learn::train::add_goal_policy",
+                self.meta.env
+            )));
+        };
+        goal.act(z, z_goal, &self.context, actions)
+    }
+
     /// Checks that this model fits data of `meta` (env, layout, image size,
     /// action width).
     pub fn check_fits(&self, meta: &DatasetMeta) -> Result<()> {
@@ -639,7 +617,9 @@ impl LearnedModel {
     pub fn to_bytes(&self) -> Result<Vec<u8>> {
         let mut tensors = self.encoder.named_tensors("encoder");
         tensors.extend(self.nets.named_tensors());
-        tensors.extend(self.goal_policy_tensors());
+        if let Some(g) = &self.goal_policy {
+            tensors.extend(g.tensors());
+        }
         if let Some(ae) = &self.context_ae {
             tensors.extend(checkpoint::context_tensors(
                 ae,
@@ -649,7 +629,7 @@ impl LearnedModel {
         }
         let mut meta = self.meta.to_metadata()?;
         meta.extend(self.nets.activations());
-        meta.extend(self.goal_policy_activations());
+        meta.extend(self.goal_policy.as_ref().map(GoalPolicy::activations));
         checkpoint::to_bytes(&tensors, meta)
     }
 
@@ -670,7 +650,7 @@ impl LearnedModel {
     /// As [`LearnedModel::load`], from bytes in memory.
     pub fn from_bytes(bytes: &[u8]) -> Result<Self> {
         let checkpoint::Decoded { metadata, tensors } = checkpoint::from_bytes(bytes)?;
-        let meta = ModelMeta::from_metadata(&metadata, checkpoint::IN_MEMORY)?;
+        let meta = ModelMeta::from_metadata(&metadata)?;
         let vs = VarStore::new(Device::Cpu);
         let root = vs.root();
         let in_file = checkpoint::in_checkpoint;
@@ -690,24 +670,12 @@ impl LearnedModel {
             checkpoint::load_context(&root, meta.image_size, meta.context_dim, &tensors)?;
         let latent = nets.latent_model(meta.thresholds)?;
         let mut model = LearnedModel::from_parts(meta, encoder, context_ae, nets, latent, codes)?;
-        model.load_goal_policy(&tensors).map_err(in_file)?;
+        model.goal_policy = GoalPolicy::load(&tensors, model.goal_dims()).map_err(in_file)?;
         Ok(model)
     }
 }
 
-/// Writes `bytes` to `path` through a temporary file in the same folder and
-/// a rename, so that a reader never sees a partial file.
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    let mut tmp = path.as_os_str().to_owned();
-    tmp.push(format!(".{}.tmp", std::process::id()));
-    let tmp = std::path::PathBuf::from(tmp);
-    let res = std::fs::write(&tmp, bytes).and_then(|_| std::fs::rename(&tmp, path));
-    if let Err(e) = res {
-        let _ = std::fs::remove_file(&tmp);
-        return Err(LearnError::io(path, e));
-    }
-    Ok(())
-}
+pub use crate::common::io::write_atomic;
 
 impl LatentModel for LearnedModel {
     fn latent_dim(&self) -> usize {

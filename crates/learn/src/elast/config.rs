@@ -20,72 +20,8 @@
 
 use serde::{Deserialize, Serialize};
 
+pub use crate::common::config::{Precision, StageConfig};
 use crate::error::{LearnError, Result};
-
-/// Arithmetic of the encoder's convolutions during training.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
-#[serde(rename_all = "snake_case")]
-pub enum Precision {
-    /// Everything in f32.
-    #[default]
-    Fp32,
-    /// Convolutions in bf16 on channels-last tensors; master weights, dense
-    /// layers, forward model and losses in f32.
-    Bf16,
-}
-
-impl std::str::FromStr for Precision {
-    type Err = LearnError;
-    fn from_str(s: &str) -> Result<Self> {
-        match s {
-            "fp32" | "f32" => Ok(Precision::Fp32),
-            "bf16" => Ok(Precision::Bf16),
-            _ => Err(LearnError::Config(format!(
-                "precision `{s}`: expected fp32 or bf16"
-            ))),
-        }
-    }
-}
-
-impl std::fmt::Display for Precision {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(match self {
-            Precision::Fp32 => "fp32",
-            Precision::Bf16 => "bf16",
-        })
-    }
-}
-
-/// Optimisation of one network: Adam, mini-batches, early stopping.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct StageConfig {
-    /// Upper bound on epochs (passes over the training split).
-    pub max_epochs: usize,
-    /// Stop when the validation loss has not improved for this many epochs;
-    /// the best epoch's weights are kept.
-    pub patience: usize,
-    /// Mini-batch size.
-    pub batch_size: usize,
-    /// Adam learning rate.
-    pub lr: f64,
-    /// Optional cap on optimiser steps: the epochs are cut to
-    /// `ceil(max_steps / steps per epoch)` where that is fewer, so that a
-    /// large dataset costs a bounded time.
-    #[serde(default)]
-    pub max_steps: Option<usize>,
-}
-
-impl StageConfig {
-    /// Epochs to run at `steps_per_epoch` steps each.
-    pub fn epochs(&self, steps_per_epoch: usize) -> usize {
-        match self.max_steps {
-            Some(cap) if steps_per_epoch > 0 => {
-                self.max_epochs.min(cap.div_ceil(steps_per_epoch).max(1))
-            }
-            _ => self.max_epochs,
-        }
-    }
-}
 
 /// Encoder `phi` and forward model `h_f` (Eq. 1).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

@@ -9,8 +9,8 @@ use std::path::Path;
 use safetensors::tensor::{Dtype, SafeTensors, TensorView};
 use tch::Tensor;
 
+use crate::common::nets::{ContextAe, tensor_to_vec};
 use crate::error::{LearnError, Result};
-use crate::nets::{ContextAe, tensor_to_vec};
 
 /// Where an in-memory checkpoint's errors say they come from; [`read_file`]
 /// replaces it with the file's path.

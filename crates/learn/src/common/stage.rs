@@ -1,0 +1,172 @@
+//! The training-stage runner every network of this crate is trained with:
+//! Adam, epochs with early stopping on the validation `loss`, the best
+//! epoch's weights restored at the end; and the report it writes.
+
+use std::time::Instant;
+
+use indicatif::ProgressBar;
+use serde::{Deserialize, Serialize};
+use tch::Tensor;
+use tch::nn::{self, OptimizerConfig, VarStore};
+
+use super::metrics::{Metrics, fmt_metrics};
+use crate::config::StageConfig;
+use crate::error::{LearnError, Result};
+use crate::progress::Progress;
+
+/// One epoch of one network.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct EpochRecord {
+    /// 1-based epoch.
+    pub epoch: usize,
+    /// Training-split means over the epoch's batches (`loss` and others).
+    pub train: Metrics,
+    /// Validation metrics after the epoch.
+    pub val: Metrics,
+    /// Wall time of the epoch (training and validation).
+    pub seconds: f64,
+}
+
+/// The training of one network.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct StageReport {
+    /// `context_ae`, `encoder`, `ensemble`, `density`, `policy`, ...
+    pub name: String,
+    /// Every epoch run.
+    pub epochs: Vec<EpochRecord>,
+    /// The epoch whose weights were kept (lowest validation loss).
+    pub best_epoch: usize,
+    /// Stopped by early stopping rather than by `max_epochs`.
+    pub stopped_early: bool,
+    /// Wall time of the stage.
+    pub seconds: f64,
+}
+
+impl StageReport {
+    /// Validation metrics of the kept epoch.
+    pub fn best(&self) -> Option<&Metrics> {
+        self.epochs
+            .iter()
+            .find(|e| e.epoch == self.best_epoch)
+            .map(|e| &e.val)
+    }
+}
+
+/// What the best epoch's snapshot holds.
+///
+/// The two differ for networks with batch norm: its running statistics are
+/// variables but not trainable. ELAST's stages (and the BC baselines) have
+/// always restored only the trainable parameters, HTM's every variable;
+/// each keeps its own choice so that trained weights stay as they were.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum Restore {
+    /// `VarStore::trainable_variables` (ELAST, CPC-BC, Visual-BC).
+    Trainable,
+    /// Every variable, batch-norm statistics included (HTM).
+    AllVariables,
+}
+
+/// One stage's settings for [`run_stage`].
+pub(crate) struct Stage<'a> {
+    /// Name in the report and on the progress bar.
+    pub name: &'a str,
+    /// Optimisation and stopping.
+    pub cfg: &'a StageConfig,
+    /// Optimiser steps one epoch takes (for the epoch cap and the bar).
+    pub steps_per_epoch: usize,
+    /// What the kept epoch restores.
+    pub restore: Restore,
+}
+
+/// Runs epochs of `train_epoch` with early stopping on the `loss` that
+/// `validate` (called with the 1-based epoch, without gradients) reports.
+///
+/// An epoch whose validation metrics hold `warmup` = 1 (HTM's KL warm-up)
+/// neither counts for patience nor stays the best once a later epoch
+/// exists; stages that never report `warmup` are unaffected.
+pub(crate) fn run_stage(
+    stage: Stage<'_>,
+    vs: &VarStore,
+    progress: Progress,
+    mut train_epoch: impl FnMut(&mut nn::Optimizer, &ProgressBar) -> Result<Metrics>,
+    mut validate: impl FnMut(usize) -> Result<Metrics>,
+) -> Result<StageReport> {
+    let Stage {
+        name,
+        cfg,
+        steps_per_epoch,
+        restore,
+    } = stage;
+    let t0 = Instant::now();
+    let mut opt = nn::Adam::default().build(vs, cfg.lr)?;
+    let vars: Vec<Tensor> = match restore {
+        Restore::Trainable => vs.trainable_variables(),
+        Restore::AllVariables => {
+            let mut v: Vec<(String, Tensor)> = vs.variables().into_iter().collect();
+            v.sort_by(|a, b| a.0.cmp(&b.0));
+            v.into_iter().map(|(_, t)| t).collect()
+        }
+    };
+    let max_epochs = cfg.epochs(steps_per_epoch);
+    let bar = progress.bar(name, (max_epochs * steps_per_epoch) as u64);
+    // (loss, epoch, in warm-up, variables)
+    let mut best: Option<(f64, usize, bool, Vec<Tensor>)> = None;
+    let mut epochs = Vec::new();
+    let mut stopped_early = false;
+    for epoch in 1..=max_epochs {
+        let te = Instant::now();
+        bar.set_message(format!("epoch {epoch}/{max_epochs}"));
+        let train = train_epoch(&mut opt, &bar)?;
+        let val = tch::no_grad(|| validate(epoch))?;
+        let loss = val.get("loss").copied().unwrap_or(f64::INFINITY);
+        if !loss.is_finite() {
+            return Err(LearnError::Data(format!(
+                "{name}: validation loss became {loss} in epoch {epoch} (diverged)"
+            )));
+        }
+        let warming = val.get("warmup").is_some_and(|&w| w > 0.5);
+        let improved = best
+            .as_ref()
+            .is_none_or(|(b, _, w, _)| loss < *b || (*w && !warming));
+        if improved {
+            let snap = tch::no_grad(|| vars.iter().map(|p| p.detach().copy()).collect());
+            best = Some((loss, epoch, warming, snap));
+        }
+        let seconds = te.elapsed().as_secs_f64();
+        progress.line(
+            &bar,
+            &format!(
+                "{name:>10} epoch {epoch:>3}/{max_epochs}  train: {} | val: {}{}  ({seconds:.1} s)",
+                fmt_metrics(&train),
+                fmt_metrics(&val),
+                if improved { " *" } else { "" }
+            ),
+        );
+        epochs.push(EpochRecord {
+            epoch,
+            train,
+            val,
+            seconds,
+        });
+        let best_epoch = best.as_ref().map_or(epoch, |b| b.1);
+        if !warming && epoch - best_epoch >= cfg.patience && epoch < max_epochs {
+            stopped_early = true;
+            break;
+        }
+    }
+    bar.finish_and_clear();
+    let (_, best_epoch, _, snap) =
+        best.ok_or_else(|| LearnError::Data(format!("{name}: no epoch ran")))?;
+    tch::no_grad(|| {
+        for (p, s) in vars.iter().zip(&snap) {
+            p.shallow_clone().copy_(s);
+        }
+    });
+    Ok(StageReport {
+        name: name.to_string(),
+        epochs,
+        best_epoch,
+        stopped_early,
+        seconds: t0.elapsed().as_secs_f64(),
+    })
+}

@@ -1,0 +1,245 @@
+//! The encoder `phi` and forward model `h_f`, trained with Eq. 1.
+
+use std::time::Instant;
+
+use elast_sim::dataset::Dataset;
+use rand::seq::SliceRandom;
+use tch::nn::VarStore;
+use tch::{Device, Kind, Tensor};
+
+use super::{batches, mlp_dims};
+use crate::common::data::{self, Split};
+use crate::common::metrics::{Mean, scalar};
+use crate::common::nets::{Encoder, MlpNet, OutAct};
+use crate::common::seed::{ElastStream, stream, torch_seed};
+use crate::common::stage::{Restore, Stage, StageReport, run_stage};
+use crate::config::{Precision, TrainConfig};
+use crate::error::{LearnError, Result};
+use crate::progress::Progress;
+
+/// InfoNCE of Eq. 1 with critic `exp(-||pred_i - target_j||^2)`, the other
+/// targets of the batch as negatives; returns (loss, top-1 accuracy).
+pub fn infonce(pred: &Tensor, target: &Tensor) -> (Tensor, Tensor) {
+    let b = pred.size()[0];
+    let logits = -(pred.unsqueeze(1) - target.unsqueeze(0))
+        .square()
+        .sum_dim_intlist(-1, false, Kind::Float);
+    let labels = Tensor::arange(b, (Kind::Int64, Device::Cpu));
+    let loss = logits.cross_entropy_for_logits(&labels);
+    let top1 = logits
+        .argmax(-1, false)
+        .eq_tensor(&labels)
+        .to_kind(Kind::Float)
+        .mean(Kind::Float);
+    (loss, top1)
+}
+
+/// The encoder stage's inputs.
+struct EncoderData<'a> {
+    ds: &'a Dataset,
+    actions: Tensor,
+    /// `[T, dc]` context code of every frame.
+    frame_c: Option<Tensor>,
+    precision: Precision,
+    mse_weight: f64,
+}
+
+impl EncoderData<'_> {
+    /// Loss, InfoNCE, MSE and top-1 of one batch of transitions.
+    fn batch(
+        &self,
+        enc: &Encoder,
+        hf: &MlpNet,
+        idx: &[usize],
+    ) -> Result<(Tensor, Tensor, Tensor, Tensor)> {
+        let b = idx.len() as i64;
+        let mut all = idx.to_vec();
+        all.extend(idx.iter().map(|t| t + 1));
+        // Channels-last (the dataset's own NHWC layout) is what oneDNN's
+        // convolutions are fastest on, in f32 too: 930 against 730 pairs/s
+        // for NCHW on the 2-core development machine.
+        let x = data::frames(self.ds, &all, false)?;
+        let c = self
+            .frame_c
+            .as_ref()
+            .map(|fc| fc.index_select(0, &data::index_tensor(&all)));
+        let z = enc.forward(&x, c.as_ref(), self.precision);
+        let (z0, z1) = (z.narrow(0, 0, b), z.narrow(0, b, b));
+        let a = self.actions.index_select(0, &data::index_tensor(idx));
+        let mut parts = vec![z0.shallow_clone(), a];
+        if let Some(c) = &c {
+            parts.push(c.narrow(0, 0, b));
+        }
+        let pred = &z0 + hf.forward1(&Tensor::cat(&parts, 1));
+        let (nce, top1) = infonce(&pred, &z1);
+        // Eq. 1's squared error, as a squared norm (the critic's scale).
+        let mse = (&pred - &z1)
+            .square()
+            .sum_dim_intlist(-1, false, Kind::Float)
+            .mean(Kind::Float);
+        let loss = &nce + &mse * self.mse_weight;
+        Ok((loss, nce, mse, top1))
+    }
+}
+
+/// Encoder, forward model, report, and (top-1, InfoNCE, chance) on validation.
+type EncoderOutcome = (Encoder, MlpNet, StageReport, (f64, f64, f64));
+
+#[allow(clippy::too_many_arguments)]
+pub(super) fn train_encoder(
+    ds: &Dataset,
+    cfg: &TrainConfig,
+    split: &Split,
+    latent_dim: usize,
+    dc: usize,
+    actions: &Tensor,
+    frame_c: Option<&Tensor>,
+    progress: Progress,
+) -> Result<EncoderOutcome> {
+    let ec = &cfg.encoder;
+    let st = &ec.stage;
+    torch_seed(cfg.seed, ElastStream::Encoder);
+    let vs = VarStore::new(Device::Cpu);
+    let enc = Encoder::new(&(vs.root() / "encoder"), ds.meta.image_size, latent_dim, dc)?;
+    let hf = MlpNet::new(
+        &(vs.root() / "forward"),
+        1,
+        &mlp_dims(cfg, latent_dim + ds.meta.action_dim + dc, latent_dim),
+        OutAct::Identity,
+    );
+    let mut enc = enc;
+    let mut hf = hf;
+    // h_f starts as "no change" (pred = z_t): consecutive frames are near
+    // each other in any encoder, so the positives are right from the start.
+    hf.scale_last_layer(0.0);
+    {
+        let mut probe = split.train.clone();
+        probe.shuffle(&mut stream(cfg.seed, ElastStream::EncoderProbe));
+        probe.truncate(256);
+        let x = data::frames(ds, &probe, true)?;
+        let c = frame_c.map(|fc| fc.index_select(0, &data::index_tensor(&probe)));
+        enc.spread_latents(&x, c.as_ref());
+    }
+    let ed = EncoderData {
+        ds,
+        actions: actions.shallow_clone(),
+        frame_c: frame_c.map(Tensor::shallow_clone),
+        precision: ec.precision,
+        mse_weight: ec.mse_weight,
+    };
+    let mut rng = stream(cfg.seed, ElastStream::Encoder);
+    let mut order = split.train.clone();
+    let mut val_order = split.val.clone();
+    val_order.shuffle(&mut stream(cfg.seed, ElastStream::EncoderVal));
+    let steps = batches(&order, st.batch_size).len();
+    let val_batch = st.batch_size.min(val_order.len());
+    let mut last_val = (0.0, 0.0);
+    let report = run_stage(
+        Stage {
+            name: "encoder",
+            cfg: st,
+            steps_per_epoch: steps,
+            restore: Restore::Trainable,
+        },
+        &vs,
+        progress,
+        |opt, bar| {
+            order.shuffle(&mut rng);
+            let mut mean = Mean::default();
+            let t = Instant::now();
+            let mut pairs = 0usize;
+            for b in batches(&order, st.batch_size) {
+                let (loss, nce, mse, top1) = ed.batch(&enc, &hf, b)?;
+                opt.backward_step(&loss);
+                pairs += b.len();
+                mean.add(&[
+                    ("loss", scalar(&loss)),
+                    ("infonce", scalar(&nce)),
+                    ("mse", scalar(&mse)),
+                    ("top1", scalar(&top1)),
+                ]);
+                bar.inc(1);
+            }
+            let mut m = mean.finish();
+            m.insert(
+                "pairs_per_s".into(),
+                pairs as f64 / t.elapsed().as_secs_f64(),
+            );
+            Ok(m)
+        },
+        |epoch| {
+            let mut mean = Mean::default();
+            for b in batches(&val_order, val_batch) {
+                let (loss, nce, mse, top1) = ed.batch(&enc, &hf, b)?;
+                mean.add(&[
+                    ("loss", scalar(&loss)),
+                    ("infonce", scalar(&nce)),
+                    ("mse", scalar(&mse)),
+                    ("top1", scalar(&top1)),
+                ]);
+            }
+            let m = mean.finish();
+            let (nce, top1) = (m["infonce"], m["top1"]);
+            last_val = (top1, nce);
+            check_collapse(epoch, nce, top1, val_batch)?;
+            Ok(m)
+        },
+    )?;
+    // The kept epoch's numbers (the last validation may be a later epoch).
+    let best = report.best().cloned().unwrap_or_default();
+    let top1 = best.get("top1").copied().unwrap_or(last_val.0);
+    let nce = best.get("infonce").copied().unwrap_or(last_val.1);
+    check_collapse(usize::MAX, nce, top1, val_batch)?;
+    Ok((enc, hf, report, (top1, nce, 1.0 / val_batch as f64)))
+}
+
+/// The collapsed solution maps every image to one point: InfoNCE then sits
+/// at `ln B` and top-1 at chance `1 / B`. Give it two epochs to leave that
+/// plateau; after that, or at the end, fail loudly.
+fn check_collapse(epoch: usize, nce: f64, top1: f64, batch: usize) -> Result<()> {
+    let b = batch as f64;
+    let chance = 1.0 / b;
+    if epoch >= 2 && nce > 0.97 * b.ln() && top1 < 2.0 * chance {
+        return Err(LearnError::Collapsed(format!(
+            "after epoch {} the validation InfoNCE loss is {nce:.4} (ln B = {:.4}) and the \
+             top-1 accuracy {top1:.4} (chance {chance:.4}): every image maps to about the \
+             same latent. Try another seed, a lower learning rate or a lower mse_weight.",
+            if epoch == usize::MAX {
+                "the last".to_string()
+            } else {
+                epoch.to_string()
+            },
+            b.ln()
+        )));
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn collapse_is_detected_after_the_grace_epochs() {
+        let ln_b = (128f64).ln();
+        assert!(check_collapse(1, 0.999 * ln_b, 1.0 / 128.0, 128).is_ok());
+        let e = check_collapse(2, 0.999 * ln_b, 1.0 / 128.0, 128).expect_err("collapsed");
+        assert!(matches!(e, LearnError::Collapsed(_)));
+        assert!(e.to_string().contains("same latent"));
+        assert!(check_collapse(usize::MAX, 0.99 * ln_b, 0.0, 128).is_err());
+        // Slow but learning: loss still high, accuracy well above chance.
+        assert!(check_collapse(3, 0.98 * ln_b, 0.1, 128).is_ok());
+        assert!(check_collapse(3, 2.0, 0.5, 128).is_ok());
+    }
+
+    #[test]
+    fn infonce_of_perfect_and_collapsed_predictions() {
+        let t = Tensor::from_slice(&[0.0f32, 0.0, 10.0, 0.0, 0.0, 10.0, 10.0, 10.0]).view([4, 2]);
+        let (loss, top1) = infonce(&t, &t);
+        assert!(scalar(&loss) < 1e-6);
+        assert_eq!(scalar(&top1), 1.0);
+        let z = Tensor::zeros([4, 2], (Kind::Float, Device::Cpu));
+        let (loss, _) = infonce(&z, &z);
+        assert!((scalar(&loss) - (4f64).ln()).abs() < 1e-6);
+    }
+}

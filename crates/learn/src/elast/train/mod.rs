@@ -1,0 +1,315 @@
+//! The training pipeline of SPEC §3: context autoencoder (context envs),
+//! encoder and forward model (Eq. 1), ensemble, density, policy, thresholds.
+
+mod calibrate;
+mod context;
+mod density;
+mod encoder;
+mod ensemble;
+mod policy;
+mod report;
+
+use std::time::Instant;
+
+use elast_plan::ModelThresholds;
+use elast_sim::dataset::Dataset;
+use tch::Tensor;
+
+pub use crate::common::memory::peak_rss_mib;
+pub use crate::common::metrics::Metrics;
+pub use crate::common::stage::{EpochRecord, StageReport};
+pub use crate::cpc_bc::train::add_goal_policy;
+pub use crate::elast::latents::encode_frames;
+pub use context::train_context;
+pub use encoder::infonce;
+pub use report::{FinalMetrics, TrainReport, Trained};
+
+use crate::common::data::{self, Split};
+use crate::common::metrics::median_train;
+use crate::common::nets::{ContextAe, Encoder, MlpNet, tensor_to_vec};
+use crate::common::seed::{ElastStream, stream};
+use crate::config::TrainConfig;
+use crate::cpc_bc;
+use crate::elast::latents::Latents;
+use crate::elast::model::{LearnedModel, ModelMeta, TorchNets};
+use crate::error::{LearnError, Result};
+use crate::progress::Progress;
+
+/// Batches of `b` from `order` (the remainder is dropped, unless it is all
+/// there is), so that every InfoNCE batch has the same chance level.
+pub(super) fn batches(order: &[usize], b: usize) -> Vec<&[usize]> {
+    if order.len() <= b {
+        return vec![order];
+    }
+    order.chunks_exact(b).collect()
+}
+
+/// Trains every model of SPEC §3 on `ds`.
+pub fn train(ds: &Dataset, cfg: &TrainConfig, progress: Progress) -> Result<Trained> {
+    cfg.validate()?;
+    data::check_dataset(ds)?;
+    if let Some(n) = cfg.threads {
+        tch::set_num_threads(n as i32);
+    }
+    let t0 = Instant::now();
+    let meta = &ds.meta;
+    let latent_dim = match cfg.latent_dim {
+        Some(d) => d,
+        None => crate::common::data::env_for(meta)?.latent_dim(),
+    };
+    let split = data::split(
+        ds,
+        cfg.val_fraction,
+        &mut stream(cfg.seed, ElastStream::Split),
+    )?;
+    let mut stages = Vec::new();
+
+    // Context autoencoder -> one code per context, then per frame.
+    let (context_ae, codes) = if meta.context_dim > 0 {
+        let (ae, codes, report) = train_context(ds, cfg, progress)?;
+        stages.push(report);
+        (Some(ae), Some(codes))
+    } else {
+        (None, None)
+    };
+    let dc = codes.as_ref().map_or(0, |c| c.size()[1] as usize);
+    let frame_c = codes
+        .as_ref()
+        .map(|c| c.index_select(0, &data::context_ids(ds)));
+
+    // Encoder and forward model (Eq. 1).
+    let actions = data::actions(ds);
+    let (encoder, forward, enc_report, enc_final) = encoder::train_encoder(
+        ds,
+        cfg,
+        &split,
+        latent_dim,
+        dc,
+        &actions,
+        frame_c.as_ref(),
+        progress,
+    )?;
+    let pairs_per_s = median_train(&enc_report, "pairs_per_s");
+    stages.push(enc_report);
+
+    let encoder_part = EncoderPart {
+        encoder,
+        forward,
+        context_ae,
+        codes,
+        top1_nce_chance: enc_final,
+        pairs_per_s,
+    };
+    train_heads(
+        ds,
+        cfg,
+        &split,
+        latent_dim,
+        encoder_part,
+        stages,
+        t0,
+        progress,
+    )
+}
+
+/// What the small networks are trained on top of: a trained encoder and
+/// forward model (and context autoencoder), with how the encoder fared.
+struct EncoderPart {
+    encoder: Encoder,
+    forward: MlpNet,
+    context_ae: Option<ContextAe>,
+    codes: Option<Tensor>,
+    top1_nce_chance: (f64, f64, f64),
+    pairs_per_s: f64,
+}
+
+/// Retrain the networks that work on frozen latents (ensemble, density,
+/// policy) and the thresholds, keeping `base`'s encoder, forward model and
+/// context autoencoder. `ds` must be the dataset `base` was trained on (or
+/// one of the same env and contexts); `cfg`'s encoder settings are unused.
+/// Minutes instead of the encoder's hours, for tuning the small networks.
+pub fn retrain_heads(
+    base: LearnedModel,
+    ds: &Dataset,
+    cfg: &TrainConfig,
+    progress: Progress,
+) -> Result<Trained> {
+    cfg.validate()?;
+    data::check_dataset(ds)?;
+    base.check_fits(&ds.meta)?;
+    if let Some(n) = cfg.threads {
+        tch::set_num_threads(n as i32);
+    }
+    let t0 = Instant::now();
+    let (meta, encoder, context_ae, nets, context_codes) = base.into_parts();
+    let codes = if meta.context_dim > 0 {
+        let n_ctx = context_codes
+            .len()
+            .checked_div(meta.context_dim)
+            .unwrap_or(0);
+        let want = ds
+            .contexts
+            .len()
+            .checked_div(ds.meta.context_dim)
+            .unwrap_or(0);
+        if n_ctx != want {
+            return Err(LearnError::Data(format!(
+                "the model holds codes of {n_ctx} contexts but the dataset has {want}: \
+                 retrain the heads on the dataset the model was trained on"
+            )));
+        }
+        Some(Tensor::from_slice(&context_codes).view([n_ctx as i64, meta.context_dim as i64]))
+    } else {
+        None
+    };
+    let split = data::split(
+        ds,
+        cfg.val_fraction,
+        &mut stream(cfg.seed, ElastStream::Split),
+    )?;
+    let encoder_part = EncoderPart {
+        encoder,
+        forward: nets.forward,
+        context_ae,
+        codes,
+        top1_nce_chance: (0.0, 0.0, 0.0),
+        pairs_per_s: 0.0,
+    };
+    train_heads(
+        ds,
+        cfg,
+        &split,
+        meta.latent_dim,
+        encoder_part,
+        Vec::new(),
+        t0,
+        progress,
+    )
+}
+
+#[allow(clippy::too_many_arguments)]
+fn train_heads(
+    ds: &Dataset,
+    cfg: &TrainConfig,
+    split: &Split,
+    latent_dim: usize,
+    part: EncoderPart,
+    mut stages: Vec<StageReport>,
+    t0: Instant,
+    progress: Progress,
+) -> Result<Trained> {
+    let meta = &ds.meta;
+    let EncoderPart {
+        encoder,
+        forward,
+        context_ae,
+        codes,
+        top1_nce_chance: enc_final,
+        pairs_per_s,
+    } = part;
+    let dc = codes.as_ref().map_or(0, |c| c.size()[1] as usize);
+    let frame_c = codes
+        .as_ref()
+        .map(|c| c.index_select(0, &data::context_ids(ds)));
+    let actions = data::actions(ds);
+
+    // Frozen latents for everything downstream.
+    let z_all = encode_frames(&encoder, ds, frame_c.as_ref())?;
+    let lat = Latents::new(ds, &z_all, &actions, frame_c.as_ref(), split);
+
+    let (ensemble, ens_report) = ensemble::train_ensemble(cfg, &lat, progress)?;
+    stages.push(ens_report);
+    let (density, sigma, den_report) = density::train_density(cfg, &lat, progress)?;
+    stages.push(den_report);
+    let (policy, pol_report) = policy::train_policy(cfg, &lat, progress)?;
+    stages.push(pol_report);
+    // The CPC-BC baseline's goal policy (cpc_bc/train.rs).
+    let (bc_policy, bc_report) = cpc_bc::train::train_bc_policy(cfg, &lat, progress)?;
+    stages.push(bc_report);
+
+    // Export to the planner's kernel and derive the thresholds with it, so
+    // that they are exactly what the planner will compare against.
+    let nets = TorchNets {
+        forward,
+        ensemble,
+        density,
+        policy,
+    };
+    let mut latent_model = nets.latent_model(ModelThresholds::new(0.0, 0.0, 1.0))?;
+    let (thresholds, final_part) =
+        calibrate::calibrate(&mut latent_model, cfg, &lat, codes.as_ref())?;
+    latent_model.set_thresholds(thresholds);
+
+    let model_meta = ModelMeta {
+        env: meta.env.clone(),
+        layout: meta.layout.clone(),
+        latent_dim,
+        action_dim: meta.action_dim,
+        context_dim: dc,
+        image_size: meta.image_size,
+        frames_per_observation: meta.frames_per_observation,
+        ensemble_size: cfg.ensemble.members,
+        thresholds,
+        noise_sigma: sigma,
+        config: cfg.clone(),
+        elast_version: crate::VERSION.to_string(),
+    };
+    let context_codes = codes
+        .as_ref()
+        .map(tensor_to_vec)
+        .transpose()?
+        .unwrap_or_default();
+    let mut model = LearnedModel::from_parts(
+        model_meta,
+        encoder,
+        context_ae,
+        nets,
+        latent_model,
+        context_codes,
+    )?;
+    model.set_goal_policy(bc_policy)?;
+    let mut final_metrics = final_part;
+    final_metrics.val_infonce_top1 = enc_final.0;
+    final_metrics.val_infonce_loss = enc_final.1;
+    final_metrics.chance_top1 = enc_final.2;
+    let get = |name: &str, key: &str| {
+        stages
+            .iter()
+            .find(|s| s.name == name)
+            .and_then(|s| s.best())
+            .and_then(|m| m.get(key))
+            .copied()
+            .unwrap_or(0.0)
+    };
+    final_metrics.val_density_nce_accuracy = get("density", "nce_acc");
+    final_metrics.val_ensemble_mse = get("ensemble", "mean_mse");
+    final_metrics.val_policy_mse = get("policy", "loss");
+    final_metrics.val_bc_policy_mse = get(cpc_bc::train::STAGE, "loss");
+    let report = TrainReport {
+        env: meta.env.clone(),
+        elast_version: crate::VERSION.to_string(),
+        config: cfg.clone(),
+        frames: ds.len(),
+        episodes_train: split.train_episodes.len(),
+        episodes_val: split.val_episodes.len(),
+        transitions_train: split.train.len(),
+        transitions_val: split.val.len(),
+        latent_dim,
+        context_dim: dc,
+        thresholds,
+        noise_sigma: sigma,
+        stages,
+        final_metrics,
+        encoder_pairs_per_second: pairs_per_s,
+        total_seconds: t0.elapsed().as_secs_f64(),
+        peak_rss_mib: peak_rss_mib(),
+    };
+    Ok(Trained { model, report })
+}
+
+pub(crate) fn mlp_dims(cfg: &TrainConfig, din: usize, dout: usize) -> Vec<usize> {
+    let mut v = vec![din];
+    v.extend(std::iter::repeat_n(cfg.mlp_width, cfg.mlp_layers));
+    v.push(dout);
+    v
+}

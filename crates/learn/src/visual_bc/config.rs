@@ -1,0 +1,155 @@
+//! Training configuration of the Visual-BC baseline and its two presets.
+
+use serde::{Deserialize, Serialize};
+
+use crate::config::{ContextConfig, Precision, StageConfig, TrainConfig};
+use crate::error::{LearnError, Result};
+
+/// Training configuration of the Visual-BC baseline.
+///
+/// | preset | epochs / patience / batch | step cap | on block-s |
+/// |---|---|---|---|
+/// | full | 30 / 4 / 128 | 3000 (like `phi`'s) | 18 epochs of the paper's 1000 x 25 frames |
+/// | quick | 3 / 2 / 64 | none | 3 x 33 steps of `CollectSize::quick` data (100 x 25 frames) |
+///
+/// Adam at lr 1e-3, early stopping on the validation action MSE (the best
+/// epoch's weights are kept). Quick on block-s, 2-core development VM:
+/// validation MSE 0.19 against 0.41 for zero actions (CPC-BC quick: 0.21),
+/// about 52 s of CPU time (roughly half that in wall time on an idle machine).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct VisualBcConfig {
+    /// Preset name this config started from.
+    pub preset: String,
+    /// Seed of every random choice (split, batches, goals, initialisation).
+    pub seed: u64,
+    /// Fraction of trajectories held out for validation.
+    pub val_fraction: f64,
+    /// Width of the encoder's output per image; `None`: the env's latent
+    /// width (8 or 16), i.e. exactly `phi`'s architecture.
+    pub feature_dim: Option<usize>,
+    /// Hidden layers of the MLP (paper: 4).
+    pub mlp_layers: usize,
+    /// Their width (paper: 64).
+    pub mlp_width: usize,
+    /// libtorch intra-op threads; `None`: libtorch's default.
+    pub threads: Option<usize>,
+    /// Optimisation (Adam, early stopping on the validation action MSE).
+    pub stage: StageConfig,
+    /// Convolution arithmetic.
+    pub precision: Precision,
+    /// Context autoencoder, trained only for context envs when no trained
+    /// ELAST model lends its own (see [`train_visual_bc`]).
+    pub context: ContextConfig,
+}
+
+impl VisualBcConfig {
+    /// The full preset (Table 1): about the encoder's step budget.
+    pub fn full() -> Self {
+        let t = TrainConfig::full();
+        VisualBcConfig {
+            preset: "full".into(),
+            seed: 0,
+            val_fraction: t.val_fraction,
+            feature_dim: None,
+            mlp_layers: t.mlp_layers,
+            mlp_width: t.mlp_width,
+            threads: None,
+            stage: StageConfig {
+                max_epochs: 30,
+                patience: 4,
+                batch_size: 128,
+                lr: 1e-3,
+                max_steps: Some(3000),
+            },
+            precision: Precision::Fp32,
+            context: t.context,
+        }
+    }
+
+    /// The quick preset: well under a minute on a `CollectSize::quick` block-s dataset.
+    pub fn quick() -> Self {
+        let mut c = VisualBcConfig::full();
+        c.preset = "quick".into();
+        c.stage.max_epochs = 3;
+        c.stage.patience = 2;
+        c.stage.batch_size = 64;
+        c.stage.max_steps = None;
+        c.context = TrainConfig::quick().context;
+        c
+    }
+
+    /// A preset by name (`quick` | `full`).
+    pub fn preset(name: &str) -> Result<Self> {
+        match name {
+            "quick" => Ok(VisualBcConfig::quick()),
+            "full" => Ok(VisualBcConfig::full()),
+            _ => Err(LearnError::Config(format!(
+                "preset `{name}`: expected quick or full"
+            ))),
+        }
+    }
+
+    /// Checks every value for range.
+    pub fn validate(&self) -> Result<()> {
+        let bad = |m: String| Err(LearnError::Config(format!("visual-bc: {m}")));
+        let s = &self.stage;
+        if !(self.val_fraction > 0.0 && self.val_fraction < 1.0) {
+            return bad(format!(
+                "val_fraction {} must be in (0, 1)",
+                self.val_fraction
+            ));
+        }
+        if self.mlp_layers == 0 || self.mlp_width == 0 {
+            return bad("the MLP needs at least one hidden layer of width > 0".into());
+        }
+        if matches!(self.feature_dim, Some(0)) {
+            return bad("feature_dim must be positive".into());
+        }
+        if s.max_epochs == 0 || s.batch_size < 2 || !(s.lr > 0.0 && s.lr.is_finite()) {
+            return bad(format!(
+                "needs max_epochs >= 1, batch_size >= 2, a positive lr (got {s:?})"
+            ));
+        }
+        let c = &self.context.stage;
+        if self.context.dim == 0
+            || c.max_epochs == 0
+            || c.batch_size < 2
+            || !(c.lr > 0.0 && c.lr.is_finite())
+        {
+            return bad(format!(
+                "context autoencoder: bad settings {:?}",
+                self.context
+            ));
+        }
+        if self.threads == Some(0) {
+            return bad("threads must be positive".into());
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::TrainConfig;
+
+    #[test]
+    fn presets_are_valid_and_round_trip_as_json() {
+        for name in ["quick", "full"] {
+            let c = VisualBcConfig::preset(name).expect("preset");
+            c.validate().expect("valid");
+            let back: VisualBcConfig =
+                serde_json::from_str(&serde_json::to_string(&c).expect("json")).expect("parse");
+            assert_eq!(back, c);
+        }
+        assert!(VisualBcConfig::preset("medium").is_err());
+        let mut c = VisualBcConfig::quick();
+        c.feature_dim = Some(0);
+        assert!(c.validate().is_err());
+        // The full preset spends about the encoder's step budget.
+        assert_eq!(
+            VisualBcConfig::full().stage.max_steps,
+            TrainConfig::full().encoder.stage.max_steps
+        );
+    }
+}

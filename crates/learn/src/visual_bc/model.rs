@@ -1,0 +1,339 @@
+//! The trained Visual-BC policy and its checkpoint (see the module's
+//! documentation for the format).
+
+use std::collections::HashMap;
+use std::path::Path;
+
+use elast_plan::mlp::{Mlp, MlpScratch};
+use serde::{Deserialize, Serialize};
+use tch::nn::VarStore;
+use tch::{Device, Tensor};
+
+use super::config::VisualBcConfig;
+use crate::common::checkpoint;
+use crate::common::io::write_atomic;
+use crate::common::meta::{self, Header, MetaReader, MetaWriter};
+use crate::common::nets::{ContextAe, Encoder, MlpNet, OutAct, images_to_tensor, tensor_to_vec};
+use crate::config::Precision;
+use crate::error::{LearnError, Result};
+
+/// `elast.kind` of a Visual-BC checkpoint.
+pub const VISUAL_BC_KIND: &str = "elast-visual-bc";
+/// `elast.format_version` this crate writes and reads for it.
+pub const VISUAL_BC_VERSION: u32 = 1;
+
+/// What a Visual-BC checkpoint says about itself.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct VisualBcMeta {
+    /// Env of the training data.
+    pub env: String,
+    /// Block layout (TOML text), if a block env.
+    pub layout: Option<String>,
+    /// Action width.
+    pub action_dim: usize,
+    /// Context code width (0 without context).
+    pub context_dim: usize,
+    /// Image side in pixels.
+    pub image_size: usize,
+    /// Encoder output width per image.
+    pub feature_dim: usize,
+    /// Training configuration.
+    pub config: VisualBcConfig,
+    /// elast version that trained it.
+    pub elast_version: String,
+}
+
+const K_FEATURE: &str = "feature_dim";
+const HEAD: &str = "head";
+const INPUT_MEAN: &str = "input_mean";
+
+impl VisualBcMeta {
+    fn to_metadata(&self) -> Result<HashMap<String, String>> {
+        let header = Header {
+            kind: VISUAL_BC_KIND,
+            format: VISUAL_BC_VERSION,
+            elast_version: &self.elast_version,
+            env: &self.env,
+            layout: self.layout.as_deref(),
+        };
+        let mut w = MetaWriter::new(&header, &self.config)?;
+        w.put(meta::ACTION_DIM, self.action_dim)
+            .put(meta::CONTEXT_DIM, self.context_dim)
+            .put(meta::IMAGE_SIZE, self.image_size)
+            .put(K_FEATURE, self.feature_dim);
+        Ok(w.finish())
+    }
+
+    fn from_metadata(m: &HashMap<String, String>) -> Result<Self> {
+        let r = MetaReader::open(m, VISUAL_BC_KIND, VISUAL_BC_VERSION, "a Visual-BC model")?;
+        let meta = VisualBcMeta {
+            env: r.env()?,
+            layout: r.layout(),
+            action_dim: r.count(meta::ACTION_DIM)?,
+            context_dim: r.count(meta::CONTEXT_DIM)?,
+            image_size: r.count(meta::IMAGE_SIZE)?,
+            feature_dim: r.count(K_FEATURE)?,
+            config: r.config()?,
+            elast_version: r.elast_version()?,
+        };
+        // Bounds before anything is allocated from these numbers.
+        let c = &meta.config;
+        let ok = (1..=4096).contains(&meta.action_dim)
+            && meta.context_dim <= 4096
+            && (1..=4096).contains(&meta.feature_dim)
+            && (16..=1024).contains(&meta.image_size)
+            && meta.image_size.is_multiple_of(16)
+            && (1..=64).contains(&c.mlp_layers)
+            && (1..=4096).contains(&c.mlp_width);
+        if !ok {
+            return Err(bad(format!(
+                "implausible dims: action {}, context {}, features {}, image {}, MLP {} x {}",
+                meta.action_dim,
+                meta.context_dim,
+                meta.feature_dim,
+                meta.image_size,
+                c.mlp_layers,
+                c.mlp_width
+            )));
+        }
+        Ok(meta)
+    }
+}
+
+fn bad(problem: String) -> LearnError {
+    checkpoint::problem(problem)
+}
+
+/// A trained Visual-BC policy: encoder in libtorch, head in the planner's
+/// MLP kernel.
+pub struct VisualBcModel {
+    meta: VisualBcMeta,
+    /// `[1, 3, H, W]` mean training frame, subtracted before the encoder.
+    input_mean: Tensor,
+    encoder: Encoder,
+    head: MlpNet,
+    head_kernel: Mlp,
+    context_ae: Option<ContextAe>,
+    context_codes: Vec<f32>,
+    context: Vec<f32>,
+    input: Vec<f32>,
+    scratch: MlpScratch,
+}
+
+impl std::fmt::Debug for VisualBcModel {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("VisualBcModel")
+            .field("meta", &self.meta)
+            .finish_non_exhaustive()
+    }
+}
+
+impl VisualBcModel {
+    pub(super) fn from_parts(
+        meta: VisualBcMeta,
+        input_mean: Tensor,
+        encoder: Encoder,
+        mut head: MlpNet,
+        context_ae: Option<ContextAe>,
+        context_codes: Vec<f32>,
+    ) -> Result<Self> {
+        head.fold();
+        let head_kernel = head.to_kernel(0)?;
+        let mut context = vec![0.0; meta.context_dim];
+        if meta.context_dim > 0 && context_codes.len() >= meta.context_dim {
+            context.copy_from_slice(&context_codes[..meta.context_dim]);
+        }
+        Ok(VisualBcModel {
+            meta,
+            input_mean,
+            encoder,
+            head,
+            head_kernel,
+            context_ae,
+            context_codes,
+            context,
+            input: Vec::new(),
+            scratch: MlpScratch::new(),
+        })
+    }
+
+    /// What the model is and where it came from.
+    pub fn meta(&self) -> &VisualBcMeta {
+        &self.meta
+    }
+
+    /// The libtorch image encoder.
+    pub fn encoder(&self) -> &Encoder {
+        &self.encoder
+    }
+
+    /// The head in libtorch (`[f_obs, f_goal, c] -> a`, normalisation folded in).
+    pub fn head_torch(&self) -> &MlpNet {
+        &self.head
+    }
+
+    /// The head in the kernel.
+    pub fn head_net(&self) -> &Mlp {
+        &self.head_kernel
+    }
+
+    /// The context codes of the training contexts, `[C, dc]` row-major.
+    pub fn context_codes(&self) -> &[f32] {
+        &self.context_codes
+    }
+
+    /// The context vector in force (empty without context).
+    pub fn context(&self) -> &[f32] {
+        &self.context
+    }
+
+    /// Sets the context vector fed to the head.
+    pub fn set_context(&mut self, c: &[f32]) -> Result<()> {
+        if c.len() != self.meta.context_dim {
+            return Err(LearnError::Input(format!(
+                "context has {} values, the Visual-BC model takes {}",
+                c.len(),
+                self.meta.context_dim
+            )));
+        }
+        if c.iter().any(|v| !v.is_finite()) {
+            return Err(LearnError::Input("context contains NaN or inf".into()));
+        }
+        self.context.copy_from_slice(c);
+        Ok(())
+    }
+
+    /// Sets the context from a scene image (the scene without the agent,
+    /// `H * W * 3` bytes) through the context autoencoder. An error for
+    /// models without context.
+    pub fn set_scene(&mut self, scene: &[u8]) -> Result<()> {
+        let ae = self.context_ae.as_ref().ok_or_else(|| {
+            LearnError::Input(format!(
+                "the {} Visual-BC model has no context; there is no scene code",
+                self.meta.env
+            ))
+        })?;
+        let px = self.meta.image_size * self.meta.image_size * 3;
+        if scene.len() != px {
+            return Err(LearnError::Input(format!(
+                "a scene image has {px} bytes, got {}",
+                scene.len()
+            )));
+        }
+        let x = images_to_tensor(scene, self.meta.image_size, true)?;
+        let c = tensor_to_vec(&tch::no_grad(|| ae.encode(&x)))?;
+        self.set_context(&c)
+    }
+
+    /// Encoder features of `n` images (`n * H * W * 3` RGB bytes):
+    /// `n * feature_dim` values.
+    pub fn features(&self, images: &[u8]) -> Result<Vec<f32>> {
+        let s = self.meta.image_size;
+        let px = s * s * 3;
+        if images.is_empty() || !images.len().is_multiple_of(px) {
+            return Err(LearnError::Input(format!(
+                "{} bytes is not a whole number of {s}x{s} RGB images",
+                images.len()
+            )));
+        }
+        let mut out = Vec::with_capacity(images.len() / px * self.meta.feature_dim);
+        for chunk in images.chunks(256 * px) {
+            let x = images_to_tensor(chunk, s, true)? - &self.input_mean;
+            let f = tch::no_grad(|| self.encoder.forward(&x, None, Precision::Fp32));
+            out.extend(tensor_to_vec(&f)?);
+        }
+        Ok(out)
+    }
+
+    /// Actions for rows of observation features and goal features (each
+    /// `n x feature_dim`, from [`VisualBcModel::features`]) under the
+    /// context in force, into `actions` (`n x action_dim`).
+    pub fn act_features(&mut self, obs: &[f32], goal: &[f32], actions: &mut [f32]) -> Result<()> {
+        let (f, a) = (self.meta.feature_dim, self.meta.action_dim);
+        let n = obs.len() / f;
+        if obs.len() != n * f || goal.len() != n * f || actions.len() != n * a {
+            return Err(LearnError::Input(format!(
+                "visual-bc: {n} rows need {} goal features and {} actions, got {} and {}",
+                n * f,
+                n * a,
+                goal.len(),
+                actions.len()
+            )));
+        }
+        self.input.clear();
+        for i in 0..n {
+            self.input.extend_from_slice(&obs[i * f..(i + 1) * f]);
+            self.input.extend_from_slice(&goal[i * f..(i + 1) * f]);
+            self.input.extend_from_slice(&self.context);
+        }
+        self.head_kernel
+            .forward(&self.input, actions, &mut self.scratch)?;
+        Ok(())
+    }
+
+    /// Actions for `n` observation images and `n` goal images.
+    pub fn act(&mut self, obs: &[u8], goal: &[u8], actions: &mut [f32]) -> Result<()> {
+        if obs.len() != goal.len() {
+            return Err(LearnError::Input(format!(
+                "visual-bc: {} observation bytes but {} goal bytes",
+                obs.len(),
+                goal.len()
+            )));
+        }
+        let (fo, fg) = (self.features(obs)?, self.features(goal)?);
+        self.act_features(&fo, &fg, actions)
+    }
+
+    /// Writes the checkpoint atomically.
+    pub fn save(&self, path: impl AsRef<Path>) -> Result<()> {
+        write_atomic(path.as_ref(), &self.to_bytes()?)
+    }
+
+    /// The checkpoint as bytes.
+    pub fn to_bytes(&self) -> Result<Vec<u8>> {
+        let mut tensors = vec![(INPUT_MEAN.to_string(), self.input_mean.shallow_clone())];
+        tensors.extend(self.encoder.named_tensors("encoder"));
+        tensors.extend(self.head.named_tensors(HEAD));
+        if let Some(ae) = &self.context_ae {
+            tensors.extend(checkpoint::context_tensors(
+                ae,
+                &self.context_codes,
+                self.meta.context_dim,
+            ));
+        }
+        let mut meta = self.meta.to_metadata()?;
+        let layers = self.head_kernel.num_layers();
+        let mut acts = vec!["leaky_relu:0.01".to_string(); layers - 1];
+        acts.push("tanh".into());
+        meta.insert(format!("{HEAD}.activations"), acts.join(","));
+        checkpoint::to_bytes(&tensors, meta)
+    }
+
+    /// Reads a checkpoint written by [`VisualBcModel::save`].
+    pub fn load(path: impl AsRef<Path>) -> Result<Self> {
+        checkpoint::read_file(path.as_ref(), Self::from_bytes)
+    }
+
+    /// As [`VisualBcModel::load`], from bytes in memory.
+    pub fn from_bytes(bytes: &[u8]) -> Result<Self> {
+        let checkpoint::Decoded { metadata, tensors } = checkpoint::from_bytes(bytes)?;
+        let meta = VisualBcMeta::from_metadata(&metadata)?;
+        let in_file = checkpoint::in_checkpoint;
+        let vs = VarStore::new(Device::Cpu);
+        let root = vs.root();
+        let mut encoder = Encoder::new(&(&root / "encoder"), meta.image_size, meta.feature_dim, 0)?;
+        encoder.load("encoder", &tensors).map_err(in_file)?;
+        let c = &meta.config;
+        let mut dims = vec![2 * meta.feature_dim + meta.context_dim];
+        dims.extend(std::iter::repeat_n(c.mlp_width, c.mlp_layers));
+        dims.push(meta.action_dim);
+        let mut head = MlpNet::new(&(&root / HEAD), 1, &dims, OutAct::Tanh);
+        head.load(HEAD, &tensors).map_err(in_file)?;
+        let (context_ae, codes) =
+            checkpoint::load_context(&root, meta.image_size, meta.context_dim, &tensors)?;
+        let s = meta.image_size as i64;
+        let input_mean =
+            crate::common::nets::take(&tensors, INPUT_MEAN, &[1, 3, s, s]).map_err(in_file)?;
+        VisualBcModel::from_parts(meta, input_mean, encoder, head, context_ae, codes)
+    }
+}

@@ -1,0 +1,388 @@
+//! Training the Visual-BC baseline end to end: encoder and head jointly, by
+//! action regression on hindsight goals.
+
+use std::collections::HashMap;
+use std::path::Path;
+use std::time::Instant;
+
+use elast_sim::dataset::Dataset;
+use rand::seq::SliceRandom;
+use serde::{Deserialize, Serialize};
+use tch::nn::VarStore;
+use tch::{Device, Kind, Tensor};
+
+use super::config::VisualBcConfig;
+use super::model::{VisualBcMeta, VisualBcModel};
+use crate::common::data::{self, Split};
+use crate::common::io::{create_dir, write_json};
+use crate::common::memory::peak_rss_mib;
+use crate::common::metrics::{Mean, Metrics, median_train, scalar};
+use crate::common::nets::{ContextAe, Encoder, MlpNet, OutAct, images_to_tensor, tensor_to_vec};
+use crate::common::seed::{ElastStream, stream, torch_seed};
+use crate::common::stage::{Restore, Stage, StageReport, run_stage};
+use crate::config::TrainConfig;
+use crate::cpc_bc::train::hindsight_goal;
+use crate::elast::model::LearnedModel;
+use crate::error::{LearnError, Result};
+use crate::progress::Progress;
+
+/// Name of the Visual-BC stage in its report.
+const VISUAL_STAGE: &str = "visual_bc";
+
+/// A trained Visual-BC network.
+struct VisualOutcome {
+    /// Mean training frame `[1, 3, H, W]` (in `[-1, 1]`), subtracted from
+    /// every image before the encoder.
+    pub input_mean: Tensor,
+    /// The image encoder.
+    pub encoder: Encoder,
+    /// The head (normalisation folded in).
+    pub head: MlpNet,
+    /// The stage's report.
+    pub report: StageReport,
+    /// Median training throughput (images per second).
+    pub images_per_second: f64,
+}
+
+/// Images per chunk when averaging the training frames.
+const MEAN_CHUNK: usize = 512;
+
+/// Trains the Visual-BC baseline end to end: a fresh encoder of `phi`'s
+/// architecture (no context input, `feature_dim` outputs) applied to the
+/// observation and to the goal image, the two feature vectors and the
+/// context code (`frame_c`, `[T, dc]`) concatenated into an MLP with tanh
+/// out, all regressed jointly on `a_t` with hindsight goals uniform in
+/// `t+1..=last` of the trajectory (redrawn every epoch).
+fn train_visual(
+    ds: &Dataset,
+    cfg: &VisualBcConfig,
+    split: &Split,
+    feature_dim: usize,
+    frame_c: Option<&Tensor>,
+    progress: Progress,
+) -> Result<VisualOutcome> {
+    let st = &cfg.stage;
+    torch_seed(cfg.seed, ElastStream::VisualBc);
+    let mut rng = stream(cfg.seed, ElastStream::VisualBc);
+    let size = ds.meta.image_size;
+    let da = ds.meta.action_dim;
+    let dc = frame_c.map_or(0, |c| c.size()[1] as usize);
+    let vs = VarStore::new(Device::Cpu);
+    let mut enc = Encoder::new(&(vs.root() / "encoder"), size, feature_dim, 0)?;
+    let mut dims = vec![2 * feature_dim + dc];
+    dims.extend(std::iter::repeat_n(cfg.mlp_width, cfg.mlp_layers));
+    dims.push(da);
+    let mut head = MlpNet::new(&(vs.root() / "head"), 1, &dims, OutAct::Tanh);
+    // The encoder sees each image minus the mean training frame: the walls
+    // and background cancel and what is left is mostly the agent. Without
+    // it the features of all frames share a large common part, the data-
+    // dependent initialisation below amplifies it, and the first optimiser
+    // steps move it far enough to saturate the tanh output for good.
+    let input_mean = tch::no_grad(|| -> Result<Tensor> {
+        let mut sum = Tensor::zeros([1, 3, size as i64, size as i64], (Kind::Float, Device::Cpu));
+        for chunk in split.train.chunks(MEAN_CHUNK) {
+            sum += data::frames(ds, chunk, true)?.sum_dim_intlist(0, true, Kind::Float);
+        }
+        Ok(sum / split.train.len().max(1) as f64)
+    })?;
+    {
+        let mut probe = split.train.clone();
+        probe.shuffle(&mut stream(cfg.seed, ElastStream::VisualBcProbe));
+        probe.truncate(256);
+        let x = data::frames(ds, &probe, true)? - &input_mean;
+        enc.spread_latents(&x, None);
+    }
+    // Features start centred with std 0.3 (spread_latents); the head sees
+    // them at unit scale. Context codes (tanh) are only centred.
+    let f = (Kind::Float, Device::Cpu);
+    let c_mean = match frame_c {
+        Some(fc) => fc
+            .index_select(0, &data::index_tensor(&split.train))
+            .mean_dim(0, false, Kind::Float),
+        None => Tensor::zeros([0], f),
+    };
+    let in_mean = Tensor::cat(&[Tensor::zeros([2 * feature_dim as i64], f), c_mean], 0);
+    let in_std = Tensor::cat(
+        &[
+            Tensor::full([2 * feature_dim as i64], 0.3, f),
+            Tensor::ones([dc as i64], f),
+        ],
+        0,
+    );
+    head.set_normalization(&in_mean, &in_std, None);
+    let actions = data::actions(ds);
+    let last = data::episode_last(ds);
+    let precision = cfg.precision;
+    let predict = |enc: &Encoder, head: &MlpNet, idx: &[usize], goal: &[usize]| {
+        let b = idx.len() as i64;
+        let mut all = idx.to_vec();
+        all.extend_from_slice(goal);
+        // Channels-last, as the encoder stage (oneDNN is fastest on it).
+        let x = data::frames(ds, &all, false)? - &input_mean;
+        let feat = enc.forward(&x, None, precision);
+        let mut parts = vec![feat.narrow(0, 0, b), feat.narrow(0, b, b)];
+        let it = data::index_tensor(idx);
+        if let Some(fc) = frame_c {
+            parts.push(fc.index_select(0, &it));
+        }
+        let pred = head.forward1(&Tensor::cat(&parts, 1));
+        Ok::<_, LearnError>((pred, actions.index_select(0, &it)))
+    };
+    let mut vrng = stream(cfg.seed, ElastStream::VisualBcVal);
+    let vgoal: Vec<usize> = split
+        .val
+        .iter()
+        .map(|&t| hindsight_goal(&last, t, &mut vrng))
+        .collect();
+    let vy = actions.index_select(0, &data::index_tensor(&split.val));
+    let zero_mse = scalar(&vy.square().mean(Kind::Float));
+    let mut order = split.train.clone();
+    let b = st.batch_size.min(order.len());
+    let steps = order.len() / b;
+    let report = run_stage(
+        Stage {
+            name: VISUAL_STAGE,
+            cfg: st,
+            steps_per_epoch: steps,
+            restore: Restore::Trainable,
+        },
+        &vs,
+        progress,
+        |opt, bar| {
+            order.shuffle(&mut rng);
+            let mut mean = Mean::default();
+            let t0 = std::time::Instant::now();
+            let mut images = 0usize;
+            for idx in order.chunks_exact(b) {
+                let goal: Vec<usize> = idx
+                    .iter()
+                    .map(|&t| hindsight_goal(&last, t, &mut rng))
+                    .collect();
+                let (pred, y) = predict(&enc, &head, idx, &goal)?;
+                let loss = pred.mse_loss(&y, tch::Reduction::Mean);
+                opt.backward_step(&loss);
+                images += 2 * idx.len();
+                mean.add(&[("loss", scalar(&loss))]);
+                bar.inc(1);
+            }
+            let mut m = mean.finish();
+            m.insert(
+                "images_per_s".into(),
+                images as f64 / t0.elapsed().as_secs_f64(),
+            );
+            Ok(m)
+        },
+        |_| {
+            let (mut sq, mut dot, mut n) = (0.0, 0.0, 0usize);
+            for (idx, goal) in split.val.chunks(256).zip(vgoal.chunks(256)) {
+                let (pred, y) = predict(&enc, &head, idx, goal)?;
+                sq += scalar(&(&pred - &y).square().sum(Kind::Float));
+                dot += scalar(&Tensor::cosine_similarity(&pred, &y, 1, 1e-8).sum(Kind::Float));
+                n += idx.len();
+            }
+            let n = n.max(1) as f64;
+            Ok(Metrics::from([
+                ("loss".to_string(), sq / (n * da as f64)),
+                ("cos".to_string(), dot / n),
+                ("zero_action_mse".to_string(), zero_mse),
+            ]))
+        },
+    )?;
+    let throughput = median_train(&report, "images_per_s");
+    head.fold();
+    Ok(VisualOutcome {
+        input_mean,
+        encoder: enc,
+        head,
+        report,
+        images_per_second: throughput,
+    })
+}
+
+/// What training the Visual-BC baseline did (its `metrics.json`).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct VisualBcReport {
+    /// Env of the dataset.
+    pub env: String,
+    /// elast version.
+    pub elast_version: String,
+    /// The configuration used.
+    pub config: VisualBcConfig,
+    /// Frames in the dataset.
+    pub frames: usize,
+    /// Training / validation trajectories.
+    pub episodes_train: usize,
+    /// Validation trajectories.
+    pub episodes_val: usize,
+    /// Training transitions.
+    pub transitions_train: usize,
+    /// Validation transitions.
+    pub transitions_val: usize,
+    /// Encoder output width per image.
+    pub feature_dim: usize,
+    /// Context width (0 without context).
+    pub context_dim: usize,
+    /// Where `c` came from: `none`, `trained` (its own autoencoder) or
+    /// `elast-model` (the ELAST model's autoencoder).
+    pub context_source: String,
+    /// The stages run (`context_ae` if trained, `visual_bc`).
+    pub stages: Vec<StageReport>,
+    /// Validation action MSE of the kept epoch (hindsight goals).
+    pub val_mse: f64,
+    /// Validation MSE of predicting zero actions (the floor to beat).
+    pub val_zero_action_mse: f64,
+    /// Mean cosine between predicted and true validation actions.
+    pub val_cos: f64,
+    /// Median training throughput (images per second; two per sample).
+    pub images_per_second: f64,
+    /// Wall time of the whole training.
+    pub total_seconds: f64,
+    /// Peak resident memory of the process so far (MiB).
+    pub peak_rss_mib: f64,
+}
+
+/// A trained Visual-BC model and how it was made.
+#[derive(Debug)]
+pub struct VisualBcTrained {
+    /// The model.
+    pub model: VisualBcModel,
+    /// The report.
+    pub report: VisualBcReport,
+}
+
+/// A copy of `ae` (own tensors).
+fn copy_context_ae(ae: &ContextAe) -> Result<ContextAe> {
+    let vs = VarStore::new(Device::Cpu);
+    let mut copy = ContextAe::new(&(vs.root() / "context_ae"), ae.image_size(), ae.dim())?;
+    let tensors: HashMap<String, Tensor> = ae
+        .named_tensors("context_ae")
+        .into_iter()
+        .map(|(n, t)| (n, t.detach().copy()))
+        .collect();
+    copy.load("context_ae", &tensors)?;
+    Ok(copy)
+}
+
+/// Trains the Visual-BC baseline on `ds`.
+///
+/// Context envs need the code `c` of each scene: with `context_from` (the
+/// ELAST model trained on the same dataset) its context autoencoder is
+/// copied into this model, so both methods see the same `c`; without it an
+/// autoencoder is trained here as ELAST's training does
+/// (`cfg.context`). `context_from` is ignored for envs without context.
+pub fn train_visual_bc(
+    ds: &Dataset,
+    cfg: &VisualBcConfig,
+    context_from: Option<&LearnedModel>,
+    progress: Progress,
+) -> Result<VisualBcTrained> {
+    cfg.validate()?;
+    data::check_dataset(ds)?;
+    if let Some(n) = cfg.threads {
+        tch::set_num_threads(n as i32);
+    }
+    let t0 = Instant::now();
+    let meta = &ds.meta;
+    let feature_dim = match cfg.feature_dim {
+        Some(d) => d,
+        None => crate::common::data::env_for(meta)?.latent_dim(),
+    };
+    let mut stages = Vec::new();
+    let (context_ae, codes, context_source) = if meta.context_dim > 0 {
+        match context_from.and_then(|m| m.context_autoencoder().map(|ae| (m, ae))) {
+            Some((m, ae)) => {
+                m.check_fits(meta)?;
+                let ae = copy_context_ae(ae)?;
+                let x = images_to_tensor(&ds.context_images, meta.image_size, true)?;
+                let codes = tch::no_grad(|| ae.encode(&x)).detach();
+                (Some(ae), Some(codes), "elast-model")
+            }
+            None => {
+                let tc = TrainConfig {
+                    seed: cfg.seed,
+                    context: cfg.context.clone(),
+                    ..TrainConfig::full()
+                };
+                let (ae, codes, report) = crate::elast::train::train_context(ds, &tc, progress)?;
+                stages.push(report);
+                (Some(ae), Some(codes), "trained")
+            }
+        }
+    } else {
+        (None, None, "none")
+    };
+    let dc = codes.as_ref().map_or(0, |c| c.size()[1] as usize);
+    let frame_c = codes
+        .as_ref()
+        .map(|c| c.index_select(0, &data::context_ids(ds)));
+    let split = data::split(
+        ds,
+        cfg.val_fraction,
+        &mut stream(cfg.seed, ElastStream::Split),
+    )?;
+    let VisualOutcome {
+        input_mean,
+        encoder,
+        head,
+        report,
+        images_per_second,
+    } = train_visual(ds, cfg, &split, feature_dim, frame_c.as_ref(), progress)?;
+    let best = report.best().cloned().unwrap_or_default();
+    stages.push(report);
+    let context_codes = codes
+        .as_ref()
+        .map(tensor_to_vec)
+        .transpose()?
+        .unwrap_or_default();
+    let vmeta = VisualBcMeta {
+        env: meta.env.clone(),
+        layout: meta.layout.clone(),
+        action_dim: meta.action_dim,
+        context_dim: dc,
+        image_size: meta.image_size,
+        feature_dim,
+        config: cfg.clone(),
+        elast_version: crate::VERSION.to_string(),
+    };
+    let model =
+        VisualBcModel::from_parts(vmeta, input_mean, encoder, head, context_ae, context_codes)?;
+    let get = |k: &str| best.get(k).copied().unwrap_or(f64::NAN);
+    let report = VisualBcReport {
+        env: meta.env.clone(),
+        elast_version: crate::VERSION.to_string(),
+        config: cfg.clone(),
+        frames: ds.len(),
+        episodes_train: split.train_episodes.len(),
+        episodes_val: split.val_episodes.len(),
+        transitions_train: split.train.len(),
+        transitions_val: split.val.len(),
+        feature_dim,
+        context_dim: dc,
+        context_source: context_source.into(),
+        stages,
+        val_mse: get("loss"),
+        val_zero_action_mse: get("zero_action_mse"),
+        val_cos: get("cos"),
+        images_per_second,
+        total_seconds: t0.elapsed().as_secs_f64(),
+        peak_rss_mib: peak_rss_mib(),
+    };
+    Ok(VisualBcTrained { model, report })
+}
+
+/// [`train_visual_bc`], then writes `out_dir/model.safetensors` and
+/// `out_dir/metrics.json` (each atomically).
+pub fn train_visual_bc_to_dir(
+    ds: &Dataset,
+    cfg: &VisualBcConfig,
+    context_from: Option<&LearnedModel>,
+    out_dir: &Path,
+    progress: Progress,
+) -> Result<VisualBcTrained> {
+    create_dir(out_dir)?;
+    let trained = train_visual_bc(ds, cfg, context_from, progress)?;
+    write_json(&out_dir.join(crate::METRICS_FILE), &trained.report)?;
+    // Last: a checkpoint on disk means the training finished.
+    trained.model.save(out_dir.join(crate::MODEL_FILE))?;
+    Ok(trained)
+}
