@@ -168,3 +168,45 @@ fn env_named(env: &str, layout: Option<&str>, size: usize) -> Result<Box<dyn Env
         None => Ok(elast_sim::make_env(env, None, size)?),
     }
 }
+
+/// Checks `ds` for training and sets libtorch's intra-op threads (`None`:
+/// its default).
+pub(crate) fn prepare(ds: &Dataset, threads: Option<usize>) -> Result<()> {
+    check_dataset(ds)?;
+    if let Some(n) = threads {
+        tch::set_num_threads(n as i32);
+    }
+    Ok(())
+}
+
+/// The split of ELAST, CPC-BC and Visual-BC: one seed holds out the same
+/// trajectories for all three.
+pub(crate) fn elast_split(ds: &Dataset, val_fraction: f64, seed: u64) -> Result<Split> {
+    split(
+        ds,
+        val_fraction,
+        &mut crate::common::seed::stream(seed, crate::common::seed::ElastStream::Split),
+    )
+}
+
+/// The latent width: `configured`, else the env's.
+pub(crate) fn latent_width(configured: Option<usize>, meta: &DatasetMeta) -> Result<usize> {
+    match configured {
+        Some(d) => Ok(d),
+        None => Ok(env_for(meta)?.latent_dim()),
+    }
+}
+
+/// Per-frame context codes `[T, dc]` from per-context `codes` `[C, dc]`.
+pub(crate) fn frame_codes(codes: &Tensor, ds: &Dataset) -> Tensor {
+    codes.index_select(0, &context_ids(ds))
+}
+
+/// Up to 256 frames of `train` in a random order, for the data-dependent
+/// initialisation of an encoder.
+pub(crate) fn probe(train: &[usize], rng: &mut ChaCha8Rng) -> Vec<usize> {
+    let mut probe = train.to_vec();
+    probe.shuffle(rng);
+    probe.truncate(256);
+    probe
+}

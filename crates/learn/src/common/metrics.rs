@@ -53,3 +53,8 @@ pub(crate) fn median_train(report: &super::stage::StageReport, key: &str) -> f64
             .collect::<Vec<_>>(),
     )
 }
+
+/// Metrics from name / value pairs.
+pub(crate) fn metrics(items: &[(&str, f64)]) -> Metrics {
+    items.iter().map(|(k, v)| ((*k).to_string(), *v)).collect()
+}

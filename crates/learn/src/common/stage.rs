@@ -9,7 +9,7 @@ use serde::{Deserialize, Serialize};
 use tch::Tensor;
 use tch::nn::{self, OptimizerConfig, VarStore};
 
-use super::metrics::{Metrics, fmt_metrics};
+use super::metrics::{Mean, Metrics, fmt_metrics};
 use crate::config::StageConfig;
 use crate::error::{LearnError, Result};
 use crate::progress::Progress;
@@ -169,4 +169,33 @@ pub(crate) fn run_stage(
         stopped_early,
         seconds: t0.elapsed().as_secs_f64(),
     })
+}
+
+/// One batch's loss and the metrics to average over the epoch (`loss`
+/// among them).
+pub(crate) type BatchOut = (Tensor, Vec<(&'static str, f64)>);
+
+/// The body of a training epoch: an Adam step on each batch's loss (from
+/// `step`), the metrics averaged over the batches.
+pub(crate) fn train_batches<B>(
+    opt: &mut nn::Optimizer,
+    bar: &ProgressBar,
+    batches: impl IntoIterator<Item = B>,
+    mut step: impl FnMut(B) -> Result<BatchOut>,
+) -> Result<Metrics> {
+    let mut mean = Mean::default();
+    for b in batches {
+        let (loss, metrics) = step(b)?;
+        opt.backward_step(&loss);
+        mean.add(&metrics);
+        bar.inc(1);
+    }
+    Ok(mean.finish())
+}
+
+/// A stage's batch order (to be shuffled every epoch), batch size (at most
+/// the number of items) and steps per epoch (the remainder is dropped).
+pub(crate) fn batch_plan(items: &[usize], batch_size: usize) -> (Vec<usize>, usize, usize) {
+    let b = batch_size.min(items.len());
+    (items.to_vec(), b, items.len() / b)
 }

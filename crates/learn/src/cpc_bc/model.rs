@@ -14,7 +14,7 @@ use elast_plan::mlp::{Mlp, MlpScratch};
 use tch::Tensor;
 use tch::nn::VarStore;
 
-use crate::common::nets::{MlpNet, OutAct};
+use crate::common::nets::{MlpNet, OutAct, mlp_widths};
 use crate::error::{LearnError, Result};
 
 /// Tensor prefix (and training stage name) of the goal-conditioned policy.
@@ -137,9 +137,12 @@ impl GoalPolicy {
         if !tensors.keys().any(|k| k.starts_with(&prefix)) {
             return Ok(None);
         }
-        let mut widths = vec![2 * dims.latent + dims.context];
-        widths.extend(std::iter::repeat_n(dims.mlp_width, dims.mlp_layers));
-        widths.push(dims.action);
+        let widths = mlp_widths(
+            2 * dims.latent + dims.context,
+            dims.mlp_layers,
+            dims.mlp_width,
+            dims.action,
+        );
         let vs = VarStore::new(tch::Device::Cpu);
         let mut net = MlpNet::new(&(vs.root() / GOAL_POLICY_PREFIX), 1, &widths, OutAct::Tanh);
         net.load(GOAL_POLICY_PREFIX, tensors)?;

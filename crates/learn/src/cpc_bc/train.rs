@@ -7,21 +7,18 @@
 
 use elast_sim::dataset::Dataset;
 use rand::RngExt;
-use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
-use tch::nn::VarStore;
-use tch::{Device, Kind, Tensor};
+use tch::Tensor;
 
 use super::model::GOAL_POLICY_PREFIX;
 use crate::common::data;
-use crate::common::metrics::{Mean, Metrics, scalar};
-use crate::common::nets::{MlpNet, OutAct};
-use crate::common::seed::{ElastStream, stream, torch_seed};
-use crate::common::stage::{Restore, Stage, StageReport, run_stage};
+use crate::common::nets::MlpNet;
+use crate::common::seed::ElastStream;
+use crate::common::stage::StageReport;
 use crate::config::TrainConfig;
-use crate::elast::latents::{Latents, encode_frames};
+use crate::elast::latents::Latents;
 use crate::elast::model::LearnedModel;
-use crate::elast::train::mlp_dims;
+use crate::elast::train::policy::{LatentPolicy, train_latent_policy};
 use crate::error::{LearnError, Result};
 use crate::progress::Progress;
 
@@ -41,69 +38,15 @@ pub(crate) fn train_bc_policy(
     lat: &Latents,
     progress: Progress,
 ) -> Result<(MlpNet, StageReport)> {
-    let st = &cfg.bc_policy;
-    torch_seed(cfg.seed, ElastStream::GoalPolicy);
-    let mut rng = stream(cfg.seed, ElastStream::GoalPolicy);
-    let (d, da, dc) = (lat.d, lat.a.size()[1] as usize, lat.dc);
-    let vs = VarStore::new(Device::Cpu);
-    let mut net = MlpNet::new(
-        &(vs.root() / GOAL_POLICY_PREFIX),
-        1,
-        &mlp_dims(cfg, 2 * d + dc, da),
-        OutAct::Tanh,
-    );
-    let (in_mean, in_std) = lat.pair_normalization();
-    net.set_normalization(&in_mean, &in_std, None);
-    let io = |idx: &[usize], other: &[usize]| lat.pair_io(idx, other);
-    let mut vrng = stream(cfg.seed, ElastStream::GoalPolicyVal);
-    let vgoal: Vec<usize> = lat
-        .val
-        .iter()
-        .map(|&t| hindsight_goal(&lat.last, t, &mut vrng))
-        .collect();
-    let (vx, vy) = io(&lat.val, &vgoal);
-    // What predicting no action at all scores (the floor a policy that
-    // learned nothing about the goal sits near).
-    let zero_mse = scalar(&vy.square().mean(Kind::Float));
-    let mut order = lat.train.clone();
-    let b = st.batch_size.min(order.len());
-    let steps = order.len() / b;
-    let report = run_stage(
-        Stage {
-            name: STAGE,
-            cfg: st,
-            steps_per_epoch: steps,
-            restore: Restore::Trainable,
-        },
-        &vs,
-        progress,
-        |opt, bar| {
-            order.shuffle(&mut rng);
-            let mut mean = Mean::default();
-            for idx in order.chunks_exact(b) {
-                // Goals are redrawn every epoch.
-                let goal: Vec<usize> = idx
-                    .iter()
-                    .map(|&t| hindsight_goal(&lat.last, t, &mut rng))
-                    .collect();
-                let (x, y) = io(idx, &goal);
-                let loss = net.forward1(&x).mse_loss(&y, tch::Reduction::Mean);
-                opt.backward_step(&loss);
-                mean.add(&[("loss", scalar(&loss))]);
-                bar.inc(1);
-            }
-            Ok(mean.finish())
-        },
-        |_| {
-            let loss = net.forward1(&vx).mse_loss(&vy, tch::Reduction::Mean);
-            Ok(Metrics::from([
-                ("loss".to_string(), scalar(&loss)),
-                ("zero_action_mse".to_string(), zero_mse),
-            ]))
-        },
-    )?;
-    net.fold();
-    Ok((net, report))
+    let spec = LatentPolicy {
+        name: STAGE,
+        stage: &cfg.bc_policy,
+        stream: ElastStream::GoalPolicy,
+        val_stream: ElastStream::GoalPolicyVal,
+        target: |t: usize, rng: &mut ChaCha8Rng| hindsight_goal(&lat.last, t, rng),
+        zero_action_mse: true,
+    };
+    train_latent_policy(spec, cfg, lat, progress)
 }
 
 /// Trains the CPC-BC goal policy for a model trained before that stage
@@ -115,13 +58,10 @@ pub fn add_goal_policy(
     ds: &Dataset,
     progress: Progress,
 ) -> Result<StageReport> {
-    data::check_dataset(ds)?;
     model.check_fits(&ds.meta)?;
     let cfg = model.meta().config.clone();
     cfg.validate()?;
-    if let Some(n) = cfg.threads {
-        tch::set_num_threads(n as i32);
-    }
+    data::prepare(ds, cfg.threads)?;
     let dc = model.meta().context_dim;
     let codes = model.context_codes();
     // `None` without context (dc = 0).
@@ -135,18 +75,12 @@ pub fn add_goal_policy(
             )));
         }
         let codes = Tensor::from_slice(codes).view([n_ctx as i64, dc as i64]);
-        Some(codes.index_select(0, &data::context_ids(ds)))
+        Some(data::frame_codes(&codes, ds))
     } else {
         None
     };
-    let split = data::split(
-        ds,
-        cfg.val_fraction,
-        &mut stream(cfg.seed, ElastStream::Split),
-    )?;
-    let actions = data::actions(ds);
-    let z = encode_frames(model.encoder(), ds, frame_c.as_ref())?;
-    let lat = Latents::new(ds, &z, &actions, frame_c.as_ref(), &split);
+    let split = data::elast_split(ds, cfg.val_fraction, cfg.seed)?;
+    let lat = Latents::encode(model.encoder(), ds, frame_c.as_ref(), &split)?;
     let (net, report) = train_bc_policy(&cfg, &lat, progress)?;
     model.set_goal_policy(net)?;
     Ok(report)

@@ -49,6 +49,19 @@ pub(crate) struct Latents {
 }
 
 impl Latents {
+    /// Encodes every frame of `ds` with `enc` (under the per-frame codes
+    /// `frame_c`) and prepares them for training on `split`.
+    pub(crate) fn encode(
+        enc: &Encoder,
+        ds: &Dataset,
+        frame_c: Option<&Tensor>,
+        split: &Split,
+    ) -> Result<Self> {
+        let actions = data::actions(ds);
+        let z = encode_frames(enc, ds, frame_c)?;
+        Ok(Latents::new(ds, &z, &actions, frame_c, split))
+    }
+
     pub(crate) fn new(
         ds: &Dataset,
         z: &Tensor,

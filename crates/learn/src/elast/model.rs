@@ -34,7 +34,9 @@ use tch::{Device, Tensor};
 
 use crate::common::checkpoint::{self, problem as bad};
 use crate::common::meta::{self, Header, MetaReader, MetaWriter};
-use crate::common::nets::{ContextAe, Encoder, MlpNet, OutAct, images_to_tensor, tensor_to_vec};
+use crate::common::nets::{
+    ContextAe, Encoder, MlpNet, OutAct, images_to_tensor, mlp_widths, tensor_to_vec,
+};
 use crate::config::{Precision, TrainConfig};
 use crate::error::{LearnError, Result};
 
@@ -191,12 +193,7 @@ impl TorchNets {
     fn new(meta: &ModelMeta, vs: &VarStore) -> Self {
         let cfg = &meta.config;
         let (d, a, c) = (meta.latent_dim, meta.action_dim, meta.context_dim);
-        let dims = |i: usize, o: usize| {
-            let mut v = vec![i];
-            v.extend(std::iter::repeat_n(cfg.mlp_width, cfg.mlp_layers));
-            v.push(o);
-            v
-        };
+        let dims = |i: usize, o: usize| mlp_widths(i, cfg.mlp_layers, cfg.mlp_width, o);
         let root = vs.root();
         TorchNets {
             forward: MlpNet::new(

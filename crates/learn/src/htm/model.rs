@@ -27,7 +27,7 @@ use super::nets::{Cvae, Energy, image_bytes, unit_images};
 use crate::common::checkpoint;
 use crate::common::io::write_atomic;
 use crate::common::meta::{self, Header, MetaReader, MetaWriter};
-use crate::common::nets::{MlpNet, OutAct, tensor_to_vec};
+use crate::common::nets::{MlpNet, OutAct, mlp_widths, tensor_to_vec};
 use crate::error::{LearnError, Result};
 
 /// `elast.kind` of an HTM checkpoint.
@@ -152,9 +152,12 @@ impl HtmNets {
             meta.context,
         );
         let actor_vs = VarStore::new(Device::Cpu);
-        let mut dims = vec![2 * c.latent_dim];
-        dims.extend(std::iter::repeat_n(c.actor_width, c.actor_layers));
-        dims.push(meta.action_dim);
+        let dims = mlp_widths(
+            2 * c.latent_dim,
+            c.actor_layers,
+            c.actor_width,
+            meta.action_dim,
+        );
         let actor = MlpNet::new(&(actor_vs.root() / "actor"), 1, &dims, OutAct::Tanh);
         HtmNets {
             cvae_vs,

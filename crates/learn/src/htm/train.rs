@@ -23,9 +23,9 @@ use super::{HTM_METRICS_FILE, HTM_MODEL_FILE, HtmConfig};
 use crate::common::data;
 use crate::common::io::{create_dir, write_json};
 use crate::common::memory::peak_rss_mib;
-use crate::common::metrics::{Mean, Metrics, median_train, scalar};
+use crate::common::metrics::{Mean, Metrics, median_train, metrics, scalar};
 use crate::common::seed::{HtmStream, stream, torch_seed};
-use crate::common::stage::{Restore, Stage, StageReport, run_stage};
+use crate::common::stage::{Restore, Stage, StageReport, batch_plan, run_stage, train_batches};
 use crate::error::{LearnError, Result};
 use crate::progress::Progress;
 
@@ -421,25 +421,22 @@ fn train_cvae(
         progress,
         |opt, bar| {
             order.shuffle(&mut rng);
-            let mut mean = Mean::default();
             let began = Instant::now();
-            for idx in order.chunks_exact(b) {
+            let mut m = train_batches(opt, bar, order.chunks_exact(b), |idx| {
                 let x = gather(&ds.frames, size, idx)?;
                 let c = ctx.select(idx, false);
                 let eps = Tensor::randn([b as i64, d], (Kind::Float, Device::Cpu));
                 step.set(step.get() + 1);
                 let beta = beta_at(step.get());
                 let l = cvae.loss(&x, c.as_ref(), &eps, beta, true);
-                opt.backward_step(&l.loss);
-                mean.add(&[
+                let m = vec![
                     ("loss", scalar(&l.loss)),
                     ("bce", scalar(&l.bce)),
                     ("kl", scalar(&l.kl)),
                     ("beta", beta),
-                ]);
-                bar.inc(1);
-            }
-            let mut m = mean.finish();
+                ];
+                Ok((l.loss, m))
+            })?;
             m.insert(
                 "images_per_s".into(),
                 (steps * b) as f64 / began.elapsed().as_secs_f64().max(1e-9),
@@ -533,6 +530,16 @@ struct EnergyBatch {
     loss: Tensor,
     top1: Tensor,
     pairwise: Tensor,
+}
+
+impl EnergyBatch {
+    fn metrics(&self) -> Vec<(&'static str, f64)> {
+        vec![
+            ("loss", scalar(&self.loss)),
+            ("top1", scalar(&self.top1)),
+            ("pairwise", scalar(&self.pairwise)),
+        ]
+    }
 }
 
 struct EnergyOutcome {
@@ -736,29 +743,19 @@ fn train_energy(
         progress,
         |opt, bar| {
             let pool = draw_pool(cvae, ctx, pool_size, &mut rng)?;
-            let mut mean = Mean::default();
-            for idx in energy_batches(&split.train, ctx, b, groups, &mut rng) {
+            let order = energy_batches(&split.train, ctx, b, groups, &mut rng);
+            train_batches(opt, bar, order, |idx| {
                 let r = data.batch(energy, &idx, &pool, &real_train, &mut rng, true)?;
-                opt.backward_step(&r.loss);
-                mean.add(&[
-                    ("loss", scalar(&r.loss)),
-                    ("top1", scalar(&r.top1)),
-                    ("pairwise", scalar(&r.pairwise)),
-                ]);
-                bar.inc(1);
-            }
-            Ok(mean.finish())
+                let m = r.metrics();
+                Ok((r.loss, m))
+            })
         },
         |_| {
             let mut r = ChaCha8Rng::seed_from_u64(val_seed);
             let mut mean = Mean::default();
             for idx in &val_batches {
                 let v = data.batch(energy, idx, &val_pool, &real_val, &mut r, false)?;
-                mean.add(&[
-                    ("loss", scalar(&v.loss)),
-                    ("top1", scalar(&v.top1)),
-                    ("pairwise", scalar(&v.pairwise)),
-                ]);
+                mean.add(&v.metrics());
             }
             Ok(mean.finish())
         },
@@ -800,9 +797,7 @@ fn train_actor(
     let (std, mean) = x_tr.std_mean_dim(0, true, false);
     actor.set_normalization(&mean, &std, None);
     let (vx, vy) = io(&split.val);
-    let mut order = split.train.clone();
-    let b = st.batch_size.min(order.len());
-    let steps = order.len() / b;
+    let (mut order, b, steps) = batch_plan(&split.train, st.batch_size);
     let report = run_stage(
         Stage {
             name: "htm-actor",
@@ -814,19 +809,16 @@ fn train_actor(
         progress,
         |opt, bar| {
             order.shuffle(&mut rng);
-            let mut m = Mean::default();
-            for idx in order.chunks_exact(b) {
+            train_batches(opt, bar, order.chunks_exact(b), |idx| {
                 let (x, y) = io(idx);
                 let loss = actor.forward1(&x).mse_loss(&y, tch::Reduction::Mean);
-                opt.backward_step(&loss);
-                m.add(&[("loss", scalar(&loss))]);
-                bar.inc(1);
-            }
-            Ok(m.finish())
+                let l = scalar(&loss);
+                Ok((loss, vec![("loss", l)]))
+            })
         },
         |_| {
             let loss = actor.forward1(&vx).mse_loss(&vy, tch::Reduction::Mean);
-            Ok(Metrics::from([("loss".to_string(), scalar(&loss))]))
+            Ok(metrics(&[("loss", scalar(&loss))]))
         },
     )?;
     actor.fold();

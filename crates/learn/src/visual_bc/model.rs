@@ -13,7 +13,9 @@ use super::config::VisualBcConfig;
 use crate::common::checkpoint;
 use crate::common::io::write_atomic;
 use crate::common::meta::{self, Header, MetaReader, MetaWriter};
-use crate::common::nets::{ContextAe, Encoder, MlpNet, OutAct, images_to_tensor, tensor_to_vec};
+use crate::common::nets::{
+    ContextAe, Encoder, MlpNet, OutAct, images_to_tensor, mlp_widths, tensor_to_vec,
+};
 use crate::config::Precision;
 use crate::error::{LearnError, Result};
 
@@ -324,9 +326,12 @@ impl VisualBcModel {
         let mut encoder = Encoder::new(&(&root / "encoder"), meta.image_size, meta.feature_dim, 0)?;
         encoder.load("encoder", &tensors).map_err(in_file)?;
         let c = &meta.config;
-        let mut dims = vec![2 * meta.feature_dim + meta.context_dim];
-        dims.extend(std::iter::repeat_n(c.mlp_width, c.mlp_layers));
-        dims.push(meta.action_dim);
+        let dims = mlp_widths(
+            2 * meta.feature_dim + meta.context_dim,
+            c.mlp_layers,
+            c.mlp_width,
+            meta.action_dim,
+        );
         let mut head = MlpNet::new(&(&root / HEAD), 1, &dims, OutAct::Tanh);
         head.load(HEAD, &tensors).map_err(in_file)?;
         let (context_ae, codes) =

@@ -16,10 +16,12 @@ use super::model::{VisualBcMeta, VisualBcModel};
 use crate::common::data::{self, Split};
 use crate::common::io::{create_dir, write_json};
 use crate::common::memory::peak_rss_mib;
-use crate::common::metrics::{Mean, Metrics, median_train, scalar};
-use crate::common::nets::{ContextAe, Encoder, MlpNet, OutAct, images_to_tensor, tensor_to_vec};
+use crate::common::metrics::{median_train, metrics, scalar};
+use crate::common::nets::{
+    ContextAe, Encoder, MlpNet, OutAct, images_to_tensor, mlp_widths, tensor_to_vec,
+};
 use crate::common::seed::{ElastStream, stream, torch_seed};
-use crate::common::stage::{Restore, Stage, StageReport, run_stage};
+use crate::common::stage::{Restore, Stage, StageReport, batch_plan, run_stage, train_batches};
 use crate::config::TrainConfig;
 use crate::cpc_bc::train::hindsight_goal;
 use crate::elast::model::LearnedModel;
@@ -69,9 +71,7 @@ fn train_visual(
     let dc = frame_c.map_or(0, |c| c.size()[1] as usize);
     let vs = VarStore::new(Device::Cpu);
     let mut enc = Encoder::new(&(vs.root() / "encoder"), size, feature_dim, 0)?;
-    let mut dims = vec![2 * feature_dim + dc];
-    dims.extend(std::iter::repeat_n(cfg.mlp_width, cfg.mlp_layers));
-    dims.push(da);
+    let dims = mlp_widths(2 * feature_dim + dc, cfg.mlp_layers, cfg.mlp_width, da);
     let mut head = MlpNet::new(&(vs.root() / "head"), 1, &dims, OutAct::Tanh);
     // The encoder sees each image minus the mean training frame: the walls
     // and background cancel and what is left is mostly the agent. Without
@@ -86,9 +86,10 @@ fn train_visual(
         Ok(sum / split.train.len().max(1) as f64)
     })?;
     {
-        let mut probe = split.train.clone();
-        probe.shuffle(&mut stream(cfg.seed, ElastStream::VisualBcProbe));
-        probe.truncate(256);
+        let probe = data::probe(
+            &split.train,
+            &mut stream(cfg.seed, ElastStream::VisualBcProbe),
+        );
         let x = data::frames(ds, &probe, true)? - &input_mean;
         enc.spread_latents(&x, None);
     }
@@ -136,9 +137,7 @@ fn train_visual(
         .collect();
     let vy = actions.index_select(0, &data::index_tensor(&split.val));
     let zero_mse = scalar(&vy.square().mean(Kind::Float));
-    let mut order = split.train.clone();
-    let b = st.batch_size.min(order.len());
-    let steps = order.len() / b;
+    let (mut order, b, steps) = batch_plan(&split.train, st.batch_size);
     let report = run_stage(
         Stage {
             name: VISUAL_STAGE,
@@ -150,22 +149,19 @@ fn train_visual(
         progress,
         |opt, bar| {
             order.shuffle(&mut rng);
-            let mut mean = Mean::default();
             let t0 = std::time::Instant::now();
             let mut images = 0usize;
-            for idx in order.chunks_exact(b) {
+            let mut m = train_batches(opt, bar, order.chunks_exact(b), |idx| {
                 let goal: Vec<usize> = idx
                     .iter()
                     .map(|&t| hindsight_goal(&last, t, &mut rng))
                     .collect();
                 let (pred, y) = predict(&enc, &head, idx, &goal)?;
                 let loss = pred.mse_loss(&y, tch::Reduction::Mean);
-                opt.backward_step(&loss);
                 images += 2 * idx.len();
-                mean.add(&[("loss", scalar(&loss))]);
-                bar.inc(1);
-            }
-            let mut m = mean.finish();
+                let l = scalar(&loss);
+                Ok((loss, vec![("loss", l)]))
+            })?;
             m.insert(
                 "images_per_s".into(),
                 images as f64 / t0.elapsed().as_secs_f64(),
@@ -181,10 +177,10 @@ fn train_visual(
                 n += idx.len();
             }
             let n = n.max(1) as f64;
-            Ok(Metrics::from([
-                ("loss".to_string(), sq / (n * da as f64)),
-                ("cos".to_string(), dot / n),
-                ("zero_action_mse".to_string(), zero_mse),
+            Ok(metrics(&[
+                ("loss", sq / (n * da as f64)),
+                ("cos", dot / n),
+                ("zero_action_mse", zero_mse),
             ]))
         },
     )?;
@@ -277,16 +273,10 @@ pub fn train_visual_bc(
     progress: Progress,
 ) -> Result<VisualBcTrained> {
     cfg.validate()?;
-    data::check_dataset(ds)?;
-    if let Some(n) = cfg.threads {
-        tch::set_num_threads(n as i32);
-    }
+    data::prepare(ds, cfg.threads)?;
     let t0 = Instant::now();
     let meta = &ds.meta;
-    let feature_dim = match cfg.feature_dim {
-        Some(d) => d,
-        None => crate::common::data::env_for(meta)?.latent_dim(),
-    };
+    let feature_dim = data::latent_width(cfg.feature_dim, meta)?;
     let mut stages = Vec::new();
     let (context_ae, codes, context_source) = if meta.context_dim > 0 {
         match context_from.and_then(|m| m.context_autoencoder().map(|ae| (m, ae))) {
@@ -312,14 +302,8 @@ pub fn train_visual_bc(
         (None, None, "none")
     };
     let dc = codes.as_ref().map_or(0, |c| c.size()[1] as usize);
-    let frame_c = codes
-        .as_ref()
-        .map(|c| c.index_select(0, &data::context_ids(ds)));
-    let split = data::split(
-        ds,
-        cfg.val_fraction,
-        &mut stream(cfg.seed, ElastStream::Split),
-    )?;
+    let frame_c = codes.as_ref().map(|c| data::frame_codes(c, ds));
+    let split = data::elast_split(ds, cfg.val_fraction, cfg.seed)?;
     let VisualOutcome {
         input_mean,
         encoder,

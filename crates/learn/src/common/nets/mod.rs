@@ -80,3 +80,11 @@ fn copy_named(dst: &[(String, Tensor)], tensors: &HashMap<String, Tensor>) -> Re
     }
     Ok(())
 }
+
+/// Layer widths of an MLP: `din`, `layers` hidden layers of `width`, `dout`.
+pub fn mlp_widths(din: usize, layers: usize, width: usize, dout: usize) -> Vec<usize> {
+    let mut v = vec![din];
+    v.extend(std::iter::repeat_n(width, layers));
+    v.push(dout);
+    v
+}

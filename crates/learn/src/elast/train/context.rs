@@ -7,10 +7,10 @@ use tch::{Device, Tensor};
 
 use super::batches;
 use crate::common::data;
-use crate::common::metrics::{Mean, Metrics, scalar};
+use crate::common::metrics::{metrics, scalar};
 use crate::common::nets::{ContextAe, images_to_tensor};
 use crate::common::seed::{ElastStream, SCENE_SALT, stream, torch_seed};
-use crate::common::stage::{Restore, Stage, StageReport, run_stage};
+use crate::common::stage::{Restore, Stage, StageReport, run_stage, train_batches};
 use crate::config::TrainConfig;
 use crate::error::{LearnError, Result};
 use crate::progress::Progress;
@@ -82,19 +82,18 @@ pub fn train_context(
         progress,
         |opt, bar| {
             train_idx.shuffle(&mut rng);
-            let mut mean = Mean::default();
-            for b in batches(&train_idx, st.batch_size) {
+            train_batches(opt, bar, batches(&train_idx, st.batch_size), |b| {
                 let x = x_all.index_select(0, &data::index_tensor(b));
                 let loss = ae.reconstruction_loss(&x);
-                opt.backward_step(&loss);
-                mean.add(&[("loss", scalar(&loss))]);
-                bar.inc(1);
-            }
-            Ok(mean.finish())
+                let l = scalar(&loss);
+                Ok((loss, vec![("loss", l)]))
+            })
         },
         |_| {
-            let loss = ae.reconstruction_loss(&x_val);
-            Ok(Metrics::from([("loss".to_string(), scalar(&loss))]))
+            Ok(metrics(&[(
+                "loss",
+                scalar(&ae.reconstruction_loss(&x_val)),
+            )]))
         },
     )?;
     let px = size * size * 3;

@@ -5,10 +5,10 @@ use tch::nn::VarStore;
 use tch::{Device, Kind, Tensor};
 
 use super::mlp_dims;
-use crate::common::metrics::{Mean, Metrics, scalar};
+use crate::common::metrics::{metrics, scalar};
 use crate::common::nets::{MlpNet, OutAct};
 use crate::common::seed::{ElastStream, stream, torch_seed};
-use crate::common::stage::{Restore, Stage, StageReport, run_stage};
+use crate::common::stage::{Restore, Stage, StageReport, batch_plan, run_stage, train_batches};
 use crate::config::TrainConfig;
 use crate::elast::latents::Latents;
 use crate::error::Result;
@@ -104,9 +104,7 @@ pub(super) fn train_density(
         [lat.val.len() as i64, nu, d as i64],
         (Kind::Float, Device::Cpu),
     );
-    let mut order = lat.train.clone();
-    let b = st.batch_size.min(order.len());
-    let steps = order.len() / b;
+    let (mut order, b, steps) = batch_plan(&lat.train, st.batch_size);
     let report = run_stage(
         Stage {
             name: "density",
@@ -118,22 +116,19 @@ pub(super) fn train_density(
         progress,
         |opt, bar| {
             order.shuffle(&mut rng);
-            let mut mean = Mean::default();
-            for idx in order.chunks_exact(b) {
+            train_batches(opt, bar, order.chunks_exact(b), |idx| {
                 let (z, z1, c) = pieces(idx);
                 let noise = Tensor::randn([b as i64, nu, d as i64], (Kind::Float, Device::Cpu));
                 let (loss, acc) = nce_loss(&net, &z, &z1, &c, &noise, sigma);
-                opt.backward_step(&loss);
-                mean.add(&[("loss", scalar(&loss)), ("nce_acc", scalar(&acc))]);
-                bar.inc(1);
-            }
-            Ok(mean.finish())
+                let m = vec![("loss", scalar(&loss)), ("nce_acc", scalar(&acc))];
+                Ok((loss, m))
+            })
         },
         |_| {
             let (loss, acc) = nce_loss(&net, &vz, &vz1, &vc, &v_noise, sigma);
-            Ok(Metrics::from([
-                ("loss".to_string(), scalar(&loss)),
-                ("nce_acc".to_string(), scalar(&acc)),
+            Ok(metrics(&[
+                ("loss", scalar(&loss)),
+                ("nce_acc", scalar(&acc)),
             ]))
         },
     )?;

@@ -12,7 +12,7 @@ use crate::common::data::{self, Split};
 use crate::common::metrics::{Mean, scalar};
 use crate::common::nets::{Encoder, MlpNet, OutAct};
 use crate::common::seed::{ElastStream, stream, torch_seed};
-use crate::common::stage::{Restore, Stage, StageReport, run_stage};
+use crate::common::stage::{BatchOut, Restore, Stage, StageReport, run_stage, train_batches};
 use crate::config::{Precision, TrainConfig};
 use crate::error::{LearnError, Result};
 use crate::progress::Progress;
@@ -45,13 +45,9 @@ struct EncoderData<'a> {
 }
 
 impl EncoderData<'_> {
-    /// Loss, InfoNCE, MSE and top-1 of one batch of transitions.
-    fn batch(
-        &self,
-        enc: &Encoder,
-        hf: &MlpNet,
-        idx: &[usize],
-    ) -> Result<(Tensor, Tensor, Tensor, Tensor)> {
+    /// Loss of one batch of transitions, with its metrics (loss, InfoNCE,
+    /// MSE, top-1).
+    fn batch(&self, enc: &Encoder, hf: &MlpNet, idx: &[usize]) -> Result<BatchOut> {
         let b = idx.len() as i64;
         let mut all = idx.to_vec();
         all.extend(idx.iter().map(|t| t + 1));
@@ -78,7 +74,13 @@ impl EncoderData<'_> {
             .sum_dim_intlist(-1, false, Kind::Float)
             .mean(Kind::Float);
         let loss = &nce + &mse * self.mse_weight;
-        Ok((loss, nce, mse, top1))
+        let metrics = vec![
+            ("loss", scalar(&loss)),
+            ("infonce", scalar(&nce)),
+            ("mse", scalar(&mse)),
+            ("top1", scalar(&top1)),
+        ];
+        Ok((loss, metrics))
     }
 }
 
@@ -113,9 +115,10 @@ pub(super) fn train_encoder(
     // each other in any encoder, so the positives are right from the start.
     hf.scale_last_layer(0.0);
     {
-        let mut probe = split.train.clone();
-        probe.shuffle(&mut stream(cfg.seed, ElastStream::EncoderProbe));
-        probe.truncate(256);
+        let probe = data::probe(
+            &split.train,
+            &mut stream(cfg.seed, ElastStream::EncoderProbe),
+        );
         let x = data::frames(ds, &probe, true)?;
         let c = frame_c.map(|fc| fc.index_select(0, &data::index_tensor(&probe)));
         enc.spread_latents(&x, c.as_ref());
@@ -145,22 +148,12 @@ pub(super) fn train_encoder(
         progress,
         |opt, bar| {
             order.shuffle(&mut rng);
-            let mut mean = Mean::default();
             let t = Instant::now();
             let mut pairs = 0usize;
-            for b in batches(&order, st.batch_size) {
-                let (loss, nce, mse, top1) = ed.batch(&enc, &hf, b)?;
-                opt.backward_step(&loss);
+            let mut m = train_batches(opt, bar, batches(&order, st.batch_size), |b| {
                 pairs += b.len();
-                mean.add(&[
-                    ("loss", scalar(&loss)),
-                    ("infonce", scalar(&nce)),
-                    ("mse", scalar(&mse)),
-                    ("top1", scalar(&top1)),
-                ]);
-                bar.inc(1);
-            }
-            let mut m = mean.finish();
+                ed.batch(&enc, &hf, b)
+            })?;
             m.insert(
                 "pairs_per_s".into(),
                 pairs as f64 / t.elapsed().as_secs_f64(),
@@ -170,13 +163,7 @@ pub(super) fn train_encoder(
         |epoch| {
             let mut mean = Mean::default();
             for b in batches(&val_order, val_batch) {
-                let (loss, nce, mse, top1) = ed.batch(&enc, &hf, b)?;
-                mean.add(&[
-                    ("loss", scalar(&loss)),
-                    ("infonce", scalar(&nce)),
-                    ("mse", scalar(&mse)),
-                    ("top1", scalar(&top1)),
-                ]);
+                mean.add(&ed.batch(&enc, &hf, b)?.1);
             }
             let m = mean.finish();
             let (nce, top1) = (m["infonce"], m["top1"]);

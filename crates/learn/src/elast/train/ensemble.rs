@@ -7,10 +7,10 @@ use tch::{Device, Kind, Tensor};
 
 use super::mlp_dims;
 use crate::common::data;
-use crate::common::metrics::{Mean, Metrics, scalar};
+use crate::common::metrics::{metrics, scalar};
 use crate::common::nets::{MlpNet, OutAct};
 use crate::common::seed::{ElastStream, stream, torch_seed};
-use crate::common::stage::{Restore, Stage, StageReport, run_stage};
+use crate::common::stage::{Restore, Stage, StageReport, run_stage, train_batches};
 use crate::config::TrainConfig;
 use crate::elast::latents::Latents;
 use crate::error::Result;
@@ -77,8 +77,7 @@ pub(super) fn train_ensemble(
             for m in &mut member_idx {
                 m.shuffle(&mut rng);
             }
-            let mut mean = Mean::default();
-            for s in 0..steps {
+            train_batches(opt, bar, 0..steps, |s| {
                 let idx: Vec<usize> = member_idx
                     .iter()
                     .flat_map(|m| m[s * b..(s + 1) * b].iter().copied())
@@ -92,11 +91,9 @@ pub(super) fn train_ensemble(
                     .square()
                     .sum_dim_intlist(-1, false, Kind::Float);
                 let loss = per.mean(Kind::Float) * k as f64;
-                opt.backward_step(&loss);
-                mean.add(&[("loss", scalar(&loss) / k as f64)]);
-                bar.inc(1);
-            }
-            Ok(mean.finish())
+                let l = scalar(&loss) / k as f64;
+                Ok((loss, vec![("loss", l)]))
+            })
         },
         |_| {
             let out = net.forward_shared(&x_val);
@@ -109,10 +106,10 @@ pub(super) fn train_ensemble(
                 .sum_dim_intlist(-1, false, Kind::Float)
                 .mean(Kind::Float);
             let unc = out.var_dim(0, false, false).mean(Kind::Float);
-            Ok(Metrics::from([
-                ("loss".to_string(), scalar(&member)),
-                ("mean_mse".to_string(), scalar(&ens)),
-                ("uncertainty".to_string(), scalar(&unc)),
+            Ok(metrics(&[
+                ("loss", scalar(&member)),
+                ("mean_mse", scalar(&ens)),
+                ("uncertainty", scalar(&unc)),
             ]))
         },
     )?;

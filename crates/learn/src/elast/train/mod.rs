@@ -6,7 +6,7 @@ mod context;
 mod density;
 mod encoder;
 mod ensemble;
-mod policy;
+pub(crate) mod policy;
 mod report;
 
 use std::time::Instant;
@@ -27,7 +27,6 @@ pub use report::{FinalMetrics, TrainReport, Trained};
 use crate::common::data::{self, Split};
 use crate::common::metrics::median_train;
 use crate::common::nets::{ContextAe, Encoder, MlpNet, tensor_to_vec};
-use crate::common::seed::{ElastStream, stream};
 use crate::config::TrainConfig;
 use crate::cpc_bc;
 use crate::elast::latents::Latents;
@@ -47,21 +46,11 @@ pub(super) fn batches(order: &[usize], b: usize) -> Vec<&[usize]> {
 /// Trains every model of SPEC §3 on `ds`.
 pub fn train(ds: &Dataset, cfg: &TrainConfig, progress: Progress) -> Result<Trained> {
     cfg.validate()?;
-    data::check_dataset(ds)?;
-    if let Some(n) = cfg.threads {
-        tch::set_num_threads(n as i32);
-    }
+    data::prepare(ds, cfg.threads)?;
     let t0 = Instant::now();
     let meta = &ds.meta;
-    let latent_dim = match cfg.latent_dim {
-        Some(d) => d,
-        None => crate::common::data::env_for(meta)?.latent_dim(),
-    };
-    let split = data::split(
-        ds,
-        cfg.val_fraction,
-        &mut stream(cfg.seed, ElastStream::Split),
-    )?;
+    let latent_dim = data::latent_width(cfg.latent_dim, meta)?;
+    let split = data::elast_split(ds, cfg.val_fraction, cfg.seed)?;
     let mut stages = Vec::new();
 
     // Context autoencoder -> one code per context, then per frame.
@@ -73,9 +62,7 @@ pub fn train(ds: &Dataset, cfg: &TrainConfig, progress: Progress) -> Result<Trai
         (None, None)
     };
     let dc = codes.as_ref().map_or(0, |c| c.size()[1] as usize);
-    let frame_c = codes
-        .as_ref()
-        .map(|c| c.index_select(0, &data::context_ids(ds)));
+    let frame_c = codes.as_ref().map(|c| data::frame_codes(c, ds));
 
     // Encoder and forward model (Eq. 1).
     let actions = data::actions(ds);
@@ -135,11 +122,8 @@ pub fn retrain_heads(
     progress: Progress,
 ) -> Result<Trained> {
     cfg.validate()?;
-    data::check_dataset(ds)?;
+    data::prepare(ds, cfg.threads)?;
     base.check_fits(&ds.meta)?;
-    if let Some(n) = cfg.threads {
-        tch::set_num_threads(n as i32);
-    }
     let t0 = Instant::now();
     let (meta, encoder, context_ae, nets, context_codes) = base.into_parts();
     let codes = if meta.context_dim > 0 {
@@ -162,11 +146,7 @@ pub fn retrain_heads(
     } else {
         None
     };
-    let split = data::split(
-        ds,
-        cfg.val_fraction,
-        &mut stream(cfg.seed, ElastStream::Split),
-    )?;
+    let split = data::elast_split(ds, cfg.val_fraction, cfg.seed)?;
     let encoder_part = EncoderPart {
         encoder,
         forward: nets.forward,
@@ -208,14 +188,10 @@ fn train_heads(
         pairs_per_s,
     } = part;
     let dc = codes.as_ref().map_or(0, |c| c.size()[1] as usize);
-    let frame_c = codes
-        .as_ref()
-        .map(|c| c.index_select(0, &data::context_ids(ds)));
-    let actions = data::actions(ds);
+    let frame_c = codes.as_ref().map(|c| data::frame_codes(c, ds));
 
     // Frozen latents for everything downstream.
-    let z_all = encode_frames(&encoder, ds, frame_c.as_ref())?;
-    let lat = Latents::new(ds, &z_all, &actions, frame_c.as_ref(), split);
+    let lat = Latents::encode(&encoder, ds, frame_c.as_ref(), split)?;
 
     let (ensemble, ens_report) = ensemble::train_ensemble(cfg, &lat, progress)?;
     stages.push(ens_report);
@@ -308,8 +284,5 @@ fn train_heads(
 }
 
 pub(crate) fn mlp_dims(cfg: &TrainConfig, din: usize, dout: usize) -> Vec<usize> {
-    let mut v = vec![din];
-    v.extend(std::iter::repeat_n(cfg.mlp_width, cfg.mlp_layers));
-    v.push(dout);
-    v
+    crate::common::nets::mlp_widths(din, cfg.mlp_layers, cfg.mlp_width, dout)
 }
