@@ -6,6 +6,7 @@
 pub(crate) mod checkpoint;
 pub mod config;
 pub mod data;
+pub(crate) mod inference;
 pub mod io;
 pub mod memory;
 pub(crate) mod meta;

@@ -78,6 +78,22 @@ pub(crate) struct Stage<'a> {
     pub restore: Restore,
 }
 
+impl<'a> Stage<'a> {
+    pub(crate) fn new(
+        name: &'a str,
+        cfg: &'a StageConfig,
+        steps_per_epoch: usize,
+        restore: Restore,
+    ) -> Self {
+        Stage {
+            name,
+            cfg,
+            steps_per_epoch,
+            restore,
+        }
+    }
+}
+
 /// Runs epochs of `train_epoch` with early stopping on the `loss` that
 /// `validate` (called with the 1-based epoch, without gradients) reports.
 ///

@@ -10,10 +10,11 @@
 
 use std::collections::HashMap;
 
-use elast_plan::mlp::{Mlp, MlpScratch};
+use elast_plan::mlp::Mlp;
 use tch::Tensor;
 use tch::nn::VarStore;
 
+use crate::common::inference::KernelRows;
 use crate::common::nets::{MlpNet, OutAct, mlp_widths};
 use crate::error::{LearnError, Result};
 
@@ -36,8 +37,7 @@ pub(crate) struct GoalPolicy {
     net: MlpNet,
     kernel: Mlp,
     dims: GoalDims,
-    input: Vec<f32>,
-    scratch: MlpScratch,
+    rows: KernelRows,
 }
 
 impl GoalPolicy {
@@ -66,8 +66,7 @@ impl GoalPolicy {
             net,
             kernel,
             dims,
-            input: Vec::new(),
-            scratch: MlpScratch::new(),
+            rows: KernelRows::new(),
         })
     }
 
@@ -90,31 +89,14 @@ impl GoalPolicy {
         c: &[f32],
         actions: &mut [f32],
     ) -> Result<()> {
-        let (d, a) = (self.dims.latent, self.dims.action);
-        let n = z.len() / d;
-        if z.len() != n * d || z_goal.len() != n * d || actions.len() != n * a {
-            return Err(LearnError::Input(format!(
-                "act_goal: {n} rows need {} goal values and {} actions, got {} and {}",
-                n * d,
-                n * a,
-                z_goal.len(),
-                actions.len()
-            )));
-        }
         if z.iter().chain(z_goal).any(|v| !v.is_finite()) {
             return Err(LearnError::Input(
                 "act_goal: latent contains NaN or inf".into(),
             ));
         }
-        self.input.clear();
-        for i in 0..n {
-            self.input.extend_from_slice(&z[i * d..(i + 1) * d]);
-            self.input.extend_from_slice(&z_goal[i * d..(i + 1) * d]);
-            self.input.extend_from_slice(c);
-        }
-        self.kernel
-            .forward(&self.input, actions, &mut self.scratch)?;
-        Ok(())
+        let (d, a) = (self.dims.latent, self.dims.action);
+        self.rows
+            .run(&self.kernel, "act_goal", (z, d), (z_goal, d), c, actions, a)
     }
 
     /// Checkpoint tensors.

@@ -24,7 +24,7 @@
 use std::collections::HashMap;
 use std::path::Path;
 
-use elast_plan::mlp::{Mlp, MlpScratch};
+use elast_plan::mlp::Mlp;
 use elast_plan::{ForwardOutput, LatentModel, MlpLatentModel, ModelError, ModelThresholds};
 use elast_sim::dataset::DatasetMeta;
 use rand_chacha::ChaCha8Rng;
@@ -33,10 +33,9 @@ use tch::nn::VarStore;
 use tch::{Device, Tensor};
 
 use crate::common::checkpoint::{self, problem as bad};
+use crate::common::inference::{KernelRows, check_context, encode_images, first_code, scene_code};
 use crate::common::meta::{self, Header, MetaReader, MetaWriter};
-use crate::common::nets::{
-    ContextAe, Encoder, MlpNet, OutAct, images_to_tensor, mlp_widths, tensor_to_vec,
-};
+use crate::common::nets::{ContextAe, Encoder, MlpNet, OutAct, mlp_widths, tensor_to_vec};
 use crate::config::{Precision, TrainConfig};
 use crate::error::{LearnError, Result};
 
@@ -278,8 +277,7 @@ pub struct LearnedModel {
     forward: Mlp,
     context_codes: Vec<f32>,
     context: Vec<f32>,
-    input: Vec<f32>,
-    scratch: MlpScratch,
+    rows: KernelRows,
     /// The CPC-BC goal policy (see `cpc_bc/model.rs`), if trained.
     goal_policy: Option<GoalPolicy>,
 }
@@ -303,10 +301,7 @@ impl LearnedModel {
     ) -> Result<Self> {
         let policy = nets.policy.to_kernel(0)?;
         let forward = nets.forward.to_kernel(0)?;
-        let mut context = vec![0.0; meta.context_dim];
-        if meta.context_dim > 0 && context_codes.len() >= meta.context_dim {
-            context.copy_from_slice(&context_codes[..meta.context_dim]);
-        }
+        let context = first_code(&context_codes, meta.context_dim);
         let mut m = LearnedModel {
             meta,
             encoder,
@@ -317,8 +312,7 @@ impl LearnedModel {
             forward,
             context_codes,
             context,
-            input: Vec::new(),
-            scratch: MlpScratch::new(),
+            rows: KernelRows::new(),
             goal_policy: None,
         };
         let c = m.context.clone();
@@ -390,16 +384,7 @@ impl LearnedModel {
 
     /// Sets the context vector fed to every network.
     pub fn set_context(&mut self, c: &[f32]) -> Result<()> {
-        if c.len() != self.meta.context_dim {
-            return Err(LearnError::Input(format!(
-                "context has {} values, the model takes {}",
-                c.len(),
-                self.meta.context_dim
-            )));
-        }
-        if c.iter().any(|v| !v.is_finite()) {
-            return Err(LearnError::Input("context contains NaN or inf".into()));
-        }
+        check_context(c, self.meta.context_dim, "model")?;
         self.latent.set_context(c)?;
         self.context.copy_from_slice(c);
         Ok(())
@@ -414,15 +399,7 @@ impl LearnedModel {
                 self.meta.env
             ))
         })?;
-        let px = self.meta.image_size * self.meta.image_size * 3;
-        if scene.len() != px {
-            return Err(LearnError::Input(format!(
-                "a scene image has {px} bytes, got {}",
-                scene.len()
-            )));
-        }
-        let x = images_to_tensor(scene, self.meta.image_size, true)?;
-        tensor_to_vec(&tch::no_grad(|| ae.encode(&x)))
+        scene_code(ae, scene, self.meta.image_size)
     }
 
     /// The context autoencoder's reconstruction of a scene image (what the
@@ -448,72 +425,39 @@ impl LearnedModel {
     /// Encodes `n` images (`n * H * W * 3` bytes, RGB, row-major, as the
     /// environments render them) under the context in force: `n * latent_dim`.
     pub fn encode(&self, images: &[u8]) -> Result<Vec<f32>> {
-        let s = self.meta.image_size;
-        let px = s * s * 3;
-        if images.is_empty() || !images.len().is_multiple_of(px) {
-            return Err(LearnError::Input(format!(
-                "{} bytes is not a whole number of {s}x{s} RGB images",
-                images.len()
-            )));
-        }
-        let mut out = Vec::with_capacity(images.len() / px * self.meta.latent_dim);
-        for chunk in images.chunks(256 * px) {
-            let x = images_to_tensor(chunk, s, true)?;
-            let n = x.size()[0];
-            let c = (self.meta.context_dim > 0).then(|| {
+        let dc = self.meta.context_dim;
+        encode_images(images, self.meta.image_size, self.meta.latent_dim, |x| {
+            let c = (dc > 0).then(|| {
                 Tensor::from_slice(&self.context)
                     .unsqueeze(0)
-                    .expand([n, self.meta.context_dim as i64], false)
+                    .expand([x.size()[0], dc as i64], false)
             });
-            let z = tch::no_grad(|| self.encoder.forward(&x, c.as_ref(), Precision::Fp32));
-            out.extend(tensor_to_vec(&z)?);
-        }
-        Ok(out)
+            self.encoder.forward(x, c.as_ref(), Precision::Fp32)
+        })
     }
 
     /// The policy's actions for rows of `z` and subgoals `z_sub` (each `n x
     /// latent_dim`) into `actions` (`n x action_dim`).
     pub fn act(&mut self, z: &[f32], z_sub: &[f32], actions: &mut [f32]) -> Result<()> {
         let (d, a) = (self.meta.latent_dim, self.meta.action_dim);
-        let n = z.len() / d;
-        if z.len() != n * d || z_sub.len() != n * d || actions.len() != n * a {
-            return Err(LearnError::Input(format!(
-                "act: {n} rows need {} subgoal values and {} actions, got {} and {}",
-                n * d,
-                n * a,
-                z_sub.len(),
-                actions.len()
-            )));
-        }
-        self.input.clear();
-        for i in 0..n {
-            self.input.extend_from_slice(&z[i * d..(i + 1) * d]);
-            self.input.extend_from_slice(&z_sub[i * d..(i + 1) * d]);
-            self.input.extend_from_slice(&self.context);
-        }
-        self.policy
-            .forward(&self.input, actions, &mut self.scratch)?;
-        Ok(())
+        let rows = (z, d);
+        self.rows.run(
+            &self.policy,
+            "act",
+            rows,
+            (z_sub, d),
+            &self.context,
+            actions,
+            a,
+        )
     }
 
     /// `h_f(z, a)` of Eq. 1 (not the ensemble) for rows of `z` and `a`.
     pub fn predict_forward(&mut self, z: &[f32], a: &[f32], next: &mut [f32]) -> Result<()> {
         let (d, da) = (self.meta.latent_dim, self.meta.action_dim);
-        let n = z.len() / d;
-        if z.len() != n * d || a.len() != n * da || next.len() != n * d {
-            return Err(LearnError::Input(format!(
-                "predict_forward: {n} rows need {} actions and {} outputs",
-                n * da,
-                n * d
-            )));
-        }
-        self.input.clear();
-        for i in 0..n {
-            self.input.extend_from_slice(&z[i * d..(i + 1) * d]);
-            self.input.extend_from_slice(&a[i * da..(i + 1) * da]);
-            self.input.extend_from_slice(&self.context);
-        }
-        self.forward.forward(&self.input, next, &mut self.scratch)?;
+        let what = "predict_forward";
+        self.rows
+            .run(&self.forward, what, (z, d), (a, da), &self.context, next, d)?;
         for (o, zi) in next.iter_mut().zip(z) {
             *o += zi;
         }

@@ -411,12 +411,7 @@ fn train_cvae(
         Ok(m)
     };
     let report = run_stage(
-        Stage {
-            name: "htm-cvae",
-            cfg: st,
-            steps_per_epoch: steps,
-            restore: Restore::AllVariables,
-        },
+        Stage::new("htm-cvae", st, steps, Restore::AllVariables),
         vs,
         progress,
         |opt, bar| {
@@ -733,12 +728,7 @@ fn train_energy(
         )));
     }
     let report = run_stage(
-        Stage {
-            name: "htm-energy",
-            cfg: st,
-            steps_per_epoch: steps,
-            restore: Restore::AllVariables,
-        },
+        Stage::new("htm-energy", st, steps, Restore::AllVariables),
         vs,
         progress,
         |opt, bar| {
@@ -799,12 +789,7 @@ fn train_actor(
     let (vx, vy) = io(&split.val);
     let (mut order, b, steps) = batch_plan(&split.train, st.batch_size);
     let report = run_stage(
-        Stage {
-            name: "htm-actor",
-            cfg: st,
-            steps_per_epoch: steps,
-            restore: Restore::AllVariables,
-        },
+        Stage::new("htm-actor", st, steps, Restore::AllVariables),
         vs,
         progress,
         |opt, bar| {

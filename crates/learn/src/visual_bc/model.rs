@@ -4,18 +4,17 @@
 use std::collections::HashMap;
 use std::path::Path;
 
-use elast_plan::mlp::{Mlp, MlpScratch};
+use elast_plan::mlp::Mlp;
 use serde::{Deserialize, Serialize};
 use tch::nn::VarStore;
 use tch::{Device, Tensor};
 
 use super::config::VisualBcConfig;
 use crate::common::checkpoint;
+use crate::common::inference::{KernelRows, check_context, encode_images, first_code, scene_code};
 use crate::common::io::write_atomic;
 use crate::common::meta::{self, Header, MetaReader, MetaWriter};
-use crate::common::nets::{
-    ContextAe, Encoder, MlpNet, OutAct, images_to_tensor, mlp_widths, tensor_to_vec,
-};
+use crate::common::nets::{ContextAe, Encoder, MlpNet, OutAct, mlp_widths};
 use crate::config::Precision;
 use crate::error::{LearnError, Result};
 
@@ -118,8 +117,7 @@ pub struct VisualBcModel {
     context_ae: Option<ContextAe>,
     context_codes: Vec<f32>,
     context: Vec<f32>,
-    input: Vec<f32>,
-    scratch: MlpScratch,
+    rows: KernelRows,
 }
 
 impl std::fmt::Debug for VisualBcModel {
@@ -141,10 +139,7 @@ impl VisualBcModel {
     ) -> Result<Self> {
         head.fold();
         let head_kernel = head.to_kernel(0)?;
-        let mut context = vec![0.0; meta.context_dim];
-        if meta.context_dim > 0 && context_codes.len() >= meta.context_dim {
-            context.copy_from_slice(&context_codes[..meta.context_dim]);
-        }
+        let context = first_code(&context_codes, meta.context_dim);
         Ok(VisualBcModel {
             meta,
             input_mean,
@@ -154,8 +149,7 @@ impl VisualBcModel {
             context_ae,
             context_codes,
             context,
-            input: Vec::new(),
-            scratch: MlpScratch::new(),
+            rows: KernelRows::new(),
         })
     }
 
@@ -191,16 +185,7 @@ impl VisualBcModel {
 
     /// Sets the context vector fed to the head.
     pub fn set_context(&mut self, c: &[f32]) -> Result<()> {
-        if c.len() != self.meta.context_dim {
-            return Err(LearnError::Input(format!(
-                "context has {} values, the Visual-BC model takes {}",
-                c.len(),
-                self.meta.context_dim
-            )));
-        }
-        if c.iter().any(|v| !v.is_finite()) {
-            return Err(LearnError::Input("context contains NaN or inf".into()));
-        }
+        check_context(c, self.meta.context_dim, "Visual-BC model")?;
         self.context.copy_from_slice(c);
         Ok(())
     }
@@ -215,36 +200,18 @@ impl VisualBcModel {
                 self.meta.env
             ))
         })?;
-        let px = self.meta.image_size * self.meta.image_size * 3;
-        if scene.len() != px {
-            return Err(LearnError::Input(format!(
-                "a scene image has {px} bytes, got {}",
-                scene.len()
-            )));
-        }
-        let x = images_to_tensor(scene, self.meta.image_size, true)?;
-        let c = tensor_to_vec(&tch::no_grad(|| ae.encode(&x)))?;
+        let c = scene_code(ae, scene, self.meta.image_size)?;
         self.set_context(&c)
     }
 
     /// Encoder features of `n` images (`n * H * W * 3` RGB bytes):
     /// `n * feature_dim` values.
     pub fn features(&self, images: &[u8]) -> Result<Vec<f32>> {
-        let s = self.meta.image_size;
-        let px = s * s * 3;
-        if images.is_empty() || !images.len().is_multiple_of(px) {
-            return Err(LearnError::Input(format!(
-                "{} bytes is not a whole number of {s}x{s} RGB images",
-                images.len()
-            )));
-        }
-        let mut out = Vec::with_capacity(images.len() / px * self.meta.feature_dim);
-        for chunk in images.chunks(256 * px) {
-            let x = images_to_tensor(chunk, s, true)? - &self.input_mean;
-            let f = tch::no_grad(|| self.encoder.forward(&x, None, Precision::Fp32));
-            out.extend(tensor_to_vec(&f)?);
-        }
-        Ok(out)
+        let (s, f) = (self.meta.image_size, self.meta.feature_dim);
+        encode_images(images, s, f, |x| {
+            self.encoder
+                .forward(&(x - &self.input_mean), None, Precision::Fp32)
+        })
     }
 
     /// Actions for rows of observation features and goal features (each
@@ -252,25 +219,16 @@ impl VisualBcModel {
     /// context in force, into `actions` (`n x action_dim`).
     pub fn act_features(&mut self, obs: &[f32], goal: &[f32], actions: &mut [f32]) -> Result<()> {
         let (f, a) = (self.meta.feature_dim, self.meta.action_dim);
-        let n = obs.len() / f;
-        if obs.len() != n * f || goal.len() != n * f || actions.len() != n * a {
-            return Err(LearnError::Input(format!(
-                "visual-bc: {n} rows need {} goal features and {} actions, got {} and {}",
-                n * f,
-                n * a,
-                goal.len(),
-                actions.len()
-            )));
-        }
-        self.input.clear();
-        for i in 0..n {
-            self.input.extend_from_slice(&obs[i * f..(i + 1) * f]);
-            self.input.extend_from_slice(&goal[i * f..(i + 1) * f]);
-            self.input.extend_from_slice(&self.context);
-        }
-        self.head_kernel
-            .forward(&self.input, actions, &mut self.scratch)?;
-        Ok(())
+        let head = &self.head_kernel;
+        self.rows.run(
+            head,
+            "visual-bc",
+            (obs, f),
+            (goal, f),
+            &self.context,
+            actions,
+            a,
+        )
     }
 
     /// Actions for `n` observation images and `n` goal images.

@@ -139,12 +139,7 @@ fn train_visual(
     let zero_mse = scalar(&vy.square().mean(Kind::Float));
     let (mut order, b, steps) = batch_plan(&split.train, st.batch_size);
     let report = run_stage(
-        Stage {
-            name: VISUAL_STAGE,
-            cfg: st,
-            steps_per_epoch: steps,
-            restore: Restore::Trainable,
-        },
+        Stage::new(VISUAL_STAGE, st, steps, Restore::Trainable),
         &vs,
         progress,
         |opt, bar| {

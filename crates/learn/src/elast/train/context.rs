@@ -72,12 +72,7 @@ pub fn train_context(
     let steps = batches(&train_idx, st.batch_size).len();
     let x_val = x_all.index_select(0, &val_idx);
     let report = run_stage(
-        Stage {
-            name: "context_ae",
-            cfg: st,
-            steps_per_epoch: steps,
-            restore: Restore::Trainable,
-        },
+        Stage::new("context_ae", st, steps, Restore::Trainable),
         &vs,
         progress,
         |opt, bar| {

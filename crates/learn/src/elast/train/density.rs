@@ -106,12 +106,7 @@ pub(super) fn train_density(
     );
     let (mut order, b, steps) = batch_plan(&lat.train, st.batch_size);
     let report = run_stage(
-        Stage {
-            name: "density",
-            cfg: st,
-            steps_per_epoch: steps,
-            restore: Restore::Trainable,
-        },
+        Stage::new("density", st, steps, Restore::Trainable),
         &vs,
         progress,
         |opt, bar| {

@@ -138,12 +138,7 @@ pub(super) fn train_encoder(
     let val_batch = st.batch_size.min(val_order.len());
     let mut last_val = (0.0, 0.0);
     let report = run_stage(
-        Stage {
-            name: "encoder",
-            cfg: st,
-            steps_per_epoch: steps,
-            restore: Restore::Trainable,
-        },
+        Stage::new("encoder", st, steps, Restore::Trainable),
         &vs,
         progress,
         |opt, bar| {

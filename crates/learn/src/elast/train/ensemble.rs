@@ -65,12 +65,7 @@ pub(super) fn train_ensemble(
     let b = st.batch_size.min(n);
     let steps = n / b;
     let report = run_stage(
-        Stage {
-            name: "ensemble",
-            cfg: st,
-            steps_per_epoch: steps,
-            restore: Restore::Trainable,
-        },
+        Stage::new("ensemble", st, steps, Restore::Trainable),
         &vs,
         progress,
         |opt, bar| {

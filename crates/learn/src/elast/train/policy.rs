@@ -64,12 +64,7 @@ pub(crate) fn train_latent_policy<F: Fn(usize, &mut ChaCha8Rng) -> usize>(
     let zero_mse = scalar(&vy.square().mean(Kind::Float));
     let (mut order, b, steps) = batch_plan(&lat.train, st.batch_size);
     let report = run_stage(
-        Stage {
-            name: spec.name,
-            cfg: st,
-            steps_per_epoch: steps,
-            restore: Restore::Trainable,
-        },
+        Stage::new(spec.name, st, steps, Restore::Trainable),
         &vs,
         progress,
         |opt, bar| {
