@@ -106,9 +106,7 @@ pub fn train_to_dir(
     out_dir: &Path,
     progress: Progress,
 ) -> Result<Trained> {
-    common::io::create_dir(out_dir)?;
-    let trained = train(ds, cfg, progress)?;
-    save_trained(trained, out_dir)
+    in_dir(out_dir, || train(ds, cfg, progress))
 }
 
 /// [`retrain_heads`] on `base`, written to `out_dir` like [`train_to_dir`].
@@ -119,12 +117,13 @@ pub fn retrain_heads_to_dir(
     out_dir: &Path,
     progress: Progress,
 ) -> Result<Trained> {
-    common::io::create_dir(out_dir)?;
-    let trained = retrain_heads(base, ds, cfg, progress)?;
-    save_trained(trained, out_dir)
+    in_dir(out_dir, || retrain_heads(base, ds, cfg, progress))
 }
 
-fn save_trained(trained: Trained, out_dir: &Path) -> Result<Trained> {
+/// Creates `out_dir`, runs `train` and writes its model and report there.
+fn in_dir(out_dir: &Path, train: impl FnOnce() -> Result<Trained>) -> Result<Trained> {
+    common::io::create_dir(out_dir)?;
+    let trained = train()?;
     common::io::write_json(&out_dir.join(METRICS_FILE), &trained.report)?;
     plot::training_curves(&trained.report, &out_dir.join(CURVES_FILE))?;
     // Last: a checkpoint on disk means the training finished.

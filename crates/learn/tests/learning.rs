@@ -5,30 +5,19 @@
 //! The block-s and block-asym models are trained once each and shared;
 //! trainings are serialised because libtorch already uses every core.
 
+mod support;
+
 use std::sync::{LazyLock, Mutex, MutexGuard};
 
 use elast_learn::{LearnedModel, Progress, TrainConfig, Trained};
 use elast_plan::LatentModel;
-use elast_sim::dataset::{CollectSize, CollectSpec, Dataset, collect};
+use elast_sim::dataset::{CollectSize, Dataset};
 use elast_sim::{Env, make_env};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use support::dataset;
 
 static TRAINING: Mutex<()> = Mutex::new(());
-
-fn dataset(env: &str, size: CollectSize, seed: u64) -> Dataset {
-    collect(
-        &CollectSpec {
-            env,
-            layout: None,
-            resolution: 64,
-            size,
-            seed,
-        },
-        &|_| {},
-    )
-    .expect("collect")
-}
 
 fn train_quick(env: &str) -> Trained {
     let _guard = TRAINING.lock().unwrap_or_else(|e| e.into_inner());

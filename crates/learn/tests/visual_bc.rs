@@ -4,26 +4,15 @@
 //! point towards rendered goals, and its checkpoint round-trips. A tiny
 //! block-param run covers the context path.
 
+mod support;
+
 use elast_learn::visual_bc::{VisualBcReport, VisualBcTrained};
 use elast_learn::{Progress, VisualBcConfig, VisualBcModel, train_visual_bc};
-use elast_sim::dataset::{CollectSize, CollectSpec, Dataset, collect};
+use elast_sim::dataset::CollectSize;
 use elast_sim::{Env, make_env};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-
-fn dataset(env: &str, size: CollectSize, seed: u64) -> Dataset {
-    collect(
-        &CollectSpec {
-            env,
-            layout: None,
-            resolution: 64,
-            size,
-            seed,
-        },
-        &|_| {},
-    )
-    .expect("collect")
-}
+use support::dataset;
 
 fn render(env: &mut dyn Env, s: &[f32; 2]) -> Vec<u8> {
     let mut f = vec![0u8; 64 * 64 * 3];

@@ -58,6 +58,28 @@ pub struct StageConfig {
 }
 
 impl StageConfig {
+    /// Adam at lr 1e-3 without a step cap.
+    pub fn adam(max_epochs: usize, patience: usize, batch_size: usize) -> Self {
+        StageConfig {
+            max_epochs,
+            patience,
+            batch_size,
+            lr: 1e-3,
+            max_steps: None,
+        }
+    }
+
+    /// The error (for the stage `name`) unless it can run: at least one
+    /// epoch, batches of two or more, a positive learning rate.
+    pub fn check(&self, name: &str) -> Result<()> {
+        if self.max_epochs == 0 || self.batch_size < 2 || !(self.lr > 0.0 && self.lr.is_finite()) {
+            return Err(LearnError::Config(format!(
+                "{name}: needs max_epochs >= 1, batch_size >= 2, a positive lr (got {self:?})"
+            )));
+        }
+        Ok(())
+    }
+
     /// Epochs to run at `steps_per_epoch` steps each.
     pub fn epochs(&self, steps_per_epoch: usize) -> usize {
         match self.max_steps {
@@ -67,4 +89,14 @@ impl StageConfig {
             _ => self.max_epochs,
         }
     }
+}
+
+/// Tests of every preset: it validates and survives a JSON round trip.
+#[cfg(test)]
+pub(crate) fn assert_json_round_trip<T>(c: &T)
+where
+    T: Serialize + serde::de::DeserializeOwned + PartialEq + std::fmt::Debug,
+{
+    let back: T = serde_json::from_str(&serde_json::to_string(c).expect("json")).expect("parse");
+    assert_eq!(&back, c);
 }

@@ -117,6 +117,11 @@ pub struct TrainConfig {
     pub context: ContextConfig,
 }
 
+/// The full preset's stage of the density and the policies: 100 / 10 / 256.
+fn small_net_stage() -> StageConfig {
+    StageConfig::adam(100, 10, 256)
+}
+
 fn default_bc_policy() -> StageConfig {
     TrainConfig::full().bc_policy
 }
@@ -157,35 +162,17 @@ impl TrainConfig {
                 bootstrap: true,
             },
             density: DensityConfig {
-                stage: StageConfig {
-                    max_epochs: 100,
-                    patience: 10,
-                    batch_size: 256,
-                    lr: 1e-3,
-                    max_steps: None,
-                },
+                stage: small_net_stage(),
                 noise_scale: 2.0,
                 noise_samples: 4,
                 percentile: 2.0,
             },
             uncertainty_percentile: 98.0,
             policy: PolicyConfig {
-                stage: StageConfig {
-                    max_epochs: 100,
-                    patience: 10,
-                    batch_size: 256,
-                    lr: 1e-3,
-                    max_steps: None,
-                },
+                stage: small_net_stage(),
                 max_horizon: 3,
             },
-            bc_policy: StageConfig {
-                max_epochs: 100,
-                patience: 10,
-                batch_size: 256,
-                lr: 1e-3,
-                max_steps: None,
-            },
+            bc_policy: small_net_stage(),
             context: ContextConfig {
                 stage: StageConfig {
                     max_epochs: 60,
@@ -249,11 +236,7 @@ impl TrainConfig {
             ("bc_policy", &self.bc_policy),
             ("context", &self.context.stage),
         ] {
-            if s.max_epochs == 0 || s.batch_size < 2 || !(s.lr > 0.0 && s.lr.is_finite()) {
-                return bad(format!(
-                    "{name}: needs max_epochs >= 1, batch_size >= 2, a positive lr (got {s:?})"
-                ));
-            }
+            s.check(name)?;
         }
         if self.ensemble.members < 2 {
             return bad("the ensemble needs at least 2 members for an uncertainty".into());
@@ -291,9 +274,7 @@ mod tests {
         for name in ["quick", "full"] {
             let c = TrainConfig::preset(name).expect("preset");
             c.validate().expect("valid");
-            let back: TrainConfig =
-                serde_json::from_str(&serde_json::to_string(&c).expect("json")).expect("parse");
-            assert_eq!(back, c);
+            crate::common::config::assert_json_round_trip(&c);
         }
         assert!(TrainConfig::preset("slow").is_err());
         let mut c = TrainConfig::quick();

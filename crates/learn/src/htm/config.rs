@@ -188,11 +188,7 @@ impl HtmConfig {
             ("energy", &self.energy),
             ("actor", &self.actor),
         ] {
-            if s.max_epochs == 0 || s.batch_size < 2 || !(s.lr > 0.0 && s.lr.is_finite()) {
-                return bad(format!(
-                    "{name}: needs max_epochs >= 1, batch_size >= 2, a positive lr (got {s:?})"
-                ));
-            }
+            s.check(&format!("htm {name}"))?;
         }
         if !(0.0..=1.0).contains(&self.real_negative_fraction) {
             return bad(format!(
@@ -243,9 +239,7 @@ mod tests {
         for name in ["quick", "full"] {
             let c = HtmConfig::preset(name).expect("preset");
             c.validate().expect("valid");
-            let back: HtmConfig =
-                serde_json::from_str(&serde_json::to_string(&c).expect("json")).expect("parse");
-            assert_eq!(back, c);
+            crate::common::config::assert_json_round_trip(&c);
             c.check_image_size(64).expect("64 px");
             assert!(c.check_image_size(48).is_err());
         }

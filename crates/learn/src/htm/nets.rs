@@ -55,6 +55,19 @@ pub struct ConvGaussian {
 }
 
 impl ConvGaussian {
+    /// The encoder of observations under `p / "encoder"`: the image, with
+    /// the context image stacked on its channels where there is one.
+    pub fn observation(
+        p: &Path,
+        channels: &[usize],
+        image_size: usize,
+        latent: usize,
+        context: bool,
+    ) -> Self {
+        let in_ch = if context { 6 } else { 3 };
+        ConvGaussian::new(&(p / "encoder"), in_ch, channels, image_size, latent)
+    }
+
     /// `in_channels` (3, or 6 with a context image) at `image_size` pixels.
     pub fn new(
         p: &Path,
@@ -238,9 +251,8 @@ impl Cvae {
         latent: usize,
         context: bool,
     ) -> Self {
-        let in_ch = if context { 6 } else { 3 };
         Cvae {
-            encoder: ConvGaussian::new(&(p / "encoder"), in_ch, channels, image_size, latent),
+            encoder: ConvGaussian::observation(p, channels, image_size, latent, context),
             prior: context
                 .then(|| ConvGaussian::new(&(p / "prior"), 3, channels, image_size, latent)),
             decoder: Decoder::new(&(p / "decoder"), channels, image_size, latent),
@@ -349,8 +361,7 @@ impl Energy {
         latent: usize,
         context: bool,
     ) -> Self {
-        let in_ch = if context { 6 } else { 3 };
-        let encoder = ConvGaussian::new(&(p / "encoder"), in_ch, channels, image_size, latent);
+        let encoder = ConvGaussian::observation(p, channels, image_size, latent, context);
         let d = latent as i64;
         let w = p.var("w", &[d, d], nn::Init::Const(0.0));
         tch::no_grad(|| {

@@ -92,34 +92,23 @@ impl VisualBcConfig {
     /// Checks every value for range.
     pub fn validate(&self) -> Result<()> {
         let bad = |m: String| Err(LearnError::Config(format!("visual-bc: {m}")));
-        let s = &self.stage;
         if !(self.val_fraction > 0.0 && self.val_fraction < 1.0) {
             return bad(format!(
                 "val_fraction {} must be in (0, 1)",
                 self.val_fraction
             ));
         }
+        let s = &self.stage;
         if self.mlp_layers == 0 || self.mlp_width == 0 {
             return bad("the MLP needs at least one hidden layer of width > 0".into());
         }
         if matches!(self.feature_dim, Some(0)) {
             return bad("feature_dim must be positive".into());
         }
-        if s.max_epochs == 0 || s.batch_size < 2 || !(s.lr > 0.0 && s.lr.is_finite()) {
-            return bad(format!(
-                "needs max_epochs >= 1, batch_size >= 2, a positive lr (got {s:?})"
-            ));
-        }
-        let c = &self.context.stage;
-        if self.context.dim == 0
-            || c.max_epochs == 0
-            || c.batch_size < 2
-            || !(c.lr > 0.0 && c.lr.is_finite())
-        {
-            return bad(format!(
-                "context autoencoder: bad settings {:?}",
-                self.context
-            ));
+        s.check("visual-bc")?;
+        self.context.stage.check("visual-bc context autoencoder")?;
+        if self.context.dim == 0 {
+            return bad("context.dim must be positive".into());
         }
         if self.threads == Some(0) {
             return bad("threads must be positive".into());
@@ -138,9 +127,7 @@ mod tests {
         for name in ["quick", "full"] {
             let c = VisualBcConfig::preset(name).expect("preset");
             c.validate().expect("valid");
-            let back: VisualBcConfig =
-                serde_json::from_str(&serde_json::to_string(&c).expect("json")).expect("parse");
-            assert_eq!(back, c);
+            crate::common::config::assert_json_round_trip(&c);
         }
         assert!(VisualBcConfig::preset("medium").is_err());
         let mut c = VisualBcConfig::quick();

@@ -18,7 +18,7 @@ use crate::common::io::{create_dir, write_json};
 use crate::common::memory::peak_rss_mib;
 use crate::common::metrics::{median_train, metrics, scalar};
 use crate::common::nets::{
-    ContextAe, Encoder, MlpNet, OutAct, images_to_tensor, mlp_widths, tensor_to_vec,
+    ContextAe, Encoder, MlpNet, OutAct, codes_to_vec, images_to_tensor, mlp_widths,
 };
 use crate::common::seed::{ElastStream, stream, torch_seed};
 use crate::common::stage::{Restore, Stage, StageReport, batch_plan, run_stage, train_batches};
@@ -308,11 +308,7 @@ pub fn train_visual_bc(
     } = train_visual(ds, cfg, &split, feature_dim, frame_c.as_ref(), progress)?;
     let best = report.best().cloned().unwrap_or_default();
     stages.push(report);
-    let context_codes = codes
-        .as_ref()
-        .map(tensor_to_vec)
-        .transpose()?
-        .unwrap_or_default();
+    let context_codes = codes_to_vec(codes.as_ref())?;
     let vmeta = VisualBcMeta {
         env: meta.env.clone(),
         layout: meta.layout.clone(),

@@ -54,6 +54,11 @@ pub fn tensor_to_vec(t: &Tensor) -> Result<Vec<f32>> {
     Ok(Vec::<f32>::try_from(&t)?)
 }
 
+/// Context codes `[C, dc]` as row-major values (none without context).
+pub fn codes_to_vec(codes: Option<&Tensor>) -> Result<Vec<f32>> {
+    Ok(codes.map(tensor_to_vec).transpose()?.unwrap_or_default())
+}
+
 /// The tensor `name` from a checkpoint, checked for shape.
 pub(crate) fn take(tensors: &HashMap<String, Tensor>, name: &str, shape: &[i64]) -> Result<Tensor> {
     let t = tensors.get(name).ok_or_else(|| LearnError::Checkpoint {

@@ -26,7 +26,7 @@ pub use report::{FinalMetrics, TrainReport, Trained};
 
 use crate::common::data::{self, Split};
 use crate::common::metrics::median_train;
-use crate::common::nets::{ContextAe, Encoder, MlpNet, tensor_to_vec};
+use crate::common::nets::{ContextAe, Encoder, MlpNet, codes_to_vec};
 use crate::config::TrainConfig;
 use crate::cpc_bc;
 use crate::elast::latents::Latents;
@@ -179,14 +179,8 @@ fn train_heads(
     progress: Progress,
 ) -> Result<Trained> {
     let meta = &ds.meta;
-    let EncoderPart {
-        encoder,
-        forward,
-        context_ae,
-        codes,
-        top1_nce_chance: enc_final,
-        pairs_per_s,
-    } = part;
+    let (encoder, forward, codes) = (part.encoder, part.forward, part.codes);
+    let (enc_final, pairs_per_s) = (part.top1_nce_chance, part.pairs_per_s);
     let dc = codes.as_ref().map_or(0, |c| c.size()[1] as usize);
     let frame_c = codes.as_ref().map(|c| data::frame_codes(c, ds));
 
@@ -230,15 +224,11 @@ fn train_heads(
         config: cfg.clone(),
         elast_version: crate::VERSION.to_string(),
     };
-    let context_codes = codes
-        .as_ref()
-        .map(tensor_to_vec)
-        .transpose()?
-        .unwrap_or_default();
+    let context_codes = codes_to_vec(codes.as_ref())?;
     let mut model = LearnedModel::from_parts(
         model_meta,
         encoder,
-        context_ae,
+        part.context_ae,
         nets,
         latent_model,
         context_codes,
