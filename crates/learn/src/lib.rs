@@ -22,6 +22,17 @@
 //! implements the planner's [`elast_plan::LatentModel`]. [`train_to_dir`]
 //! also writes the checkpoint, `metrics.json` and training-curve PNGs.
 //!
+//! ## Layout
+//!
+//! One folder per method, each with its configuration, model and training:
+//! [`elast`] (ELAST itself), [`cpc_bc`] (the goal policy on ELAST's
+//! latents, stored in its checkpoint), [`visual_bc`], [`htm`]. What they
+//! share is in [`common`]: the stage runner (`run_stage`, one per stage of
+//! every method), named random streams, metrics, the networks' layers, the
+//! dataset helpers, the checkpoint container with its one metadata schema,
+//! and [`write_atomic`]. The old paths (`config`, `model`, `train`, `data`,
+//! `nets`) are re-exported at the crate root.
+//!
 //! ## libtorch
 //!
 //! `scripts/provision-libtorch.sh` puts the CPU parts of libtorch 2.11 into

@@ -25,6 +25,7 @@ use tch::{Device, Tensor};
 use super::HtmConfig;
 use super::nets::{Cvae, Energy, image_bytes, unit_images};
 use crate::common::checkpoint;
+use crate::common::inference::image_count;
 use crate::common::io::write_atomic;
 use crate::common::meta::{self, Header, MetaReader, MetaWriter};
 use crate::common::nets::{MlpNet, OutAct, mlp_widths, tensor_to_vec};
@@ -225,15 +226,10 @@ impl HtmModel {
     }
 
     fn image_count(&self, images: &[u8], what: &str) -> Result<usize> {
-        let s = self.meta.image_size;
-        let px = s * s * 3;
-        if images.is_empty() || !images.len().is_multiple_of(px) {
-            return Err(LearnError::Input(format!(
-                "{what}: {} bytes is not a whole number of {s}x{s} RGB images",
-                images.len()
-            )));
-        }
-        Ok(images.len() / px)
+        image_count(images, self.meta.image_size).map_err(|e| match e {
+            LearnError::Input(m) => LearnError::Input(format!("{what}: {m}")),
+            other => other,
+        })
     }
 
     /// Sets the context image (the scene without the agent, `H * W * 3`
