@@ -91,7 +91,31 @@ impl StageConfig {
     }
 }
 
+/// The error unless `threads` (libtorch's intra-op threads; `None`: its
+/// default) is positive.
+pub fn check_threads(threads: Option<usize>) -> Result<()> {
+    if threads == Some(0) {
+        return Err(LearnError::Config("threads must be positive".into()));
+    }
+    Ok(())
+}
+
 /// Tests of every preset: it validates and survives a JSON round trip.
+#[cfg(test)]
+pub(crate) fn assert_presets<T>(
+    preset: impl Fn(&str) -> Result<T>,
+    validate: impl Fn(&T) -> Result<()>,
+) where
+    T: Serialize + serde::de::DeserializeOwned + PartialEq + std::fmt::Debug,
+{
+    for name in ["quick", "full"] {
+        let c = preset(name).expect("preset");
+        validate(&c).expect("valid");
+        assert_json_round_trip(&c);
+    }
+}
+
+/// `c` survives a JSON round trip.
 #[cfg(test)]
 pub(crate) fn assert_json_round_trip<T>(c: &T)
 where

@@ -81,6 +81,17 @@ pub struct ContextConfig {
     pub extra_scenes: usize,
 }
 
+impl ContextConfig {
+    /// The error unless the autoencoder can be trained.
+    pub fn check(&self) -> Result<()> {
+        self.stage.check("context")?;
+        if self.dim == 0 {
+            return Err(LearnError::Config("context.dim must be positive".into()));
+        }
+        Ok(())
+    }
+}
+
 /// Everything `train` needs besides the data.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct TrainConfig {
@@ -234,7 +245,6 @@ impl TrainConfig {
             ("density", &self.density.stage),
             ("policy", &self.policy.stage),
             ("bc_policy", &self.bc_policy),
-            ("context", &self.context.stage),
         ] {
             s.check(name)?;
         }
@@ -255,13 +265,8 @@ impl TrainConfig {
         if self.policy.max_horizon == 0 {
             return bad("policy.max_horizon must be >= 1".into());
         }
-        if self.context.dim == 0 {
-            return bad("context.dim must be positive".into());
-        }
-        if self.threads == Some(0) {
-            return bad("threads must be positive".into());
-        }
-        Ok(())
+        self.context.check()?;
+        crate::common::config::check_threads(self.threads)
     }
 }
 
@@ -271,11 +276,7 @@ mod tests {
 
     #[test]
     fn presets_are_valid_and_round_trip_as_json() {
-        for name in ["quick", "full"] {
-            let c = TrainConfig::preset(name).expect("preset");
-            c.validate().expect("valid");
-            crate::common::config::assert_json_round_trip(&c);
-        }
+        crate::common::config::assert_presets(TrainConfig::preset, TrainConfig::validate);
         assert!(TrainConfig::preset("slow").is_err());
         let mut c = TrainConfig::quick();
         c.ensemble.members = 1;

@@ -211,10 +211,7 @@ impl HtmConfig {
         if self.actor_layers == 0 || self.actor_width == 0 {
             return bad("the actor needs at least one hidden layer of width > 0".into());
         }
-        if self.threads == Some(0) {
-            return bad("threads must be positive".into());
-        }
-        Ok(())
+        crate::common::config::check_threads(self.threads)
     }
 
     /// Checks that `image_size` suits the convolutions (halved once per layer).

@@ -106,14 +106,8 @@ impl VisualBcConfig {
             return bad("feature_dim must be positive".into());
         }
         s.check("visual-bc")?;
-        self.context.stage.check("visual-bc context autoencoder")?;
-        if self.context.dim == 0 {
-            return bad("context.dim must be positive".into());
-        }
-        if self.threads == Some(0) {
-            return bad("threads must be positive".into());
-        }
-        Ok(())
+        self.context.check()?;
+        crate::common::config::check_threads(self.threads)
     }
 }
 
@@ -124,11 +118,7 @@ mod tests {
 
     #[test]
     fn presets_are_valid_and_round_trip_as_json() {
-        for name in ["quick", "full"] {
-            let c = VisualBcConfig::preset(name).expect("preset");
-            c.validate().expect("valid");
-            crate::common::config::assert_json_round_trip(&c);
-        }
+        crate::common::config::assert_presets(VisualBcConfig::preset, VisualBcConfig::validate);
         assert!(VisualBcConfig::preset("medium").is_err());
         let mut c = VisualBcConfig::quick();
         c.feature_dim = Some(0);
