@@ -58,23 +58,14 @@ pub use elast::{config, model, train};
 
 use std::path::Path;
 
-pub use common::io::write_atomic;
+pub use common::io::{CURVES_FILE, METRICS_FILE, MODEL_FILE, write_atomic};
+pub use common::meta::VERSION;
 pub use config::{Precision, TrainConfig};
 pub use error::{LearnError, Result};
 pub use model::{LearnedModel, ModelMeta, TorchNets};
 pub use progress::Progress;
 pub use train::{TrainReport, Trained, retrain_heads, train};
 pub use visual_bc::{VisualBcConfig, VisualBcModel, train_visual_bc, train_visual_bc_to_dir};
-
-/// Crate version, recorded in checkpoints.
-pub const VERSION: &str = env!("CARGO_PKG_VERSION");
-
-/// File names [`train_to_dir`] writes.
-pub const MODEL_FILE: &str = "model.safetensors";
-/// Training report.
-pub const METRICS_FILE: &str = "metrics.json";
-/// Training curves.
-pub const CURVES_FILE: &str = "training-curves.png";
 
 /// Tunes glibc's allocator for training: call once at start-up (before the
 /// first large allocation; calling it later is safe, it only helps less).

@@ -4,6 +4,13 @@ use std::path::Path;
 
 use crate::error::{LearnError, Result};
 
+/// File names [`train_to_dir`](crate::train_to_dir) writes: the checkpoint.
+pub const MODEL_FILE: &str = "model.safetensors";
+/// Training report.
+pub const METRICS_FILE: &str = "metrics.json";
+/// Training curves.
+pub const CURVES_FILE: &str = "training-curves.png";
+
 /// Writes `bytes` to `path` through a temporary file in the same folder and
 /// a rename, so that a reader never sees a partial file. The one place this
 /// crate writes files: swapping in a stronger version (fsync) is one line.

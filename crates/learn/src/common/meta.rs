@@ -11,10 +11,13 @@ use serde::de::DeserializeOwned;
 use super::checkpoint::problem;
 use crate::error::{LearnError, Result};
 
+/// Crate version, recorded in checkpoints and reports.
+pub const VERSION: &str = env!("CARGO_PKG_VERSION");
+
 /// Key of the checkpoint kind.
 pub(crate) const KIND: &str = "kind";
 const FORMAT: &str = "format_version";
-const VERSION: &str = "version";
+const ELAST_VERSION: &str = "version";
 const ENV: &str = "env";
 const LAYOUT: &str = "layout";
 const CONFIG: &str = "config";
@@ -57,7 +60,7 @@ impl MetaWriter {
         let mut w = MetaWriter(HashMap::new());
         w.put(KIND, h.kind)
             .put(FORMAT, h.format)
-            .put(VERSION, h.elast_version)
+            .put(ELAST_VERSION, h.elast_version)
             .put(ENV, h.env)
             .put(
                 CONFIG,
@@ -164,7 +167,7 @@ impl<'a> MetaReader<'a> {
 
     /// The elast version that wrote it.
     pub(crate) fn elast_version(&self) -> Result<String> {
-        self.text(VERSION).cloned()
+        self.text(ELAST_VERSION).cloned()
     }
 
     /// The training configuration.

@@ -43,17 +43,6 @@ pub(crate) fn fmt_metrics(m: &Metrics) -> String {
         .join(" ")
 }
 
-/// Median of one training metric over a stage's epochs (throughputs).
-pub(crate) fn median_train(report: &super::stage::StageReport, key: &str) -> f64 {
-    crate::stats::median(
-        &report
-            .epochs
-            .iter()
-            .filter_map(|e| e.train.get(key).copied())
-            .collect::<Vec<_>>(),
-    )
-}
-
 /// Metrics from name / value pairs.
 pub(crate) fn metrics(items: &[(&str, f64)]) -> Metrics {
     items.iter().map(|(k, v)| ((*k).to_string(), *v)).collect()

@@ -43,6 +43,17 @@ pub struct StageReport {
 }
 
 impl StageReport {
+    /// Median of one training metric over the epochs (throughputs).
+    pub fn median_train(&self, key: &str) -> f64 {
+        crate::stats::median(
+            &self
+                .epochs
+                .iter()
+                .filter_map(|e| e.train.get(key).copied())
+                .collect::<Vec<_>>(),
+        )
+    }
+
     /// Validation metrics of the kept epoch.
     pub fn best(&self) -> Option<&Metrics> {
         self.epochs
@@ -207,6 +218,15 @@ pub(crate) fn train_batches<B>(
         bar.inc(1);
     }
     Ok(mean.finish())
+}
+
+/// Batches of `b` from `order` (the remainder is dropped, unless it is all
+/// there is), so that every InfoNCE batch has the same chance level.
+pub(crate) fn batches(order: &[usize], b: usize) -> Vec<&[usize]> {
+    if order.len() <= b {
+        return vec![order];
+    }
+    order.chunks_exact(b).collect()
 }
 
 /// A stage's batch order (to be shuffled every epoch), batch size (at most

@@ -213,6 +213,11 @@ impl TrainConfig {
         c
     }
 
+    /// Layer widths of one of its MLPs (`mlp_layers` of `mlp_width`).
+    pub fn mlp_dims(&self, din: usize, dout: usize) -> Vec<usize> {
+        crate::common::nets::mlp_widths(din, self.mlp_layers, self.mlp_width, dout)
+    }
+
     /// A preset by name (`quick` | `full`).
     pub fn preset(name: &str) -> Result<Self> {
         match name {

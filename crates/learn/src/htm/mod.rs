@@ -59,12 +59,8 @@ pub mod train;
 pub use config::HtmConfig;
 
 pub use graph::{HtmPlan, MemoryGraph, plan_path};
-pub use model::{HtmMeta, HtmModel};
+pub use model::{HTM_METRICS_FILE, HTM_MODEL_FILE, HtmMeta, HtmModel};
 pub use train::{HtmReport, HtmTrained, train_htm, train_htm_to_dir};
 
-/// File name of the HTM checkpoint in a run's `model/` folder.
-pub const HTM_MODEL_FILE: &str = "htm.safetensors";
-/// Its training report.
-pub const HTM_METRICS_FILE: &str = "htm-metrics.json";
 /// Observations hallucinated per planning query (the paper's A.4.2: 500).
 pub const PLAN_SAMPLES: usize = 500;

@@ -22,7 +22,7 @@ use serde::{Deserialize, Serialize};
 use tch::nn::VarStore;
 use tch::{Device, Tensor};
 
-use super::HtmConfig;
+use super::config::HtmConfig;
 use super::nets::{Cvae, Energy, image_bytes, unit_images};
 use crate::common::checkpoint;
 use crate::common::inference::image_count;
@@ -31,6 +31,10 @@ use crate::common::meta::{self, Header, MetaReader, MetaWriter};
 use crate::common::nets::{MlpNet, OutAct, mlp_widths, tensor_to_vec};
 use crate::error::{LearnError, Result};
 
+/// File name of the HTM checkpoint in a run's `model/` folder.
+pub const HTM_MODEL_FILE: &str = "htm.safetensors";
+/// Its training report.
+pub const HTM_METRICS_FILE: &str = "htm-metrics.json";
 /// `elast.kind` of an HTM checkpoint.
 pub const HTM_KIND: &str = "elast-htm-model";
 /// `elast.format_version` this crate writes and reads.

@@ -30,12 +30,12 @@ fn bn(p: Path, c: i64) -> nn::BatchNorm {
 
 /// Images `u8` `[n, H, W, 3]` (as the envs render them) to `f32`
 /// `[n, 3, H, W]` in `[0, 1]` (channels-last strides, oneDNN's fast layout).
-pub fn unit_images(bytes: &[u8], size: usize) -> crate::Result<Tensor> {
+pub fn unit_images(bytes: &[u8], size: usize) -> crate::error::Result<Tensor> {
     Ok(crate::common::nets::images_to_tensor(bytes, size, false)? * 0.5 + 0.5)
 }
 
 /// `[n, 3, H, W]` in `[0, 1]` back to `u8` `[n, H, W, 3]` bytes.
-pub fn image_bytes(x: &Tensor) -> crate::Result<Vec<u8>> {
+pub fn image_bytes(x: &Tensor) -> crate::error::Result<Vec<u8>> {
     let t = (x.detach().clamp(0.0, 1.0) * 255.0)
         .round()
         .permute([0, 2, 3, 1])

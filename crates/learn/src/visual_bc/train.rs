@@ -16,7 +16,7 @@ use super::model::{VisualBcMeta, VisualBcModel};
 use crate::common::data::{self, Split};
 use crate::common::io::{create_dir, write_json};
 use crate::common::memory::peak_rss_mib;
-use crate::common::metrics::{median_train, metrics, scalar};
+use crate::common::metrics::{metrics, scalar};
 use crate::common::nets::{
     ContextAe, Encoder, MlpNet, OutAct, codes_to_vec, images_to_tensor, mlp_widths,
 };
@@ -179,7 +179,7 @@ fn train_visual(
             ]))
         },
     )?;
-    let throughput = median_train(&report, "images_per_s");
+    let throughput = report.median_train("images_per_s");
     head.fold();
     Ok(VisualOutcome {
         input_mean,
@@ -317,14 +317,14 @@ pub fn train_visual_bc(
         image_size: meta.image_size,
         feature_dim,
         config: cfg.clone(),
-        elast_version: crate::VERSION.to_string(),
+        elast_version: crate::common::meta::VERSION.to_string(),
     };
     let model =
         VisualBcModel::from_parts(vmeta, input_mean, encoder, head, context_ae, context_codes)?;
     let get = |k: &str| best.get(k).copied().unwrap_or(f64::NAN);
     let report = VisualBcReport {
         env: meta.env.clone(),
-        elast_version: crate::VERSION.to_string(),
+        elast_version: crate::common::meta::VERSION.to_string(),
         config: cfg.clone(),
         frames: ds.len(),
         episodes_train: split.train_episodes.len(),
@@ -356,8 +356,13 @@ pub fn train_visual_bc_to_dir(
 ) -> Result<VisualBcTrained> {
     create_dir(out_dir)?;
     let trained = train_visual_bc(ds, cfg, context_from, progress)?;
-    write_json(&out_dir.join(crate::METRICS_FILE), &trained.report)?;
+    write_json(
+        &out_dir.join(crate::common::io::METRICS_FILE),
+        &trained.report,
+    )?;
     // Last: a checkpoint on disk means the training finished.
-    trained.model.save(out_dir.join(crate::MODEL_FILE))?;
+    trained
+        .model
+        .save(out_dir.join(crate::common::io::MODEL_FILE))?;
     Ok(trained)
 }

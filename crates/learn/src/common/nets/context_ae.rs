@@ -5,8 +5,8 @@ use std::collections::HashMap;
 use tch::nn::{Init, Path};
 use tch::{Device, Kind, Tensor};
 
-use super::copy_named;
 use super::layers::{Conv, dense, init_bound, uniform, var};
+use super::tensors::copy_named;
 use crate::error::{LearnError, Result};
 
 /// Context autoencoder: 64x64 scene image (no agent) -> `c` in `[-1, 1]^dim`

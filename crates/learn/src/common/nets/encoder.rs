@@ -5,8 +5,8 @@ use std::collections::HashMap;
 use tch::nn::Path;
 use tch::{Kind, Tensor};
 
-use super::copy_named;
 use super::layers::{Conv, dense};
+use super::tensors::copy_named;
 use crate::common::config::Precision;
 use crate::error::{LearnError, Result};
 

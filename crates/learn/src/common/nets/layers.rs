@@ -4,7 +4,9 @@
 use tch::nn::{Init, Path};
 use tch::{Kind, Tensor};
 
-use super::LEAKY_SLOPE;
+/// LeakyReLU slope everywhere (PyTorch's default; the planner's kernel
+/// assumes it for exported MLPs).
+pub const LEAKY_SLOPE: f64 = 0.01;
 
 /// He-uniform bound for a layer followed by LeakyReLU, LeCun-uniform for a
 /// network's last layer. Not PyTorch's default (`1/sqrt(fan_in)`): that one

@@ -5,8 +5,9 @@ use std::collections::HashMap;
 use tch::nn::{Init, Path};
 use tch::{Device, Kind, Tensor};
 
+use super::layers::LEAKY_SLOPE;
 use super::layers::{init_bound, uniform, var};
-use super::{LEAKY_SLOPE, take, tensor_to_vec};
+use super::tensors::{take, tensor_to_vec};
 use crate::error::{LearnError, Result};
 
 /// Output activation of an MLP (hidden layers are LeakyReLU).

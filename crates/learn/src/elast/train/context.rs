@@ -5,12 +5,11 @@ use rand::seq::SliceRandom;
 use tch::nn::VarStore;
 use tch::{Device, Tensor};
 
-use super::batches;
 use crate::common::data;
 use crate::common::metrics::{metrics, scalar};
 use crate::common::nets::{ContextAe, images_to_tensor};
 use crate::common::seed::{ElastStream, SCENE_SALT, stream, torch_seed};
-use crate::common::stage::{Restore, Stage, StageReport, run_stage, train_batches};
+use crate::common::stage::{Restore, Stage, StageReport, batches, run_stage, train_batches};
 use crate::config::TrainConfig;
 use crate::error::{LearnError, Result};
 use crate::progress::Progress;

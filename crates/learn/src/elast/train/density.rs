@@ -4,7 +4,6 @@ use rand::seq::SliceRandom;
 use tch::nn::VarStore;
 use tch::{Device, Kind, Tensor};
 
-use super::mlp_dims;
 use crate::common::metrics::{metrics, scalar};
 use crate::common::nets::{MlpNet, OutAct};
 use crate::common::seed::{ElastStream, stream, torch_seed};
@@ -76,7 +75,7 @@ pub(super) fn train_density(
     let mut net = MlpNet::new(
         &(vs.root() / "density"),
         1,
-        &mlp_dims(cfg, 2 * d + dc, 1),
+        &cfg.mlp_dims(2 * d + dc, 1),
         OutAct::Identity,
     );
     let (in_mean, in_std) = lat.pair_normalization();

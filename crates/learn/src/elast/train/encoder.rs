@@ -7,12 +7,13 @@ use rand::seq::SliceRandom;
 use tch::nn::VarStore;
 use tch::{Device, Kind, Tensor};
 
-use super::{batches, mlp_dims};
 use crate::common::data::{self, Split};
 use crate::common::metrics::{Mean, scalar};
 use crate::common::nets::{Encoder, MlpNet, OutAct};
 use crate::common::seed::{ElastStream, stream, torch_seed};
-use crate::common::stage::{BatchOut, Restore, Stage, StageReport, run_stage, train_batches};
+use crate::common::stage::{
+    BatchOut, Restore, Stage, StageReport, batches, run_stage, train_batches,
+};
 use crate::config::{Precision, TrainConfig};
 use crate::error::{LearnError, Result};
 use crate::progress::Progress;
@@ -106,7 +107,7 @@ pub(super) fn train_encoder(
     let hf = MlpNet::new(
         &(vs.root() / "forward"),
         1,
-        &mlp_dims(cfg, latent_dim + ds.meta.action_dim + dc, latent_dim),
+        &cfg.mlp_dims(latent_dim + ds.meta.action_dim + dc, latent_dim),
         OutAct::Identity,
     );
     let mut enc = enc;

@@ -5,7 +5,6 @@ use rand::seq::SliceRandom;
 use tch::nn::VarStore;
 use tch::{Device, Kind, Tensor};
 
-use super::mlp_dims;
 use crate::common::data;
 use crate::common::metrics::{metrics, scalar};
 use crate::common::nets::{MlpNet, OutAct};
@@ -31,7 +30,7 @@ pub(super) fn train_ensemble(
     let mut net = MlpNet::new(
         &(vs.root() / "ensemble"),
         k,
-        &mlp_dims(cfg, d + da + dc, d),
+        &cfg.mlp_dims(d + da + dc, d),
         OutAct::Identity,
     );
     let (x_tr, y_tr) = lat.forward_io(&lat.train);

@@ -25,7 +25,6 @@ pub use encoder::infonce;
 pub use report::{FinalMetrics, TrainReport, Trained};
 
 use crate::common::data::{self, Split};
-use crate::common::metrics::median_train;
 use crate::common::nets::{ContextAe, Encoder, MlpNet, codes_to_vec};
 use crate::config::TrainConfig;
 use crate::cpc_bc;
@@ -33,15 +32,6 @@ use crate::elast::latents::Latents;
 use crate::elast::model::{LearnedModel, ModelMeta, TorchNets};
 use crate::error::{LearnError, Result};
 use crate::progress::Progress;
-
-/// Batches of `b` from `order` (the remainder is dropped, unless it is all
-/// there is), so that every InfoNCE batch has the same chance level.
-pub(super) fn batches(order: &[usize], b: usize) -> Vec<&[usize]> {
-    if order.len() <= b {
-        return vec![order];
-    }
-    order.chunks_exact(b).collect()
-}
 
 /// Trains every model of SPEC §3 on `ds`.
 pub fn train(ds: &Dataset, cfg: &TrainConfig, progress: Progress) -> Result<Trained> {
@@ -76,7 +66,7 @@ pub fn train(ds: &Dataset, cfg: &TrainConfig, progress: Progress) -> Result<Trai
         frame_c.as_ref(),
         progress,
     )?;
-    let pairs_per_s = median_train(&enc_report, "pairs_per_s");
+    let pairs_per_s = enc_report.median_train("pairs_per_s");
     stages.push(enc_report);
 
     let encoder_part = EncoderPart {
@@ -222,7 +212,7 @@ fn train_heads(
         thresholds,
         noise_sigma: sigma,
         config: cfg.clone(),
-        elast_version: crate::VERSION.to_string(),
+        elast_version: crate::common::meta::VERSION.to_string(),
     };
     let context_codes = codes_to_vec(codes.as_ref())?;
     let mut model = LearnedModel::from_parts(
@@ -253,7 +243,7 @@ fn train_heads(
     final_metrics.val_bc_policy_mse = get(cpc_bc::train::STAGE, "loss");
     let report = TrainReport {
         env: meta.env.clone(),
-        elast_version: crate::VERSION.to_string(),
+        elast_version: crate::common::meta::VERSION.to_string(),
         config: cfg.clone(),
         frames: ds.len(),
         episodes_train: split.train_episodes.len(),
@@ -271,8 +261,4 @@ fn train_heads(
         peak_rss_mib: peak_rss_mib(),
     };
     Ok(Trained { model, report })
-}
-
-pub(crate) fn mlp_dims(cfg: &TrainConfig, din: usize, dout: usize) -> Vec<usize> {
-    crate::common::nets::mlp_widths(din, cfg.mlp_layers, cfg.mlp_width, dout)
 }

@@ -9,7 +9,6 @@ use rand_chacha::ChaCha8Rng;
 use tch::nn::VarStore;
 use tch::{Device, Kind};
 
-use super::mlp_dims;
 use crate::common::metrics::{metrics, scalar};
 use crate::common::nets::{MlpNet, OutAct};
 use crate::common::seed::{ElastStream, stream, torch_seed};
@@ -53,7 +52,7 @@ pub(crate) fn train_latent_policy<F: Fn(usize, &mut ChaCha8Rng) -> usize>(
     let mut net = MlpNet::new(
         &(vs.root() / spec.name),
         1,
-        &mlp_dims(cfg, 2 * d + dc, da),
+        &cfg.mlp_dims(2 * d + dc, da),
         OutAct::Tanh,
     );
     let (in_mean, in_std) = lat.pair_normalization();

@@ -10,7 +10,7 @@ use crate::common::metrics::{metrics, scalar};
 use crate::common::seed::{HtmStream, stream, torch_seed};
 use crate::common::stage::{Restore, Stage, StageReport, batch_plan, run_stage, train_batches};
 use crate::error::Result;
-use crate::htm::HtmConfig;
+use crate::htm::config::HtmConfig;
 use crate::progress::Progress;
 
 pub(super) fn train_actor(

@@ -10,11 +10,11 @@ use tch::{Device, Kind, Tensor};
 
 use super::frames::{Contexts, episode_frames, episode_partners, gather};
 use crate::common::data;
-use crate::common::metrics::{Mean, Metrics, median_train, scalar};
+use crate::common::metrics::{Mean, Metrics, scalar};
 use crate::common::seed::{HtmStream, stream, torch_seed};
 use crate::common::stage::{Restore, Stage, StageReport, run_stage, train_batches};
 use crate::error::Result;
-use crate::htm::HtmConfig;
+use crate::htm::config::HtmConfig;
 use crate::htm::nets::Cvae;
 use crate::progress::Progress;
 
@@ -180,7 +180,7 @@ pub(super) fn train_cvae(
         bce: best.get("bce").copied().unwrap_or(f64::NAN),
         kl: best.get("kl").copied().unwrap_or(f64::NAN),
         floor,
-        images_per_second: median_train(&report, "images_per_s"),
+        images_per_second: report.median_train("images_per_s"),
         report,
     })
 }

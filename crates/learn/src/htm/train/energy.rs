@@ -15,7 +15,7 @@ use crate::common::metrics::{Mean, scalar};
 use crate::common::seed::{HtmStream, stream, torch_seed};
 use crate::common::stage::{Restore, Stage, StageReport, run_stage, train_batches};
 use crate::error::{LearnError, Result};
-use crate::htm::HtmConfig;
+use crate::htm::config::HtmConfig;
 use crate::htm::nets::{Cvae, Energy};
 use crate::progress::Progress;
 

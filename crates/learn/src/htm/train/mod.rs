@@ -11,9 +11,10 @@ use elast_sim::dataset::Dataset;
 use serde::{Deserialize, Serialize};
 use tch::Tensor;
 
+use super::config::HtmConfig;
+use super::model::{HTM_METRICS_FILE, HTM_MODEL_FILE};
 use super::model::{HtmMeta, HtmModel, HtmNets};
 use super::nets::image_bytes;
-use super::{HTM_METRICS_FILE, HTM_MODEL_FILE, HtmConfig};
 use crate::common::data;
 use crate::common::io::{create_dir, write_json};
 use crate::common::memory::peak_rss_mib;
@@ -103,7 +104,7 @@ pub fn train_htm(ds: &Dataset, cfg: &HtmConfig, progress: Progress) -> Result<Ht
         latent_dim: cfg.latent_dim,
         context: ds.meta.context_dim > 0,
         config: cfg.clone(),
-        elast_version: crate::VERSION.to_string(),
+        elast_version: crate::common::meta::VERSION.to_string(),
     };
     torch_seed(cfg.seed, HtmStream::Init);
     let nets = HtmNets::new(&meta);
@@ -167,7 +168,7 @@ pub fn train_htm(ds: &Dataset, cfg: &HtmConfig, progress: Progress) -> Result<Ht
 
     let report = HtmReport {
         env: ds.meta.env.clone(),
-        elast_version: crate::VERSION.to_string(),
+        elast_version: crate::common::meta::VERSION.to_string(),
         config: cfg.clone(),
         frames: ds.len(),
         episodes_train: split.train_episodes.len(),
