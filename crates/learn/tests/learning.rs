@@ -537,7 +537,7 @@ fn the_planner_plans_on_the_learned_model() {
     );
     // The quick model is a small one: its tree must grow and head for the
     // goal; reaching it is the full preset's job (a full block-s model
-    // reaches both goals exactly: `examples/plan_probe.rs`).
+    // reaches both goals exactly).
     assert!(r.tree.len() > 500, "{} nodes", r.tree.len());
     assert!(r.goal_distance < 0.9 * elast_plan::dist(start, near));
     let r = planner
