@@ -22,6 +22,17 @@
 //! implements the planner's [`elast_plan::LatentModel`]. [`train_to_dir`]
 //! also writes the checkpoint, `metrics.json` and training-curve PNGs.
 //!
+//! ## Layout
+//!
+//! One folder per method, each with its configuration, model and training:
+//! [`elast`] (ELAST itself), [`cpc_bc`] (the goal policy on ELAST's
+//! latents, stored in its checkpoint), [`visual_bc`], [`htm`]. What they
+//! share is in [`common`]: the stage runner (`run_stage`, one per stage of
+//! every method), named random streams, metrics, the networks' layers, the
+//! dataset helpers, the checkpoint container with its one metadata schema,
+//! and [`write_atomic`]. The old paths (`config`, `model`, `train`, `data`,
+//! `nets`) are re-exported at the crate root.
+//!
 //! ## libtorch
 //!
 //! `scripts/provision-libtorch.sh` puts the CPU parts of libtorch 2.11 into
@@ -31,37 +42,30 @@
 //! build scripts as `DEP_ELAST_TORCH_LIBTORCH_LIB` (see `crates/cli/build.rs`).
 
 pub mod bench;
-mod checkpoint;
-pub mod config;
-pub mod data;
+pub mod common;
+pub mod cpc_bc;
+pub mod elast;
 mod error;
 pub mod htm;
-pub mod model;
-pub mod nets;
 pub mod plot;
 mod progress;
 pub mod stats;
-pub mod train;
 pub mod visual_bc;
+
+// The module paths of before the split by method.
+pub use common::{data, nets};
+pub use elast::{config, model, train};
 
 use std::path::Path;
 
+pub use common::io::{CURVES_FILE, METRICS_FILE, MODEL_FILE, write_atomic};
+pub use common::meta::VERSION;
 pub use config::{Precision, TrainConfig};
 pub use error::{LearnError, Result};
 pub use model::{LearnedModel, ModelMeta, TorchNets};
 pub use progress::Progress;
 pub use train::{TrainReport, Trained, retrain_heads, train};
 pub use visual_bc::{VisualBcConfig, VisualBcModel, train_visual_bc, train_visual_bc_to_dir};
-
-/// Crate version, recorded in checkpoints.
-pub const VERSION: &str = env!("CARGO_PKG_VERSION");
-
-/// File names [`train_to_dir`] writes.
-pub const MODEL_FILE: &str = "model.safetensors";
-/// Training report.
-pub const METRICS_FILE: &str = "metrics.json";
-/// Training curves.
-pub const CURVES_FILE: &str = "training-curves.png";
 
 /// Tunes glibc's allocator for training: call once at start-up (before the
 /// first large allocation; calling it later is safe, it only helps less).
@@ -104,9 +108,7 @@ pub fn train_to_dir(
     out_dir: &Path,
     progress: Progress,
 ) -> Result<Trained> {
-    std::fs::create_dir_all(out_dir).map_err(|e| LearnError::io(out_dir, e))?;
-    let trained = train(ds, cfg, progress)?;
-    save_trained(trained, out_dir)
+    in_dir(out_dir, || train(ds, cfg, progress))
 }
 
 /// [`retrain_heads`] on `base`, written to `out_dir` like [`train_to_dir`].
@@ -117,16 +119,16 @@ pub fn retrain_heads_to_dir(
     out_dir: &Path,
     progress: Progress,
 ) -> Result<Trained> {
-    std::fs::create_dir_all(out_dir).map_err(|e| LearnError::io(out_dir, e))?;
-    let trained = retrain_heads(base, ds, cfg, progress)?;
-    save_trained(trained, out_dir)
+    in_dir(out_dir, || retrain_heads(base, ds, cfg, progress))
 }
 
-fn save_trained(trained: Trained, out_dir: &Path) -> Result<Trained> {
-    trained.model.save(out_dir.join(MODEL_FILE))?;
-    let json = serde_json::to_vec_pretty(&trained.report)
-        .map_err(|e| LearnError::Config(e.to_string()))?;
-    model::write_atomic(&out_dir.join(METRICS_FILE), &json)?;
+/// Creates `out_dir`, runs `train` and writes its model and report there.
+fn in_dir(out_dir: &Path, train: impl FnOnce() -> Result<Trained>) -> Result<Trained> {
+    common::io::create_dir(out_dir)?;
+    let trained = train()?;
+    common::io::write_json(&out_dir.join(METRICS_FILE), &trained.report)?;
     plot::training_curves(&trained.report, &out_dir.join(CURVES_FILE))?;
+    // Last: a checkpoint on disk means the training finished.
+    trained.model.save(out_dir.join(MODEL_FILE))?;
     Ok(trained)
 }

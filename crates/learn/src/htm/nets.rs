@@ -30,12 +30,12 @@ fn bn(p: Path, c: i64) -> nn::BatchNorm {
 
 /// Images `u8` `[n, H, W, 3]` (as the envs render them) to `f32`
 /// `[n, 3, H, W]` in `[0, 1]` (channels-last strides, oneDNN's fast layout).
-pub fn unit_images(bytes: &[u8], size: usize) -> crate::Result<Tensor> {
-    Ok(crate::nets::images_to_tensor(bytes, size, false)? * 0.5 + 0.5)
+pub fn unit_images(bytes: &[u8], size: usize) -> crate::error::Result<Tensor> {
+    Ok(crate::common::nets::images_to_tensor(bytes, size, false)? * 0.5 + 0.5)
 }
 
 /// `[n, 3, H, W]` in `[0, 1]` back to `u8` `[n, H, W, 3]` bytes.
-pub fn image_bytes(x: &Tensor) -> crate::Result<Vec<u8>> {
+pub fn image_bytes(x: &Tensor) -> crate::error::Result<Vec<u8>> {
     let t = (x.detach().clamp(0.0, 1.0) * 255.0)
         .round()
         .permute([0, 2, 3, 1])
@@ -55,6 +55,19 @@ pub struct ConvGaussian {
 }
 
 impl ConvGaussian {
+    /// The encoder of observations under `p / "encoder"`: the image, with
+    /// the context image stacked on its channels where there is one.
+    pub fn observation(
+        p: &Path,
+        channels: &[usize],
+        image_size: usize,
+        latent: usize,
+        context: bool,
+    ) -> Self {
+        let in_ch = if context { 6 } else { 3 };
+        ConvGaussian::new(&(p / "encoder"), in_ch, channels, image_size, latent)
+    }
+
     /// `in_channels` (3, or 6 with a context image) at `image_size` pixels.
     pub fn new(
         p: &Path,
@@ -238,9 +251,8 @@ impl Cvae {
         latent: usize,
         context: bool,
     ) -> Self {
-        let in_ch = if context { 6 } else { 3 };
         Cvae {
-            encoder: ConvGaussian::new(&(p / "encoder"), in_ch, channels, image_size, latent),
+            encoder: ConvGaussian::observation(p, channels, image_size, latent, context),
             prior: context
                 .then(|| ConvGaussian::new(&(p / "prior"), 3, channels, image_size, latent)),
             decoder: Decoder::new(&(p / "decoder"), channels, image_size, latent),
@@ -349,8 +361,7 @@ impl Energy {
         latent: usize,
         context: bool,
     ) -> Self {
-        let in_ch = if context { 6 } else { 3 };
-        let encoder = ConvGaussian::new(&(p / "encoder"), in_ch, channels, image_size, latent);
+        let encoder = ConvGaussian::observation(p, channels, image_size, latent, context);
         let d = latent as i64;
         let w = p.var("w", &[d, d], nn::Init::Const(0.0));
         tch::no_grad(|| {

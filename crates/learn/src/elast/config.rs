@@ -20,72 +20,8 @@
 
 use serde::{Deserialize, Serialize};
 
+pub use crate::common::config::{Precision, StageConfig};
 use crate::error::{LearnError, Result};
-
-/// Arithmetic of the encoder's convolutions during training.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
-#[serde(rename_all = "snake_case")]
-pub enum Precision {
-    /// Everything in f32.
-    #[default]
-    Fp32,
-    /// Convolutions in bf16 on channels-last tensors; master weights, dense
-    /// layers, forward model and losses in f32.
-    Bf16,
-}
-
-impl std::str::FromStr for Precision {
-    type Err = LearnError;
-    fn from_str(s: &str) -> Result<Self> {
-        match s {
-            "fp32" | "f32" => Ok(Precision::Fp32),
-            "bf16" => Ok(Precision::Bf16),
-            _ => Err(LearnError::Config(format!(
-                "precision `{s}`: expected fp32 or bf16"
-            ))),
-        }
-    }
-}
-
-impl std::fmt::Display for Precision {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(match self {
-            Precision::Fp32 => "fp32",
-            Precision::Bf16 => "bf16",
-        })
-    }
-}
-
-/// Optimisation of one network: Adam, mini-batches, early stopping.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct StageConfig {
-    /// Upper bound on epochs (passes over the training split).
-    pub max_epochs: usize,
-    /// Stop when the validation loss has not improved for this many epochs;
-    /// the best epoch's weights are kept.
-    pub patience: usize,
-    /// Mini-batch size.
-    pub batch_size: usize,
-    /// Adam learning rate.
-    pub lr: f64,
-    /// Optional cap on optimiser steps: the epochs are cut to
-    /// `ceil(max_steps / steps per epoch)` where that is fewer, so that a
-    /// large dataset costs a bounded time.
-    #[serde(default)]
-    pub max_steps: Option<usize>,
-}
-
-impl StageConfig {
-    /// Epochs to run at `steps_per_epoch` steps each.
-    pub fn epochs(&self, steps_per_epoch: usize) -> usize {
-        match self.max_steps {
-            Some(cap) if steps_per_epoch > 0 => {
-                self.max_epochs.min(cap.div_ceil(steps_per_epoch).max(1))
-            }
-            _ => self.max_epochs,
-        }
-    }
-}
 
 /// Encoder `phi` and forward model `h_f` (Eq. 1).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -145,6 +81,17 @@ pub struct ContextConfig {
     pub extra_scenes: usize,
 }
 
+impl ContextConfig {
+    /// The error unless the autoencoder can be trained.
+    pub fn check(&self) -> Result<()> {
+        self.stage.check("context")?;
+        if self.dim == 0 {
+            return Err(LearnError::Config("context.dim must be positive".into()));
+        }
+        Ok(())
+    }
+}
+
 /// Everything `train` needs besides the data.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct TrainConfig {
@@ -179,6 +126,11 @@ pub struct TrainConfig {
     pub bc_policy: StageConfig,
     /// Context autoencoder.
     pub context: ContextConfig,
+}
+
+/// The full preset's stage of the density and the policies: 100 / 10 / 256.
+fn small_net_stage() -> StageConfig {
+    StageConfig::adam(100, 10, 256)
 }
 
 fn default_bc_policy() -> StageConfig {
@@ -221,35 +173,17 @@ impl TrainConfig {
                 bootstrap: true,
             },
             density: DensityConfig {
-                stage: StageConfig {
-                    max_epochs: 100,
-                    patience: 10,
-                    batch_size: 256,
-                    lr: 1e-3,
-                    max_steps: None,
-                },
+                stage: small_net_stage(),
                 noise_scale: 2.0,
                 noise_samples: 4,
                 percentile: 2.0,
             },
             uncertainty_percentile: 98.0,
             policy: PolicyConfig {
-                stage: StageConfig {
-                    max_epochs: 100,
-                    patience: 10,
-                    batch_size: 256,
-                    lr: 1e-3,
-                    max_steps: None,
-                },
+                stage: small_net_stage(),
                 max_horizon: 3,
             },
-            bc_policy: StageConfig {
-                max_epochs: 100,
-                patience: 10,
-                batch_size: 256,
-                lr: 1e-3,
-                max_steps: None,
-            },
+            bc_policy: small_net_stage(),
             context: ContextConfig {
                 stage: StageConfig {
                     max_epochs: 60,
@@ -277,6 +211,11 @@ impl TrainConfig {
         c.context.stage.max_epochs = 30;
         c.context.extra_scenes = 1000;
         c
+    }
+
+    /// Layer widths of one of its MLPs (`mlp_layers` of `mlp_width`).
+    pub fn mlp_dims(&self, din: usize, dout: usize) -> Vec<usize> {
+        crate::common::nets::mlp_widths(din, self.mlp_layers, self.mlp_width, dout)
     }
 
     /// A preset by name (`quick` | `full`).
@@ -311,13 +250,8 @@ impl TrainConfig {
             ("density", &self.density.stage),
             ("policy", &self.policy.stage),
             ("bc_policy", &self.bc_policy),
-            ("context", &self.context.stage),
         ] {
-            if s.max_epochs == 0 || s.batch_size < 2 || !(s.lr > 0.0 && s.lr.is_finite()) {
-                return bad(format!(
-                    "{name}: needs max_epochs >= 1, batch_size >= 2, a positive lr (got {s:?})"
-                ));
-            }
+            s.check(name)?;
         }
         if self.ensemble.members < 2 {
             return bad("the ensemble needs at least 2 members for an uncertainty".into());
@@ -336,13 +270,8 @@ impl TrainConfig {
         if self.policy.max_horizon == 0 {
             return bad("policy.max_horizon must be >= 1".into());
         }
-        if self.context.dim == 0 {
-            return bad("context.dim must be positive".into());
-        }
-        if self.threads == Some(0) {
-            return bad("threads must be positive".into());
-        }
-        Ok(())
+        self.context.check()?;
+        crate::common::config::check_threads(self.threads)
     }
 }
 
@@ -352,13 +281,7 @@ mod tests {
 
     #[test]
     fn presets_are_valid_and_round_trip_as_json() {
-        for name in ["quick", "full"] {
-            let c = TrainConfig::preset(name).expect("preset");
-            c.validate().expect("valid");
-            let back: TrainConfig =
-                serde_json::from_str(&serde_json::to_string(&c).expect("json")).expect("parse");
-            assert_eq!(back, c);
-        }
+        crate::common::config::assert_presets(TrainConfig::preset, TrainConfig::validate);
         assert!(TrainConfig::preset("slow").is_err());
         let mut c = TrainConfig::quick();
         c.ensemble.members = 1;
