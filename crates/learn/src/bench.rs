@@ -10,9 +10,9 @@ use tch::nn::{self, OptimizerConfig, VarStore};
 use tch::{Device, Kind, Tensor};
 
 use crate::common::nets::{Encoder, MlpNet, OutAct, images_to_tensor};
-use crate::config::Precision;
+use crate::elast::config::Precision;
+use crate::elast::train::infonce;
 use crate::error::Result;
-use crate::train::infonce;
 
 /// One measurement.
 #[derive(Clone, Debug, Serialize, Deserialize)]

@@ -44,9 +44,6 @@ pub enum LearnError {
     /// The planner's latent model refused the exported networks.
     #[error(transparent)]
     MlpModel(#[from] elast_plan::MlpModelError),
-    /// Drawing the training curves failed.
-    #[error("plot: {0}")]
-    Plot(String),
 }
 
 impl LearnError {

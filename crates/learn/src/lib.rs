@@ -20,7 +20,8 @@
 //! ensemble, density, policy and forward model are exported to the
 //! planner's framework-free kernel ([`elast_plan::mlp`]), and the model
 //! implements the planner's [`elast_plan::LatentModel`]. [`train_to_dir`]
-//! also writes the checkpoint, `metrics.json` and training-curve PNGs.
+//! also writes the checkpoint and `metrics.json` (the runner's report draws
+//! the training curves from it).
 //!
 //! ## Layout
 //!
@@ -30,8 +31,7 @@
 //! share is in [`common`]: the stage runner (`run_stage`, one per stage of
 //! every method), named random streams, metrics, the networks' layers, the
 //! dataset helpers, the checkpoint container with its one metadata schema,
-//! and [`write_atomic`]. The old paths (`config`, `model`, `train`, `data`,
-//! `nets`) are re-exported at the crate root.
+//! and [`write_atomic`].
 //!
 //! ## libtorch
 //!
@@ -47,24 +47,20 @@ pub mod cpc_bc;
 pub mod elast;
 mod error;
 pub mod htm;
-pub mod plot;
 mod progress;
 pub mod stats;
 pub mod visual_bc;
 
-// The module paths of before the split by method.
-pub use common::{data, nets};
-pub use elast::{config, model, train};
-
 use std::path::Path;
 
-pub use common::io::{CURVES_FILE, METRICS_FILE, MODEL_FILE, write_atomic};
+pub use common::config::Precision;
+pub use common::io::{METRICS_FILE, MODEL_FILE, write_atomic};
 pub use common::meta::VERSION;
-pub use config::{Precision, TrainConfig};
+pub use elast::config::TrainConfig;
+pub use elast::model::{LearnedModel, ModelMeta, TorchNets};
+pub use elast::train::{TrainReport, Trained, retrain_heads, train};
 pub use error::{LearnError, Result};
-pub use model::{LearnedModel, ModelMeta, TorchNets};
 pub use progress::Progress;
-pub use train::{TrainReport, Trained, retrain_heads, train};
 pub use visual_bc::{VisualBcConfig, VisualBcModel, train_visual_bc, train_visual_bc_to_dir};
 
 /// Tunes glibc's allocator for training: call once at start-up (before the
@@ -100,8 +96,9 @@ pub fn tune_malloc() -> bool {
     }
 }
 
-/// Trains on `ds` and writes `out_dir/model.safetensors`, `metrics.json`
-/// and `training-curves.png` (each atomically). Returns the report.
+/// Trains on `ds` and writes `out_dir/metrics.json` and, last,
+/// `model.safetensors` (each atomically). Returns the report. (The training
+/// curves are drawn from `metrics.json` by `elast_runner::report::curves`.)
 pub fn train_to_dir(
     ds: &elast_sim::dataset::Dataset,
     cfg: &TrainConfig,
@@ -127,7 +124,6 @@ fn in_dir(out_dir: &Path, train: impl FnOnce() -> Result<Trained>) -> Result<Tra
     common::io::create_dir(out_dir)?;
     let trained = train()?;
     common::io::write_json(&out_dir.join(METRICS_FILE), &trained.report)?;
-    plot::training_curves(&trained.report, &out_dir.join(CURVES_FILE))?;
     // Last: a checkpoint on disk means the training finished.
     trained.model.save(out_dir.join(MODEL_FILE))?;
     Ok(trained)

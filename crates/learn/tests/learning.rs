@@ -626,9 +626,8 @@ fn cpc_bc_policy_moves_towards_later_goals() {
 }
 
 /// The goal policy survives the checkpoint, agrees with libtorch in the
-/// kernel, and a checkpoint without it (from before the stage) still loads,
-/// refuses `act_goal` clearly, and gets the same policy back from
-/// `add_goal_policy` on the training data.
+/// kernel, and a checkpoint without it (from before the stage) still loads
+/// and refuses `act_goal` clearly.
 #[test]
 fn cpc_bc_checkpoint_round_trips_and_old_checkpoints_load() {
     use tch::{Kind, Tensor};
@@ -698,23 +697,6 @@ fn cpc_bc_checkpoint_round_trips_and_old_checkpoints_load() {
         .expect("serialize");
     let e = LearnedModel::from_bytes(&cut).expect_err("partial goal policy");
     assert!(e.to_string().contains("bc_policy.4.bias"), "{e}");
-    // Adding it back on the training data gives the same policy.
-    let ds = dataset("block-s", CollectSize::quick(false), 1);
-    let began = std::time::Instant::now();
-    let report = elast_learn::train::add_goal_policy(&mut old, &ds, Progress::Quiet).expect("add");
-    eprintln!(
-        "add_goal_policy: {:.1} s, {} epochs",
-        began.elapsed().as_secs_f64(),
-        report.epochs.len()
-    );
-    old.act_goal(zs, zg, &mut ab).expect("now it has one");
-    let diff = aa
-        .iter()
-        .zip(&ab)
-        .map(|(a, b)| (a - b).abs())
-        .fold(0.0f32, f32::max);
-    eprintln!("retrofitted vs trained goal policy: max action difference {diff:.2e}");
-    assert!(diff < 1e-3, "{diff}");
 }
 
 #[test]

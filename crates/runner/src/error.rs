@@ -52,6 +52,9 @@ pub enum RunError {
     },
     #[error("unknown method '{name}'; known: {known}")]
     UnknownMethod { name: String, known: String },
+    /// plotters' error (generic over its backend; kept as its text).
+    #[error("plot: {0}")]
+    Plot(String),
     #[error("isomap: {0}")]
     Isomap(#[from] crate::report::isomap::IsomapError),
     #[error("an evaluation worker failed to start (its error was reported first)")]

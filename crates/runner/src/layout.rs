@@ -3,18 +3,18 @@
 //! ```text
 //! <out>/testcases/<suite>.json            fixed test cases (shared by all runs)
 //! <out>/runs/<env>/seed<k>/data.npz       the run's dataset
-//! <out>/runs/<env>/seed<k>/model/         ELAST checkpoint (with the CPC-BC policy), metrics.json, curves, timing.json
+//! <out>/runs/<env>/seed<k>/model/         ELAST checkpoint (with the CPC-BC policy), metrics.json, health.json, timing.json
 //! <out>/runs/<env>/seed<k>/visual-bc/     Visual-BC model, metrics.json, timing.json
 //! <out>/runs/<env>/seed<k>/htm/           HTM model htm.safetensors, htm-metrics.json, timing.json
 //! <out>/runs/<env>/seed<k>/eval/<suite>/<method>.json   one cell (CellResult)
 //! <out>/report/                           TABLE1.md, table1.csv, index.html
-//! <out>/report/figures/                   curves, Isomaps, GIFs, HTM graphs
+//! <out>/report/figures/                   training curves, Isomaps, GIFs, HTM graphs
 //! ```
 
 use std::path::{Path, PathBuf};
 
 use elast_learn::htm::{HTM_METRICS_FILE, HTM_MODEL_FILE};
-use elast_learn::{CURVES_FILE, MODEL_FILE};
+use elast_learn::{METRICS_FILE, MODEL_FILE};
 
 use crate::method::Method;
 
@@ -83,8 +83,9 @@ impl RunLayout {
     pub fn elast_model(&self) -> PathBuf {
         self.elast_dir().join(MODEL_FILE)
     }
-    pub fn elast_curves(&self) -> PathBuf {
-        self.elast_dir().join(CURVES_FILE)
+    /// The ELAST training report (`elast_learn::TrainReport`).
+    pub fn elast_metrics(&self) -> PathBuf {
+        self.elast_dir().join(METRICS_FILE)
     }
     pub fn visual_bc_dir(&self) -> PathBuf {
         self.dir.join("visual-bc")

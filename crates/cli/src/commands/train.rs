@@ -6,6 +6,7 @@ use std::time::Instant;
 use anyhow::{Context, Result, bail};
 
 use elast_learn::{LearnedModel, MODEL_FILE, Precision, Progress, TrainConfig};
+use elast_runner::report::curves::{CURVES_FILE, training_curves};
 use elast_sim::dataset::Dataset;
 
 use crate::common::check_env;
@@ -83,10 +84,12 @@ pub fn run(a: &Args) -> Result<()> {
         }
         None => elast_learn::train_to_dir(&ds, &cfg, &a.out, Progress::Bars)?,
     };
+    let curves = a.out.join(CURVES_FILE);
+    training_curves(&t.report, &curves)?;
     let m = &t.report.final_metrics;
     println!(
         "trained {} in {:.0} s: InfoNCE top-1 {:.3} (chance {:.3}), density AUC vs shuffled {:.3}, NCE accuracy {:.3}; \
-         tau_t {:.3}, tau_e {:.4}, r_neigh {:.4}\nmodel: {}",
+         tau_t {:.3}, tau_e {:.4}, r_neigh {:.4}\nmodel: {}\ncurves: {}",
         t.report.env,
         began.elapsed().as_secs_f64(),
         m.val_infonce_top1,
@@ -96,7 +99,8 @@ pub fn run(a: &Args) -> Result<()> {
         t.report.thresholds.tau_t,
         t.report.thresholds.tau_e,
         t.report.thresholds.r_neigh,
-        a.out.join(MODEL_FILE).display()
+        a.out.join(MODEL_FILE).display(),
+        curves.display()
     );
     Ok(())
 }

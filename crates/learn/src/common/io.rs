@@ -8,22 +8,12 @@ use crate::error::{LearnError, Result};
 pub const MODEL_FILE: &str = "model.safetensors";
 /// Training report.
 pub const METRICS_FILE: &str = "metrics.json";
-/// Training curves.
-pub const CURVES_FILE: &str = "training-curves.png";
 
-/// Writes `bytes` to `path` through a temporary file in the same folder and
-/// a rename, so that a reader never sees a partial file. The one place this
-/// crate writes files: swapping in a stronger version (fsync) is one line.
+/// Writes `bytes` to `path` atomically and durably: the workspace's one
+/// atomic write ([`elast_sim::io::write_atomic`]: a uniquely named temporary
+/// file, fsync, rename, fsync of the folder), with this crate's error.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    let mut tmp = path.as_os_str().to_owned();
-    tmp.push(format!(".{}.tmp", std::process::id()));
-    let tmp = std::path::PathBuf::from(tmp);
-    let res = std::fs::write(&tmp, bytes).and_then(|_| std::fs::rename(&tmp, path));
-    if let Err(e) = res {
-        let _ = std::fs::remove_file(&tmp);
-        return Err(LearnError::io(path, e));
-    }
-    Ok(())
+    elast_sim::io::write_atomic(path, bytes).map_err(|e| LearnError::io(path, e))
 }
 
 /// `value` as pretty JSON, written atomically.

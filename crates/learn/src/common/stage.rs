@@ -10,7 +10,7 @@ use tch::Tensor;
 use tch::nn::{self, OptimizerConfig, VarStore};
 
 use super::metrics::{Mean, Metrics, fmt_metrics};
-use crate::config::StageConfig;
+use crate::elast::config::StageConfig;
 use crate::error::{LearnError, Result};
 use crate::progress::Progress;
 

@@ -5,21 +5,17 @@
 //! redrawn every epoch. MLP of `mlp_layers x mlp_width` (paper: 4 x 64),
 //! LeakyReLU, tanh out; inputs standardised like the local policy's.
 
-use elast_sim::dataset::Dataset;
 use rand::RngExt;
 use rand_chacha::ChaCha8Rng;
-use tch::Tensor;
 
 use super::model::GOAL_POLICY_PREFIX;
-use crate::common::data;
 use crate::common::nets::MlpNet;
 use crate::common::seed::ElastStream;
 use crate::common::stage::StageReport;
-use crate::config::TrainConfig;
+use crate::elast::config::TrainConfig;
 use crate::elast::latents::Latents;
-use crate::elast::model::LearnedModel;
 use crate::elast::train::policy::{LatentPolicy, train_latent_policy};
-use crate::error::{LearnError, Result};
+use crate::error::Result;
 use crate::progress::Progress;
 
 /// Name of the stage in the training report.
@@ -47,41 +43,4 @@ pub(crate) fn train_bc_policy(
         zero_action_mse: true,
     };
     train_latent_policy(spec, cfg, lat, progress)
-}
-
-/// Trains the CPC-BC goal policy for a model trained before that stage
-/// existed (its checkpoint lacks `bc_policy.*`), on the dataset it was
-/// trained on: the same split (from the model's config and seed), the
-/// model's encoder and context codes. Replaces any goal policy it has.
-pub fn add_goal_policy(
-    model: &mut LearnedModel,
-    ds: &Dataset,
-    progress: Progress,
-) -> Result<StageReport> {
-    model.check_fits(&ds.meta)?;
-    let cfg = model.meta().config.clone();
-    cfg.validate()?;
-    data::prepare(ds, cfg.threads)?;
-    let dc = model.meta().context_dim;
-    let codes = model.context_codes();
-    // `None` without context (dc = 0).
-    let frame_c = if let Some(n_ctx) = codes.len().checked_div(dc) {
-        let px = ds.meta.image_size * ds.meta.image_size * 3;
-        if ds.context_images.len() / px != n_ctx {
-            return Err(LearnError::Data(format!(
-                "the dataset has {} contexts, the model holds codes for {n_ctx}: is it the \
-                 dataset the model was trained on?",
-                ds.context_images.len() / px
-            )));
-        }
-        let codes = Tensor::from_slice(codes).view([n_ctx as i64, dc as i64]);
-        Some(data::frame_codes(&codes, ds))
-    } else {
-        None
-    };
-    let split = data::elast_split(ds, cfg.val_fraction, cfg.seed)?;
-    let lat = Latents::encode(model.encoder(), ds, frame_c.as_ref(), &split)?;
-    let (net, report) = train_bc_policy(&cfg, &lat, progress)?;
-    model.set_goal_policy(net)?;
-    Ok(report)
 }

@@ -6,7 +6,7 @@ use tch::{Device, Kind, Tensor};
 
 use crate::common::data::{self, Split};
 use crate::common::nets::Encoder;
-use crate::config::Precision;
+use crate::elast::config::Precision;
 use crate::error::Result;
 
 /// Encodes every frame of `ds` with `enc` (f32, no gradient): `[T, d]`.

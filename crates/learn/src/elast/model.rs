@@ -36,7 +36,7 @@ use crate::common::checkpoint::{self, problem as bad};
 use crate::common::inference::{KernelRows, check_context, encode_images, first_code, scene_code};
 use crate::common::meta::{self, Header, MetaReader, MetaWriter};
 use crate::common::nets::{ContextAe, Encoder, MlpNet, OutAct, mlp_widths, tensor_to_vec};
-use crate::config::{Precision, TrainConfig};
+use crate::elast::config::{Precision, TrainConfig};
 use crate::error::{LearnError, Result};
 
 pub use crate::cpc_bc::model::GOAL_POLICY_PREFIX;
@@ -504,8 +504,7 @@ impl LearnedModel {
         let Some(goal) = self.goal_policy.as_mut() else {
             return Err(LearnError::Input(format!(
                 "this {} model has no goal-conditioned (CPC-BC) policy: it was trained before \
-                 the `{GOAL_POLICY_PREFIX}` stage existed; retrain it, or add the policy with \
-                 elast_learn::train::add_goal_policy",
+                 the `{GOAL_POLICY_PREFIX}` stage existed; train it again",
                 self.meta.env
             )));
         };

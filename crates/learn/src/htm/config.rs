@@ -2,7 +2,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::config::StageConfig;
+use crate::elast::config::StageConfig;
 use crate::error::{LearnError, Result};
 
 /// HTM's training configuration (the schedules are ours; the paper and the

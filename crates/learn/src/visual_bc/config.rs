@@ -2,7 +2,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::config::{ContextConfig, Precision, StageConfig, TrainConfig};
+use crate::elast::config::{ContextConfig, Precision, StageConfig, TrainConfig};
 use crate::error::{LearnError, Result};
 
 /// Training configuration of the Visual-BC baseline.
@@ -114,7 +114,7 @@ impl VisualBcConfig {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::config::TrainConfig;
+    use crate::elast::config::TrainConfig;
 
     #[test]
     fn presets_are_valid_and_round_trip_as_json() {

@@ -15,7 +15,7 @@ use crate::common::inference::{KernelRows, check_context, encode_images, first_c
 use crate::common::io::write_atomic;
 use crate::common::meta::{self, Header, MetaReader, MetaWriter};
 use crate::common::nets::{ContextAe, Encoder, MlpNet, OutAct, mlp_widths};
-use crate::config::Precision;
+use crate::elast::config::Precision;
 use crate::error::{LearnError, Result};
 
 /// `elast.kind` of a Visual-BC checkpoint.

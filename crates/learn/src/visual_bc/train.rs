@@ -22,8 +22,8 @@ use crate::common::nets::{
 };
 use crate::common::seed::{ElastStream, stream, torch_seed};
 use crate::common::stage::{Restore, Stage, StageReport, batch_plan, run_stage, train_batches};
-use crate::config::TrainConfig;
 use crate::cpc_bc::train::hindsight_goal;
+use crate::elast::config::TrainConfig;
 use crate::elast::model::LearnedModel;
 use crate::error::{LearnError, Result};
 use crate::progress::Progress;

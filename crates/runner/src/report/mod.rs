@@ -1,11 +1,13 @@
 //! Everything a results folder shows a person: Table 1 ([`table`]: Markdown,
-//! CSV; here: the HTML page) and every figure: the Isomap of the latents
+//! CSV; here: the HTML page) and every figure: training curves
+//! ([`curves`]), the Isomap of the latents
 //! with planned trees ([`isomap`], [`figures`]), episode GIFs, the picture of
 //! one plan over the scene ([`plan_picture`]), HTM's graph
 //! ([`htm_figure`]), the figures of a whole run ([`run_figures`]), and
 //! pictures of the inputs: dataset frames and test cases ([`inputs`]); and
 //! the runs' model health reports ([`health`]).
 
+pub mod curves;
 pub mod figures;
 pub mod health;
 pub mod htm_figure;

@@ -12,10 +12,12 @@ use elast_sim::dataset::{Dataset, sample_frame_indices};
 use elast_sim::testcases::{TestSuite, suite_name};
 use elast_sim::{SimError, make_env};
 
+use super::curves::training_curves;
 use super::figures::{DrawnPlan, episode_gif, isomap_figure};
 use super::htm_figure::run_htm_figure;
 use super::isomap::{Isomap, LatentIndex};
 use crate::grid::Grid;
+use crate::io::read_json;
 use crate::layout::Results;
 use crate::method::Method;
 use crate::method::elast::{Shared, agent as elast_agent, planner_config};
@@ -65,10 +67,10 @@ pub fn run_figures(
     std::fs::create_dir_all(&figs).map_err(|e| SimError::io(&figs, e))?;
     let mut written = Vec::new();
     let tag = format!("{env}-seed{seed}");
-    let curves = run.elast_curves();
-    if curves.exists() {
+    let metrics = run.elast_metrics();
+    if metrics.exists() {
         let to = figs.join(format!("{tag}-training-curves.png"));
-        std::fs::copy(&curves, &to).map_err(|e| SimError::io(&to, e))?;
+        training_curves(&read_json(&metrics)?, &to)?;
         written.push(to);
     }
     // HTM's graph and path for the suite's first case (if HTM was trained).

@@ -10,7 +10,7 @@ use tch::Tensor;
 use super::report::FinalMetrics;
 use crate::common::nets::tensor_to_vec;
 use crate::common::seed::{ElastStream, stream};
-use crate::config::TrainConfig;
+use crate::elast::config::TrainConfig;
 use crate::elast::latents::Latents;
 use crate::error::{LearnError, Result};
 use crate::stats;

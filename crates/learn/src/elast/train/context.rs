@@ -10,7 +10,7 @@ use crate::common::metrics::{metrics, scalar};
 use crate::common::nets::{ContextAe, images_to_tensor};
 use crate::common::seed::{ElastStream, SCENE_SALT, stream, torch_seed};
 use crate::common::stage::{Restore, Stage, StageReport, batches, run_stage, train_batches};
-use crate::config::TrainConfig;
+use crate::elast::config::TrainConfig;
 use crate::error::{LearnError, Result};
 use crate::progress::Progress;
 

@@ -14,7 +14,7 @@ use crate::common::seed::{ElastStream, stream, torch_seed};
 use crate::common::stage::{
     BatchOut, Restore, Stage, StageReport, batches, run_stage, train_batches,
 };
-use crate::config::{Precision, TrainConfig};
+use crate::elast::config::{Precision, TrainConfig};
 use crate::error::{LearnError, Result};
 use crate::progress::Progress;
 

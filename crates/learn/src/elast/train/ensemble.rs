@@ -10,7 +10,7 @@ use crate::common::metrics::{metrics, scalar};
 use crate::common::nets::{MlpNet, OutAct};
 use crate::common::seed::{ElastStream, stream, torch_seed};
 use crate::common::stage::{Restore, Stage, StageReport, run_stage, train_batches};
-use crate::config::TrainConfig;
+use crate::elast::config::TrainConfig;
 use crate::elast::latents::Latents;
 use crate::error::Result;
 use crate::progress::Progress;

@@ -18,7 +18,6 @@ use tch::Tensor;
 pub use crate::common::memory::peak_rss_mib;
 pub use crate::common::metrics::Metrics;
 pub use crate::common::stage::{EpochRecord, StageReport};
-pub use crate::cpc_bc::train::add_goal_policy;
 pub use crate::elast::latents::encode_frames;
 pub use context::train_context;
 pub use encoder::infonce;
@@ -26,8 +25,8 @@ pub use report::{FinalMetrics, TrainReport, Trained};
 
 use crate::common::data::{self, Split};
 use crate::common::nets::{ContextAe, Encoder, MlpNet, codes_to_vec};
-use crate::config::TrainConfig;
 use crate::cpc_bc;
+use crate::elast::config::TrainConfig;
 use crate::elast::latents::Latents;
 use crate::elast::model::{LearnedModel, ModelMeta, TorchNets};
 use crate::error::{LearnError, Result};

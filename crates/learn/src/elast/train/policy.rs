@@ -13,7 +13,7 @@ use crate::common::metrics::{metrics, scalar};
 use crate::common::nets::{MlpNet, OutAct};
 use crate::common::seed::{ElastStream, stream, torch_seed};
 use crate::common::stage::{Restore, Stage, StageReport, batch_plan, run_stage, train_batches};
-use crate::config::{StageConfig, TrainConfig};
+use crate::elast::config::{StageConfig, TrainConfig};
 use crate::elast::latents::Latents;
 use crate::error::Result;
 use crate::progress::Progress;

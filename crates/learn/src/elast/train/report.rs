@@ -4,7 +4,7 @@ use elast_plan::ModelThresholds;
 use serde::{Deserialize, Serialize};
 
 use crate::common::stage::StageReport;
-use crate::config::TrainConfig;
+use crate::elast::config::TrainConfig;
 use crate::elast::model::LearnedModel;
 
 /// Validation numbers of the final models.

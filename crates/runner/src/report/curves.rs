@@ -1,5 +1,6 @@
-//! Training curves as one PNG (plotters, bitmap backend, a font compiled in:
-//! no system fonts needed).
+//! Training curves of an ELAST model as one PNG, drawn from its recorded
+//! training report (`metrics.json`) by plotters' bitmap backend with a font
+//! compiled in (no system fonts needed).
 
 use std::path::Path;
 use std::sync::Once;
@@ -7,8 +8,13 @@ use std::sync::Once;
 use plotters::prelude::*;
 use plotters::style::FontStyle;
 
-use crate::error::{LearnError, Result};
-use crate::train::TrainReport;
+use elast_learn::TrainReport;
+use elast_sim::render::save_png;
+
+use crate::{Result, RunError};
+
+/// The file name of a model's curves beside it (`elast train`).
+pub const CURVES_FILE: &str = "training-curves.png";
 
 static FONT: Once = Once::new();
 
@@ -79,11 +85,12 @@ pub fn training_curves(report: &TrainReport, path: &Path) -> Result<()> {
     let cols = 3usize;
     let rows = panels.len().div_ceil(cols).max(1);
     let (w, h) = (420u32, 300u32);
-    let tmp = path.with_extension(format!("{}.tmp.png", std::process::id()));
-    let err = |e: String| LearnError::Plot(e);
+    let (width, height) = (w * cols as u32, h * rows as u32 + 30);
+    let mut rgb = vec![0u8; width as usize * height as usize * 3];
+    let err = |e: String| RunError::Plot(e);
     {
-        let root =
-            BitMapBackend::new(&tmp, (w * cols as u32, h * rows as u32 + 30)).into_drawing_area();
+        // Drawn into memory, then written atomically as a PNG.
+        let root = BitMapBackend::with_buffer(&mut rgb, (width, height)).into_drawing_area();
         root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
         let (head, body) = root.split_vertically(30);
         head.draw(&Text::new(
@@ -143,5 +150,6 @@ pub fn training_curves(report: &TrainReport, path: &Path) -> Result<()> {
         }
         root.present().map_err(|e| err(e.to_string()))?;
     }
-    std::fs::rename(&tmp, path).map_err(|e| LearnError::io(path, e))
+    save_png(path, width as usize, height as usize, &rgb)?;
+    Ok(())
 }
