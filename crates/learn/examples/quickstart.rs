@@ -1,6 +1,6 @@
 //! The library in a few lines: collect a small dataset of one env in
 //! memory, train every ELAST network on it with the quick preset, write the
-//! checkpoint, report and curves, and print the validation numbers.
+//! checkpoint and its training report, and print the validation numbers.
 //! (`elast train` is the command that does this for real runs.)
 //!
 //! `cargo run --release -p elast-learn --example quickstart -- [env] [out_dir]`
