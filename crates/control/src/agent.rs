@@ -84,6 +84,17 @@ pub trait Encoder {
     fn encode(&mut self, images: &[u8], n: usize) -> Result<Vec<f32>, AgentError>;
 }
 
+/// The goal latent of an episode: the encoder told the episode's scene
+/// (context envs compute their context code from it), then the goal
+/// observation encoded.
+pub fn encode_goal<E: Encoder + ?Sized>(
+    encoder: &mut E,
+    setup: &EpisodeSetup,
+) -> Result<Vec<f32>, AgentError> {
+    encoder.set_scene(setup.scene_image)?;
+    encoder.encode(setup.goal_image, 1)
+}
+
 /// A policy from the current latent and a target latent to an action (the
 /// local policy `pi(z, z_sub)`, or a goal-conditioned BC policy).
 pub trait TargetPolicy {

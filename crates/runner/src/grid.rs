@@ -11,7 +11,7 @@ use elast_sim::testcases::TestSuite;
 
 use crate::data::{SizeRequest, ensure_data};
 use crate::evaluate::ensure_cell;
-use crate::inspect::{HEALTH_FILE, held_out_seed, inspect_to_file};
+use crate::inspect::{HEALTH_FILE, held_out_seed, inspect};
 use crate::io::read_json;
 use crate::layout::Results;
 use crate::method::{Method, Stage, TrainPlan};
@@ -123,7 +123,7 @@ pub fn reproduce(grid: &Grid, on: &dyn Fn(Event)) -> Result<()> {
                 if !had {
                     let ds = elast_sim::dataset::Dataset::load(&data)?;
                     let suite = grid.suite(env, 0)?;
-                    inspect_to_file(&model, &ds, held_out_seed(ds.meta.seed), suite.as_ref())?;
+                    inspect(&model, &ds, held_out_seed(ds.meta.seed), suite.as_ref())?;
                 }
                 stage("inspect", had);
             }

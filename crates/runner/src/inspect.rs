@@ -118,7 +118,9 @@ pub fn held_out_seed(seed: u64) -> u64 {
 }
 
 /// Measures a checkpoint on its training data and on a fresh held-out
-/// dataset of the quick size with seed `held_out_seed`.
+/// dataset of the quick size with seed `held_out_seed` (and, given a suite,
+/// the witness following), and writes the report as [`HEALTH_FILE`] beside
+/// the checkpoint.
 pub fn inspect(
     model_path: &Path,
     data: &Dataset,
@@ -146,7 +148,7 @@ pub fn inspect(
         Some(s) => Some(follow_witnesses(model, s, data.meta.image_size)?),
         None => None,
     };
-    Ok(HealthReport {
+    let report = HealthReport {
         env,
         model: model_path.to_path_buf(),
         latent_dim,
@@ -154,7 +156,9 @@ pub fn inspect(
         held_out,
         held_out_seed,
         witness,
-    })
+    };
+    write_json(&model_path.with_file_name(HEALTH_FILE), &report)?;
+    Ok(report)
 }
 
 /// The local policy following the encoded witness route of the first
@@ -211,18 +215,6 @@ fn agent_error(case: usize, source: elast_control::AgentError) -> RunError {
         case,
         source,
     }
-}
-
-/// [`inspect`], written as [`HEALTH_FILE`] beside the checkpoint.
-pub fn inspect_to_file(
-    model_path: &Path,
-    data: &Dataset,
-    held_out_seed: u64,
-    suite: Option<&TestSuite>,
-) -> Result<HealthReport> {
-    let report = inspect(model_path, data, held_out_seed, suite)?;
-    write_json(&model_path.with_file_name(HEALTH_FILE), &report)?;
-    Ok(report)
 }
 
 /// One sampled transition `t -> t + 1` and a later frame `t + k` of its episode.

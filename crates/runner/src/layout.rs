@@ -11,6 +11,7 @@
 //! <out>/report/figures/                   training curves, Isomaps, GIFs, HTM graphs
 //! ```
 
+use std::marker::PhantomData;
 use std::path::{Path, PathBuf};
 
 use elast_learn::htm::{HTM_METRICS_FILE, HTM_MODEL_FILE};
@@ -21,32 +22,55 @@ use crate::method::Method;
 /// The default results folder of every command that writes one.
 pub const DEFAULT_RESULTS: &str = "results";
 
-/// A results folder: test cases, runs and the report.
+/// A folder of a known kind (`K`: [`ResultsFolder`] or [`RunFolder`]), whose
+/// files the kind's methods name.
 #[derive(Debug, Clone, PartialEq, Eq)]
-pub struct Results {
-    root: PathBuf,
+pub struct Folder<K> {
+    dir: PathBuf,
+    kind: PhantomData<K>,
 }
 
+impl<K> Folder<K> {
+    pub fn new(dir: impl Into<PathBuf>) -> Self {
+        Folder {
+            dir: dir.into(),
+            kind: PhantomData,
+        }
+    }
+    pub fn dir(&self) -> &Path {
+        &self.dir
+    }
+}
+
+/// The kind of a results folder: test cases, runs and the report.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ResultsFolder;
+
+/// The kind of one (env, seed) run's folder.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct RunFolder;
+
+/// A results folder.
+pub type Results = Folder<ResultsFolder>;
+
+/// The files of one (env, seed) run, or of any run folder
+/// (`elast eval --run-dir`).
+pub type RunLayout = Folder<RunFolder>;
+
 impl Results {
-    pub fn new(root: impl Into<PathBuf>) -> Self {
-        Results { root: root.into() }
-    }
-    pub fn root(&self) -> &Path {
-        &self.root
-    }
     /// Folder of the test-case files.
     pub fn testcases(&self) -> PathBuf {
-        self.root.join("testcases")
+        self.dir.join("testcases")
     }
     /// Folder holding one folder per env, each one per seed.
     pub fn runs(&self) -> PathBuf {
-        self.root.join("runs")
+        self.dir.join("runs")
     }
     pub fn run(&self, env: &str, seed: u64) -> RunLayout {
         RunLayout::new(self.runs().join(env).join(format!("seed{seed}")))
     }
     pub fn report(&self) -> PathBuf {
-        self.root.join("report")
+        self.dir.join("report")
     }
     pub fn figures(&self) -> PathBuf {
         self.report().join("figures")
@@ -58,20 +82,7 @@ pub fn suite_file(testcases: &Path, suite: &str) -> PathBuf {
     testcases.join(format!("{suite}.json"))
 }
 
-/// The files of one (env, seed) run.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct RunLayout {
-    dir: PathBuf,
-}
-
 impl RunLayout {
-    /// A run folder anywhere (`elast eval --run-dir`).
-    pub fn new(dir: impl Into<PathBuf>) -> Self {
-        RunLayout { dir: dir.into() }
-    }
-    pub fn dir(&self) -> &Path {
-        &self.dir
-    }
     pub fn data(&self) -> PathBuf {
         self.dir.join("data.npz")
     }

@@ -6,9 +6,7 @@ use std::path::PathBuf;
 use anyhow::{Result, bail};
 
 use elast_runner::RunLayout;
-use elast_runner::inspect::{
-    HEALTH_FILE, HealthMetrics, WITNESS_CASES, held_out_seed, inspect_to_file,
-};
+use elast_runner::inspect::{HEALTH_FILE, HealthMetrics, WITNESS_CASES, held_out_seed, inspect};
 use elast_runner::layout::suite_file;
 use elast_runner::suites::{Generate, generate_into, load, suites_of};
 use elast_sim::dataset::Dataset;
@@ -50,7 +48,7 @@ pub fn run(a: &Args) -> Result<()> {
     } else {
         generate_into(&a.cases, &id, WITNESS_CASES, &Generate::default())?
     };
-    let r = inspect_to_file(&model, &ds, seed, Some(&suite))?;
+    let r = inspect(&model, &ds, seed, Some(&suite))?;
     println!(
         "{} (latent {}), {}: training data | held-out data (seed {seed})",
         r.env,

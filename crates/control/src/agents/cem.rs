@@ -4,7 +4,7 @@ use std::time::Instant;
 
 use elast_plan::{Cem, CemConfig, LatentModel};
 
-use crate::agent::{Agent, AgentError, Decision, Encoder, EpisodeSetup, Observation};
+use crate::agent::{Agent, AgentError, Decision, Encoder, EpisodeSetup, Observation, encode_goal};
 
 /// CEM over action sequences with the learned forward model, first action
 /// executed, replanned every step (the CPC-CEM baseline).
@@ -35,8 +35,7 @@ impl<E: Encoder, M: LatentModel> Agent for CemAgent<E, M> {
         "cpc-cem"
     }
     fn begin(&mut self, setup: &EpisodeSetup) -> Result<(), AgentError> {
-        self.encoder.set_scene(setup.scene_image)?;
-        self.goal = self.encoder.encode(setup.goal_image, 1)?;
+        self.goal = encode_goal(&mut self.encoder, setup)?;
         self.warm = None;
         self.seed = setup.seed;
         Ok(())

@@ -6,7 +6,9 @@ use elast_plan::{LatentModel, Planner, PlannerConfig, Termination};
 
 use super::path_follower::subgoal;
 
-use crate::agent::{Agent, AgentError, Decision, Encoder, EpisodeSetup, Observation, TargetPolicy};
+use crate::agent::{
+    Agent, AgentError, Decision, Encoder, EpisodeSetup, Observation, TargetPolicy, encode_goal,
+};
 
 /// ELAST in model-predictive control (paper Fig. 1c): every step encode the
 /// observation; every `replan_every` steps grow a new tree from the current
@@ -89,8 +91,7 @@ impl<E: Encoder, M: LatentModel, P: TargetPolicy> Agent for ElastAgent<E, M, P> 
         &self.name
     }
     fn begin(&mut self, setup: &EpisodeSetup) -> Result<(), AgentError> {
-        self.encoder.set_scene(setup.scene_image)?;
-        self.goal = self.encoder.encode(setup.goal_image, 1)?;
+        self.goal = encode_goal(&mut self.encoder, setup)?;
         self.path.clear();
         self.path_exact = false;
         self.since_plan = 0;

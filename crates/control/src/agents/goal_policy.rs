@@ -1,6 +1,8 @@
 //! A goal-conditioned latent policy acting alone (the CPC-BC baseline).
 
-use crate::agent::{Agent, AgentError, Decision, Encoder, EpisodeSetup, Observation, TargetPolicy};
+use crate::agent::{
+    Agent, AgentError, Decision, Encoder, EpisodeSetup, Observation, TargetPolicy, encode_goal,
+};
 
 /// A goal-conditioned policy on latents, `pi(z, z_goal)` (the CPC-BC baseline).
 pub struct GoalPolicyAgent<E, P> {
@@ -26,8 +28,7 @@ impl<E: Encoder, P: TargetPolicy> Agent for GoalPolicyAgent<E, P> {
         &self.name
     }
     fn begin(&mut self, setup: &EpisodeSetup) -> Result<(), AgentError> {
-        self.encoder.set_scene(setup.scene_image)?;
-        self.goal = self.encoder.encode(setup.goal_image, 1)?;
+        self.goal = encode_goal(&mut self.encoder, setup)?;
         Ok(())
     }
     fn act(&mut self, obs: &Observation) -> Result<Decision, AgentError> {

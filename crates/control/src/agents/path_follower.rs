@@ -5,7 +5,9 @@
 
 use elast_plan::dist;
 
-use crate::agent::{Agent, AgentError, Decision, Encoder, EpisodeSetup, Observation, TargetPolicy};
+use crate::agent::{
+    Agent, AgentError, Decision, Encoder, EpisodeSetup, Observation, TargetPolicy, encode_goal,
+};
 
 /// The subgoal on `path`: the first node not yet within `reach` of `z`,
 /// from `cursor` on (the goal once the path is used up). Progress only
@@ -54,8 +56,7 @@ impl<E: Encoder, P: TargetPolicy> Agent for PathFollowerAgent<E, P> {
         "path-follower"
     }
     fn begin(&mut self, setup: &EpisodeSetup) -> Result<(), AgentError> {
-        self.encoder.set_scene(setup.scene_image)?;
-        self.goal = self.encoder.encode(setup.goal_image, 1)?;
+        self.goal = encode_goal(&mut self.encoder, setup)?;
         // Node 0 is the start, where the agent already is.
         self.cursor = 1.min(self.path.len().saturating_sub(1));
         Ok(())

@@ -55,17 +55,13 @@ impl Method {
         Method::Oracle,
     ];
 
+    /// The methods the runner knows besides Table 1's.
+    pub const EXTRA: [Method; 1] = [Method::ElastPaper];
+
     /// Every method the runner knows.
-    pub const ALL: [Method; 8] = [
-        Method::Elast,
-        Method::ElastPaper,
-        Method::CpcCem,
-        Method::CpcBc,
-        Method::Htm,
-        Method::VisualBc,
-        Method::Random,
-        Method::Oracle,
-    ];
+    pub fn all() -> impl Iterator<Item = Method> {
+        Method::TABLE1.into_iter().chain(Method::EXTRA)
+    }
 
     pub fn name(self) -> &'static str {
         match self {
@@ -149,12 +145,14 @@ impl fmt::Display for Method {
 impl FromStr for Method {
     type Err = RunError;
     fn from_str(s: &str) -> Result<Method> {
-        Method::ALL
-            .into_iter()
+        Method::all()
             .find(|m| m.name() == s)
             .ok_or_else(|| RunError::UnknownMethod {
                 name: s.to_string(),
-                known: Method::ALL.map(Method::name).join(", "),
+                known: Method::all()
+                    .map(Method::name)
+                    .collect::<Vec<_>>()
+                    .join(", "),
             })
     }
 }
