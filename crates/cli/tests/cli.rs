@@ -21,6 +21,46 @@ fn tmp(name: &str) -> std::path::PathBuf {
     d
 }
 
+/// Writes a layout file `name` into `dir`.
+fn write_layout(dir: &std::path::Path, name: &str, text: &str) -> std::path::PathBuf {
+    let path = dir.join(name);
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+#[test]
+fn unknown_methods_and_missing_inputs_are_clear_errors() {
+    let (ok, text) = elast(&["reproduce", "--env", "block-s", "--methods", "elast,magic"]);
+    assert!(
+        !ok && text.contains("unknown method 'magic'") && text.contains("cpc-cem"),
+        "{text}"
+    );
+    let (ok, text) = elast(&["eval", "--method", "nope", "--run-dir", "x"]);
+    assert!(!ok && text.contains("unknown method 'nope'"), "{text}");
+    let dir = tmp("missing");
+    let (ok, text) = elast(&[
+        "eval",
+        "--method",
+        "elast",
+        "--run-dir",
+        dir.to_str().unwrap(),
+    ]);
+    assert!(
+        !ok && text.contains("no trained elast model") && text.contains("elast train"),
+        "{text}"
+    );
+    let (ok, text) = elast(&[
+        "reproduce",
+        "--shard",
+        "3/2",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert!(!ok && text.contains("--shard 3/2"), "{text}");
+    assert!(!text.contains("panicked"), "{text}");
+    let _ = std::fs::remove_dir_all(dir);
+}
+
 #[test]
 fn unknown_env_and_bad_layout_are_clear_errors() {
     let (ok, text) = elast(&["collect", "--env", "block-x", "--quick"]);
@@ -30,12 +70,11 @@ fn unknown_env_and_bad_layout_are_clear_errors() {
     );
     assert!(!text.contains("panicked"), "{text}");
     let dir = tmp("layout");
-    let layout = dir.join("bad.toml");
-    std::fs::write(
-        &layout,
+    let layout = write_layout(
+        &dir,
+        "bad.toml",
         "name = 'mine'\nmax_steps = 10\nlatent_dim = 8\nstep_scale = 3.0\n",
-    )
-    .unwrap();
+    );
     let (ok, text) = elast(&[
         "collect",
         "--env",
@@ -67,12 +106,11 @@ fn unknown_env_and_bad_layout_are_clear_errors() {
 #[test]
 fn collect_testcases_and_oracle_on_a_custom_layout() {
     let dir = tmp("custom");
-    let layout = dir.join("room.toml");
-    std::fs::write(
-        &layout,
+    let layout = write_layout(
+        &dir,
+        "room.toml",
         "name = 'room'\nmax_steps = 60\nlatent_dim = 8\n[[walls]]\nmin = [-0.05, -1.0]\nmax = [0.05, 0.6]\n",
-    )
-    .unwrap();
+    );
     let l = layout.to_str().unwrap();
     let data = dir.join("room.npz");
     let (ok, text) = elast(&[

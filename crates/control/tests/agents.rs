@@ -168,6 +168,33 @@ impl Encoder for BytesEncoder {
     }
 }
 
+/// ELAST-MPC on a latent-only toy model with `n_iter` iterations per query.
+fn toy_agent<M: elast_plan::LatentModel>(
+    model: M,
+    n_iter: usize,
+) -> ElastAgent<BytesEncoder, M, StraightPolicy> {
+    let cfg = PlannerConfig {
+        n_iter,
+        ..PlannerConfig::default()
+    };
+    ElastAgent::new(BytesEncoder, model, StraightPolicy, cfg)
+}
+
+/// One decision of a toy agent at latent `z`.
+fn act_at(
+    agent: &mut dyn elast_control::Agent,
+    z: [f32; 2],
+    step: usize,
+) -> elast_control::Decision {
+    let image = latent_image(z);
+    let obs = elast_control::Observation {
+        image: &image,
+        state: &[],
+        step,
+    };
+    agent.act(&obs).unwrap()
+}
+
 /// Starts an episode of a latent-only toy task with goal latent `goal`.
 fn begin_toy(agent: &mut dyn elast_control::Agent, goal: &[u8], goal_state: [f32; 2], seed: u64) {
     agent
@@ -193,33 +220,17 @@ fn latent_image(z: [f32; 2]) -> Vec<u8> {
 /// the exact plan (and switching the option off takes the new one).
 #[test]
 fn elast_agent_keeps_an_exact_plan_over_an_approximate_replan() {
-    use elast_control::{Agent, Observation};
     for keep in [true, false] {
         let open = std::rc::Rc::new(std::cell::Cell::new(true));
         let model = Switchable {
             inner: elast_plan::toy::ToyModel::open(),
             open: open.clone(),
         };
-        let mut agent = ElastAgent::new(
-            BytesEncoder,
-            model,
-            StraightPolicy,
-            PlannerConfig {
-                n_iter: 2000,
-                ..PlannerConfig::default()
-            },
-        );
+        let mut agent = toy_agent(model, 2000);
         agent.keep_exact_plan = keep;
         let goal = latent_image([0.6, 0.6]);
         begin_toy(&mut agent, &goal, [0.6, 0.6], 3);
-        let here = latent_image([-0.6, -0.6]);
-        let first = agent
-            .act(&Observation {
-                image: &here,
-                state: &[],
-                step: 0,
-            })
-            .unwrap();
+        let first = act_at(&mut agent, [-0.6, -0.6], 0);
         let first_plan = first.plan.unwrap();
         let end = first_plan.last().unwrap();
         assert!(
@@ -227,14 +238,7 @@ fn elast_agent_keeps_an_exact_plan_over_an_approximate_replan() {
             "the open box is solved exactly: ends at {end:?}"
         );
         open.set(false);
-        let moved = latent_image([-0.55, -0.55]);
-        let second = agent
-            .act(&Observation {
-                image: &moved,
-                state: &[],
-                step: 1,
-            })
-            .unwrap();
+        let second = act_at(&mut agent, [-0.55, -0.55], 1);
         let second_plan = second.plan.unwrap();
         if keep {
             assert_eq!(second_plan, first_plan, "kept the exact plan");
@@ -249,30 +253,12 @@ fn elast_agent_keeps_an_exact_plan_over_an_approximate_replan() {
 /// the goal when the agent may search longer while it has no exact plan.
 #[test]
 fn elast_agent_searches_longer_while_it_has_no_exact_plan() {
-    use elast_control::{Agent, Observation};
     for unsolved in [None, Some(20_000)] {
-        let mut agent = ElastAgent::new(
-            BytesEncoder,
-            elast_plan::toy::ToyModel::s_corridor(),
-            StraightPolicy,
-            PlannerConfig {
-                n_iter: 100,
-                ..PlannerConfig::default()
-            },
-        );
+        let mut agent = toy_agent(elast_plan::toy::ToyModel::s_corridor(), 100);
         agent.unsolved_iterations = unsolved;
         let goal = latent_image([0.7, 0.7]);
         begin_toy(&mut agent, &goal, [0.7, 0.7], 5);
-        let here = latent_image([-0.7, -0.7]);
-        let plan = agent
-            .act(&Observation {
-                image: &here,
-                state: &[],
-                step: 0,
-            })
-            .unwrap()
-            .plan
-            .unwrap();
+        let plan = act_at(&mut agent, [-0.7, -0.7], 0).plan.unwrap();
         let reached = elast_plan::dist(plan.last().unwrap(), &[0.7, 0.7]) <= 0.1;
         assert_eq!(
             reached,

@@ -5,8 +5,10 @@
 //! weighted average of their `k` nearest landmarks' coordinates — a simple
 //! out-of-sample extension that keeps a point on the data's manifold.
 
-use std::cmp::Ordering;
+use std::cmp::Reverse;
 use std::collections::BinaryHeap;
+
+use elast_plan::dist2;
 
 use faer::{Mat, Side};
 
@@ -30,22 +32,10 @@ pub struct Isomap {
     pub k: usize,
 }
 
-#[derive(PartialEq)]
-struct Item(f64, usize);
-impl Eq for Item {}
-impl PartialOrd for Item {
-    fn partial_cmp(&self, other: &Self) -> Option<Ordering> {
-        Some(self.cmp(other))
-    }
-}
-impl Ord for Item {
-    fn cmp(&self, other: &Self) -> Ordering {
-        other.0.total_cmp(&self.0).then(other.1.cmp(&self.1))
-    }
-}
-
-fn d2(a: &[f32], b: &[f32]) -> f32 {
-    a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum()
+/// A Dijkstra queue entry: a non-negative distance as its IEEE bits (which
+/// order like the distances themselves) and the node, smallest first.
+fn entry(d: f64, node: usize) -> Reverse<(u64, usize)> {
+    Reverse((d.to_bits(), node))
 }
 
 fn nearest(
@@ -60,7 +50,7 @@ fn nearest(
         if Some(j) == skip {
             continue;
         }
-        let d = d2(p, q);
+        let d = dist2(p, q);
         if best.len() < k || d < best[best.len() - 1].0 {
             let at = best.partition_point(|&(e, _)| e <= d);
             best.insert(at, (d, j));
@@ -96,8 +86,9 @@ impl Isomap {
             let row = &mut geo[s * n..(s + 1) * n];
             row[s] = 0.0;
             let mut heap = BinaryHeap::new();
-            heap.push(Item(0.0, s));
-            while let Some(Item(d, u)) = heap.pop() {
+            heap.push(entry(0.0, s));
+            while let Some(Reverse((bits, u))) = heap.pop() {
+                let d = f64::from_bits(bits);
                 if d > row[u] {
                     continue;
                 }
@@ -105,7 +96,7 @@ impl Isomap {
                     let nd = d + w;
                     if nd < row[v] {
                         row[v] = nd;
-                        heap.push(Item(nd, v));
+                        heap.push(entry(nd, v));
                     }
                 }
             }
