@@ -28,77 +28,76 @@ fn write_layout(dir: &std::path::Path, name: &str, text: &str) -> std::path::Pat
     path
 }
 
+/// Runs `elast args`, which must succeed; returns what it printed.
+fn succeeds(args: &[&str]) -> String {
+    let (ok, text) = elast(args);
+    assert!(ok, "{args:?} failed: {text}");
+    text
+}
+
+/// Runs `elast args`, which must fail (exit code 1, no panic) with a message
+/// holding every one of `needles`.
+fn fails_with(args: &[&str], needles: &[&str]) {
+    let (ok, text) = elast(args);
+    assert!(!ok, "{args:?} succeeded: {text}");
+    assert!(!text.contains("panicked"), "{args:?} panicked: {text}");
+    for n in needles {
+        assert!(text.contains(n), "{args:?}: no '{n}' in: {text}");
+    }
+}
+
 #[test]
 fn unknown_methods_and_missing_inputs_are_clear_errors() {
-    let (ok, text) = elast(&["reproduce", "--env", "block-s", "--methods", "elast,magic"]);
-    assert!(
-        !ok && text.contains("unknown method 'magic'") && text.contains("cpc-cem"),
-        "{text}"
+    fails_with(
+        &["reproduce", "--env", "block-s", "--methods", "elast,magic"],
+        &["unknown method 'magic'", "cpc-cem"],
     );
-    let (ok, text) = elast(&["eval", "--method", "nope", "--run-dir", "x"]);
-    assert!(!ok && text.contains("unknown method 'nope'"), "{text}");
+    fails_with(
+        &["eval", "--method", "nope", "--run-dir", "x"],
+        &["unknown method 'nope'"],
+    );
     let dir = tmp("missing");
-    let (ok, text) = elast(&[
-        "eval",
-        "--method",
-        "elast",
-        "--run-dir",
-        dir.to_str().unwrap(),
-    ]);
-    assert!(
-        !ok && text.contains("no trained elast model") && text.contains("elast train"),
-        "{text}"
+    let d = dir.to_str().unwrap();
+    fails_with(
+        &["eval", "--method", "elast", "--run-dir", d],
+        &["no trained elast model", "elast train"],
     );
-    let (ok, text) = elast(&[
-        "reproduce",
-        "--shard",
-        "3/2",
-        "--out",
-        dir.to_str().unwrap(),
-    ]);
-    assert!(!ok && text.contains("--shard 3/2"), "{text}");
-    assert!(!text.contains("panicked"), "{text}");
+    fails_with(
+        &["reproduce", "--shard", "3/2", "--out", d],
+        &["--shard 3/2"],
+    );
     let _ = std::fs::remove_dir_all(dir);
 }
 
 #[test]
 fn unknown_env_and_bad_layout_are_clear_errors() {
-    let (ok, text) = elast(&["collect", "--env", "block-x", "--quick"]);
-    assert!(
-        !ok && text.contains("unknown environment 'block-x'") && text.contains("block-s"),
-        "{text}"
+    fails_with(
+        &["collect", "--env", "block-x", "--quick"],
+        &["unknown environment 'block-x'", "block-s"],
     );
-    assert!(!text.contains("panicked"), "{text}");
     let dir = tmp("layout");
     let layout = write_layout(
         &dir,
         "bad.toml",
         "name = 'mine'\nmax_steps = 10\nlatent_dim = 8\nstep_scale = 3.0\n",
     );
-    let (ok, text) = elast(&[
-        "collect",
-        "--env",
-        "mine",
-        "--layout",
-        layout.to_str().unwrap(),
-        "--quick",
-    ]);
-    assert!(
-        !ok && text.contains("bad.toml") && text.contains("step_scale") && text.contains('3'),
-        "{text}"
+    let l = layout.to_str().unwrap();
+    fails_with(
+        &["collect", "--env", "mine", "--layout", l, "--quick"],
+        &["bad.toml", "step_scale", "3"],
     );
-    let (ok, text) = elast(&[
-        "testcases",
-        "--env",
-        "block-s",
-        "--level",
-        "extreme",
-        "--out",
-        dir.to_str().unwrap(),
-    ]);
-    assert!(
-        !ok && text.contains("extreme") && text.contains("medium"),
-        "{text}"
+    let d = dir.to_str().unwrap();
+    fails_with(
+        &[
+            "testcases",
+            "--env",
+            "block-s",
+            "--level",
+            "extreme",
+            "--out",
+            d,
+        ],
+        &["extreme", "medium"],
     );
     let _ = std::fs::remove_dir_all(dir);
 }
@@ -113,7 +112,8 @@ fn collect_testcases_and_oracle_on_a_custom_layout() {
     );
     let l = layout.to_str().unwrap();
     let data = dir.join("room.npz");
-    let (ok, text) = elast(&[
+    let out = data.to_str().unwrap();
+    succeeds(&[
         "collect",
         "--env",
         "room",
@@ -122,13 +122,12 @@ fn collect_testcases_and_oracle_on_a_custom_layout() {
         "--episodes",
         "5",
         "--out",
-        data.to_str().unwrap(),
+        out,
     ]);
-    assert!(ok, "{text}");
     assert!(data.exists() && data.with_extension("png").exists());
     let cases = dir.join("cases");
     let c = cases.to_str().unwrap();
-    let (ok, text) = elast(&[
+    succeeds(&[
         "testcases",
         "--env",
         "room",
@@ -139,11 +138,7 @@ fn collect_testcases_and_oracle_on_a_custom_layout() {
         "--out",
         c,
     ]);
-    assert!(ok, "{text}");
-    let (ok, text) = elast(&["oracle", "--env", "room", "--layout", l, "--cases", c]);
-    assert!(
-        ok && text.contains("room") && text.contains("1.00"),
-        "{text}"
-    );
+    let text = succeeds(&["oracle", "--env", "room", "--layout", l, "--cases", c]);
+    assert!(text.contains("room") && text.contains("1.00"), "{text}");
     let _ = std::fs::remove_dir_all(dir);
 }
