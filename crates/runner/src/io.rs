@@ -7,13 +7,23 @@ use serde::{Deserialize, Serialize};
 
 use crate::{Result, RunError};
 
-/// Writes `value` as pretty JSON, atomically.
+/// Writes `value` as pretty JSON, atomically, creating its folder.
 pub fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<()> {
     let text = serde_json::to_vec_pretty(value).map_err(|source| RunError::Json {
         path: path.to_path_buf(),
         source,
     })?;
-    elast_sim::io::write_atomic(path, &text).map_err(|e| elast_sim::SimError::io(path, e))?;
+    write_file(path, &text)
+}
+
+/// Writes `bytes` to `path` atomically (the workspace's one atomic write),
+/// creating the folder first.
+pub fn write_file(path: &Path, bytes: &[u8]) -> Result<()> {
+    let io = |e| elast_sim::SimError::io(path, e);
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(io)?;
+    }
+    elast_sim::io::write_atomic(path, bytes).map_err(io)?;
     Ok(())
 }
 

@@ -145,5 +145,8 @@ pub fn write_gif(
         Ok(bytes)
     };
     let bytes = encode().map_err(|e| SimError::file(path, format!("GIF encoding: {e}")))?;
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(|e| SimError::io(dir, e))?;
+    }
     elast_sim::io::write_atomic(path, &bytes).map_err(|e| SimError::io(path, e))
 }

@@ -19,10 +19,9 @@ pub mod table;
 
 use std::path::PathBuf;
 
-use elast_sim::SimError;
-
 use crate::Result;
 use crate::grid::load_cells;
+use crate::io::write_file;
 use crate::layout::Results;
 use table::{summarize, table1_csv, table1_markdown};
 
@@ -33,11 +32,7 @@ pub fn write_report(out: &Results) -> Result<PathBuf> {
     let summaries = summarize(&cells);
     let dir = out.report();
     let md = table1_markdown(&summaries);
-    let write = |name: &str, text: &str| -> Result<()> {
-        let path = dir.join(name);
-        elast_sim::io::write_atomic(&path, text.as_bytes()).map_err(|e| SimError::io(&path, e))?;
-        Ok(())
-    };
+    let write = |name: &str, text: &str| write_file(&dir.join(name), text.as_bytes());
     write("TABLE1.md", &md)?;
     write("table1.csv", &table1_csv(&summaries))?;
     let mut figures: Vec<String> = std::fs::read_dir(out.figures())
