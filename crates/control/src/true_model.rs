@@ -2,7 +2,7 @@
 
 use elast_plan::{LatentModel, ModelResult, ModelThresholds};
 use elast_sim::dataset::{derived_rng, random_actions};
-use elast_sim::{Env, SimError};
+use elast_sim::{Env, EnvKind, SimError};
 
 /// Log density of a transition the simulator can make in one step, and of one
 /// it cannot. With `tau_t = -1` the density test is exactly reachability.
@@ -20,7 +20,7 @@ pub enum StateEmbedding {
 
 impl StateEmbedding {
     pub fn for_env(env: &str) -> Self {
-        if env == "planar-robot" {
+        if EnvKind::from_name(env) == Some(EnvKind::PlanarRobot) {
             StateEmbedding::WrappedFirstAngle
         } else {
             StateEmbedding::Identity

@@ -184,6 +184,17 @@ fn same_seed_same_tree() {
             .expect("plans");
         assert_eq!(x.tree, y.tree);
     }
+    // A planner kept alive and reseeded (as ELAST-MPC keeps one per episode)
+    // grows the tree a new planner with that seed grows.
+    let mut kept = planner(0, 3000);
+    kept.solve_default(&mut model, &TOP_RIGHT, &BOTTOM_LEFT)
+        .expect("plans");
+    kept.reseed(42);
+    let again = kept
+        .solve_default(&mut model, &BOTTOM_LEFT, &TOP_RIGHT)
+        .expect("plans");
+    assert_eq!(again.tree, a.tree);
+    assert_eq!(again.path, a.path);
 }
 
 /// Rewiring shortens paths: the same queries and seeds with rewiring off

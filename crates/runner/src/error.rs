@@ -45,11 +45,17 @@ pub enum RunError {
         found: String,
         expected: String,
     },
-    #[error("method {method} needs its trained model{}", path.as_ref().map(|p| format!(" ({} is missing)", p.display())).unwrap_or_default())]
-    MissingModel {
+    #[error("method {method} needs its trained model")]
+    MissingModel { method: Method },
+    #[error("{method} with {}: {source}", path.display())]
+    Load {
         method: Method,
-        path: Option<PathBuf>,
+        path: PathBuf,
+        #[source]
+        source: Box<RunError>,
     },
+    #[error("latent model: {0}")]
+    LatentModel(elast_plan::ModelError),
     #[error("unknown method '{name}'; known: {known}")]
     UnknownMethod { name: String, known: String },
     /// plotters' error (generic over its backend; kept as its text).

@@ -48,12 +48,21 @@ pub fn evaluate(cell: &CellSpec, done: &(dyn Fn(usize) + Sync)) -> Result<CellRe
     let env = suite.env.as_str();
     let bytes = match (method.needs_model(), model) {
         (true, Some(p)) => Some(std::fs::read(p).map_err(|e| SimError::io(p, e))?),
-        (true, None) => return Err(RunError::MissingModel { method, path: None }),
+        (true, None) => return Err(RunError::MissingModel { method }),
         (false, _) => None,
     };
     // Fail here, with the typed error, if the agent or the env cannot be
     // built at all; the workers then build their own.
-    method.agent(env, layout, bytes.as_deref())?;
+    method
+        .agent(env, layout, bytes.as_deref())
+        .map_err(|e| match model {
+            Some(path) => RunError::Load {
+                method,
+                path: path.to_path_buf(),
+                source: Box::new(e),
+            },
+            None => e,
+        })?;
     make_env(env, layout, DEFAULT_RESOLUTION)?;
     // One libtorch thread per episode worker: episodes are the parallelism.
     // The caller's setting comes back afterwards.

@@ -127,6 +127,12 @@ pub fn inspect(
     held_out_seed: u64,
     suite: Option<&TestSuite>,
 ) -> Result<HealthReport> {
+    if let Some(layout) = &data.meta.layout {
+        return Err(RunError::Invalid(format!(
+            "the dataset was collected on a custom layout ({layout}); the health report \
+             supports the built-in envs only so far"
+        )));
+    }
     let mut model = LearnedModel::load(model_path)?;
     model.check_fits(&data.meta)?;
     let env = data.meta.env.clone();
@@ -274,7 +280,7 @@ struct Measured {
 fn density(m: &mut LearnedModel, from: &[f32], to: &[f32]) -> Result<Vec<f32>> {
     let mut out = vec![0.0f32; from.len() / m.meta().latent_dim];
     m.log_density(from, to, &mut out)
-        .map_err(|e| RunError::Invalid(format!("density: {e}")))?;
+        .map_err(RunError::LatentModel)?;
     Ok(out)
 }
 
@@ -318,7 +324,7 @@ fn measure_group(
     let mut unc = vec![0.0f32; n];
     model
         .expand(&z, &actions, &mut pred, &mut unc)
-        .map_err(|e| RunError::Invalid(format!("ensemble: {e}")))?;
+        .map_err(RunError::LatentModel)?;
     acc.sq_ensemble += sum_sq_dist(&pred, &z1);
     model.predict_forward(&z, &actions, &mut pred)?;
     acc.sq_forward += sum_sq_dist(&pred, &z1);

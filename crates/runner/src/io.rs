@@ -54,7 +54,8 @@ pub fn write_timing(path: &Path, began: Instant) -> Result<()> {
 
 /// The training time recorded beside a model file, if any.
 pub fn train_seconds(model: &Path) -> Option<f64> {
-    read_json::<Timing>(&model.with_file_name("timing.json"))
+    let dir = model.parent().unwrap_or(Path::new(""));
+    read_json::<Timing>(&crate::layout::timing_file(dir))
         .ok()
         .map(|t| t.train_seconds)
 }

@@ -60,7 +60,7 @@ impl SearchConfig {
         }
     }
     pub fn for_env(env: &str) -> Self {
-        if env == "cable" {
+        if crate::EnvKind::from_name(env) == Some(crate::EnvKind::Cable) {
             Self::coarse()
         } else {
             Self::default()

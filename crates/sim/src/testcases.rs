@@ -3,7 +3,8 @@
 
 use serde::{Deserialize, Serialize};
 
-pub use crate::draft::TestCaseDraft;
+pub use crate::EnvKind;
+use crate::draft::TestCaseDraft;
 
 use std::path::Path;
 
@@ -35,7 +36,7 @@ pub const SUITES: [(&str, Option<&str>); 6] = [
 
 /// Levels an env accepts (`None` for a single suite).
 pub fn levels(env: &str) -> &'static [&'static str] {
-    if env == "block-s" {
+    if EnvKind::from_name(env) == Some(EnvKind::BlockS) {
         &["medium", "hard"]
     } else {
         &[]
@@ -89,9 +90,9 @@ fn sample_block(
         [w1 + 0.05 + h, w2 - 0.05 - h],
         [w2 + 0.05 + h, hi],
     );
-    let (a, b) = match (env.layout().name.as_str(), level) {
-        ("block-s", Some("hard")) => (region([lo, hi], bottom), region([lo, hi], top)),
-        ("block-s", _) => {
+    let (a, b) = match (EnvKind::from_name(&env.layout().name), level) {
+        (Some(EnvKind::BlockS), Some("hard")) => (region([lo, hi], bottom), region([lo, hi], top)),
+        (Some(EnvKind::BlockS), _) => {
             // Adjacent lanes, both on the side away from the gap joining them:
             // bottom-middle are joined on the right, middle-top on the left.
             if rng.random_bool(0.5) {
@@ -100,13 +101,13 @@ fn sample_block(
                 (region([0.0, hi], middle), region([0.0, hi], top))
             }
         }
-        ("block-asym", _) => {
+        (Some(EnvKind::BlockAsym), _) => {
             // Bottom to top with x < 0: straight up is against the stream.
             let s = env.sample_free_in(rng, region([lo, 0.0], [lo, -0.5 - h]));
             let g = env.sample_free_in(rng, region([lo, 0.0], [0.5 + h, hi]));
             return finish_block(env, s, g, rng);
         }
-        ("block-param", _) => {
+        (Some(EnvKind::BlockParam), _) => {
             env.sample_context(rng);
             let [height, cx, cy] = [env.context()[0], env.context()[1], env.context()[2]];
             let half_w = env
@@ -275,12 +276,12 @@ fn sample_draft(
     rng: &mut ChaCha8Rng,
 ) -> Result<Option<TestCaseDraft>, SimError> {
     // The samplers need the concrete env; rebuild one of the right type (cheap).
-    match env_name {
-        "planar-robot" => {
+    match EnvKind::from_name(env_name) {
+        Some(EnvKind::PlanarRobot) => {
             let mut arm = PlanarRobotEnv::new(env.resolution())?;
             sample_arm(&mut arm, rng)
         }
-        "cable" => {
+        Some(EnvKind::Cable) => {
             let mut cable = CableEnv::new(env.resolution())?;
             Ok(crate::cable::sample_test_case(&mut cable, rng))
         }

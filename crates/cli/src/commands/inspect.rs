@@ -8,8 +8,9 @@ use anyhow::{Result, bail};
 use elast_runner::RunLayout;
 use elast_runner::inspect::{HEALTH_FILE, HealthMetrics, WITNESS_CASES, held_out_seed, inspect};
 use elast_runner::layout::suite_file;
-use elast_runner::suites::{Generate, generate_into, load, suites_of};
+use elast_runner::suites::{load, suites_of};
 use elast_sim::dataset::Dataset;
+use elast_sim::testcases::{TEST_SEED, generate};
 
 use crate::common::default_testcases;
 
@@ -43,10 +44,20 @@ pub fn run(a: &Args) -> Result<()> {
     let ds = Dataset::load(&data)?;
     let seed = held_out_seed(ds.meta.seed);
     let id = suites_of(&ds.meta.env).remove(0);
+    // The suite's file if there is one; else its first cases, made here and
+    // not saved (a short file would stop `elast reproduce` from using the
+    // folder; the first cases of a suite do not depend on its size).
     let suite = if suite_file(&a.cases, &id.name()).exists() {
         load(&a.cases, &id)?
     } else {
-        generate_into(&a.cases, &id, WITNESS_CASES, &Generate::default())?
+        generate(
+            &id.env,
+            id.level.as_deref(),
+            None,
+            WITNESS_CASES,
+            TEST_SEED,
+            &|_| {},
+        )?
     };
     let r = inspect(&model, &ds, seed, Some(&suite))?;
     println!(

@@ -4,6 +4,7 @@
 use std::path::PathBuf;
 
 use anyhow::{Context, Result, bail};
+use clap::ValueEnum;
 
 use elast_control::TrueModel;
 use elast_plan::{Planner, PlannerConfig, Termination};
@@ -154,7 +155,7 @@ pub fn run(a: &Args) -> Result<()> {
     if let Some(path) = &a.json {
         let states: Vec<Vec<f32>> = result.path.iter().map(|z| model.state_of(z)).collect();
         let record = serde_json::json!({
-            "env": env_name, "model": "oracle", "context": context, "start": start, "goal": goal,
+            "env": env_name, "model": a.model.to_possible_value().map(|v| v.get_name().to_string()), "context": context, "start": start, "goal": goal,
             "path_states": states, "result": result,
         });
         write_json(path, &record)?;

@@ -113,12 +113,7 @@ impl Method {
         layout: Option<&Path>,
         model: Option<&[u8]>,
     ) -> Result<Box<dyn Agent>> {
-        let bytes = || {
-            model.ok_or(RunError::MissingModel {
-                method: self,
-                path: None,
-            })
-        };
+        let bytes = || model.ok_or(RunError::MissingModel { method: self });
         Ok(match self {
             Method::Elast => Box::new(elast::agent(elast::shared(bytes()?)?, env)),
             Method::ElastPaper => Box::new(elast::agent_with(
@@ -222,7 +217,9 @@ impl Stage {
     pub fn needed_by(methods: &[Method]) -> Vec<Stage> {
         let any = |f: fn(Method) -> bool| methods.iter().any(|&m| f(m));
         let mut stages = Vec::new();
-        if any(Method::uses_elast_model) {
+        // Visual-BC borrows the ELAST model's context autoencoder (on context
+        // envs), so that both see the same context code: ELAST trains first.
+        if any(Method::uses_elast_model) || any(|m| m == Method::VisualBc) {
             stages.push(Stage::Elast);
         }
         if any(|m| m == Method::VisualBc) {

@@ -1,8 +1,8 @@
 //! Visual-BC (paper A.4.3): the goal-conditioned policy from images, end to
 //! end. Its own model (`<run>/visual-bc/model.safetensors`, with
 //! `metrics.json` and `timing.json`), trained only when the method is asked
-//! for. On context envs it borrows the ELAST model's context autoencoder
-//! when that model is there, so that both see the same context code `c`.
+//! for. On context envs it borrows the ELAST model's context autoencoder,
+//! so that both see the same context code `c` (the grid trains ELAST first).
 
 use std::path::PathBuf;
 
@@ -87,13 +87,14 @@ pub fn ensure_model(plan: &TrainPlan) -> Result<(PathBuf, bool)> {
     if path.exists() {
         return Ok((path, true));
     }
-    let (ds, cfg, began) = plan.start::<VisualBcConfig>()?;
-    let elast = plan.run.elast_model();
-    let lender = if ds.meta.context_dim > 0 && elast.exists() {
-        Some(LearnedModel::load(&elast)?)
+    let (ds, cfg, _) = plan.start::<VisualBcConfig>()?;
+    // The grid trains ELAST before Visual-BC (`Stage::needed_by`).
+    let lender = if ds.meta.context_dim > 0 {
+        Some(LearnedModel::load(plan.run.elast_model())?)
     } else {
         None
     };
+    let began = std::time::Instant::now();
     let out = plan.run.visual_bc_dir();
     elast_learn::train_visual_bc_to_dir(&ds, &cfg, lender.as_ref(), &out, plan.progress)?;
     write_timing(&timing_file(&out), began)?;

@@ -99,7 +99,7 @@ pub fn episode_gif(
     index: Option<&LatentIndex>,
     size: usize,
     path: &Path,
-) -> Result<(), SimError> {
+) -> crate::Result<()> {
     env.set_context(context)?;
     let goal = env.agent_position(goal_state);
     let mut frames = Vec::with_capacity(trace.states.len());
@@ -123,12 +123,7 @@ pub fn episode_gif(
 }
 
 /// Write RGB frames as an endlessly looping GIF, atomically.
-pub fn write_gif(
-    path: &Path,
-    size: usize,
-    frames: &[Vec<u8>],
-    delay_cs: u16,
-) -> Result<(), SimError> {
+pub fn write_gif(path: &Path, size: usize, frames: &[Vec<u8>], delay_cs: u16) -> crate::Result<()> {
     let side =
         u16::try_from(size).map_err(|_| SimError::Invalid(format!("GIF side {size} too large")))?;
     let encode = || -> Result<Vec<u8>, gif::EncodingError> {
@@ -145,8 +140,5 @@ pub fn write_gif(
         Ok(bytes)
     };
     let bytes = encode().map_err(|e| SimError::file(path, format!("GIF encoding: {e}")))?;
-    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).map_err(|e| SimError::io(dir, e))?;
-    }
-    elast_sim::io::write_atomic(path, &bytes).map_err(|e| SimError::io(path, e))
+    crate::io::write_file(path, &bytes)
 }

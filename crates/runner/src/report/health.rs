@@ -5,7 +5,7 @@ use std::fmt::Write as _;
 
 use crate::inspect::{HEALTH_FILE, HealthMetrics, HealthReport};
 use crate::io::read_json;
-use crate::layout::Results;
+use crate::layout::{Results, RunLayout};
 
 /// Every run's health report (`runs/<env>/seed<k>/model/health.json`), with
 /// its run's name; reports that cannot be read are left out.
@@ -23,7 +23,7 @@ pub fn load_health(out: &Results) -> Vec<(String, HealthReport)> {
     };
     for env in dirs(&out.runs()) {
         for seed in dirs(&env) {
-            let path = seed.join("model").join(HEALTH_FILE);
+            let path = RunLayout::new(&seed).elast_dir().join(HEALTH_FILE);
             if let Ok(report) = read_json::<HealthReport>(&path) {
                 let name = format!(
                     "{} {}",

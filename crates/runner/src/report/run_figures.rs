@@ -16,6 +16,7 @@ use super::curves::training_curves;
 use super::figures::{DrawnPlan, episode_gif, isomap_figure};
 use super::htm_figure::run_htm_figure;
 use super::isomap::{Isomap, LatentIndex};
+use crate::evaluate::episode_seed;
 use crate::grid::Grid;
 use crate::io::read_json;
 use crate::layout::Results;
@@ -147,13 +148,14 @@ pub fn run_figures(
     let mut draw = make_env(env, None, 192)?;
     for case in suite.cases.iter().take(episodes) {
         let mut trace = EpisodeTrace::default();
-        let rec = run_episode(world.as_mut(), &mut agent, case, seed, Some(&mut trace)).map_err(
-            |source| RunError::Episode {
+        // The case's recorded episode: the same episode seed as in evaluation.
+        let episode = episode_seed(seed, case.id);
+        let rec = run_episode(world.as_mut(), &mut agent, case, episode, Some(&mut trace))
+            .map_err(|source| RunError::Episode {
                 method: Method::Elast,
                 case: case.id,
                 source,
-            },
-        )?;
+            })?;
         let verdict = if rec.success { "success" } else { "failure" };
         let to = figs.join(format!("{tag}-{name}-case{}-{verdict}.gif", case.id));
         // The index maps latents of the episode's own scene only without context.
