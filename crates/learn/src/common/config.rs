@@ -100,6 +100,33 @@ pub fn check_threads(threads: Option<usize>) -> Result<()> {
     Ok(())
 }
 
+/// The `quick` or `full` preset by `name`; every method's configs offer
+/// the same two. `what` starts the error (e.g. `"HTM "`).
+pub(crate) fn preset_by_name<T>(
+    what: &str,
+    name: &str,
+    quick: fn() -> T,
+    full: fn() -> T,
+) -> Result<T> {
+    match name {
+        "quick" => Ok(quick()),
+        "full" => Ok(full()),
+        _ => Err(LearnError::Config(format!(
+            "{what}preset `{name}`: expected quick or full"
+        ))),
+    }
+}
+
+/// The complaint unless the held-out fraction `v` is in (0, 1): a split
+/// needs both a training and a validation side.
+pub(crate) fn check_val_fraction(v: f64) -> std::result::Result<(), String> {
+    if v > 0.0 && v < 1.0 {
+        Ok(())
+    } else {
+        Err(format!("val_fraction {v} must be in (0, 1)"))
+    }
+}
+
 /// Tests of every preset: it validates and survives a JSON round trip.
 #[cfg(test)]
 pub(crate) fn assert_presets<T>(

@@ -18,10 +18,34 @@ pub(crate) trait Streams: Copy {
     fn id(self) -> u64;
 }
 
-/// The streams of ELAST's training and of the two BC baselines.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-#[repr(u64)]
-pub(crate) enum ElastStream {
+/// A [`Streams`] family: an enum of fixed stream numbers with its salt and
+/// libtorch offset, so that every family is declared the same way.
+macro_rules! stream_family {
+    (
+        $(#[$doc:meta])*
+        $name:ident, salt = $salt:expr, torch_offset = $offset:expr;
+        $( $(#[$vdoc:meta])* $variant:ident = $id:expr, )*
+    ) => {
+        $(#[$doc])*
+        #[derive(Clone, Copy, Debug, PartialEq, Eq)]
+        #[repr(u64)]
+        pub(crate) enum $name {
+            $( $(#[$vdoc])* $variant = $id, )*
+        }
+
+        impl Streams for $name {
+            const SALT: u64 = $salt;
+            const TORCH_OFFSET: u64 = $offset;
+            fn id(self) -> u64 {
+                self as u64
+            }
+        }
+    };
+}
+
+stream_family! {
+    /// The streams of ELAST's training and of the two BC baselines.
+    ElastStream, salt = 0, torch_offset = 0;
     /// The training / validation split of trajectories (shared by ELAST,
     /// CPC-BC and Visual-BC, so one seed holds out the same trajectories).
     Split = 0,
@@ -58,22 +82,13 @@ pub(crate) enum ElastStream {
     VisualBcProbe = 109,
 }
 
-impl Streams for ElastStream {
-    const SALT: u64 = 0;
-    const TORCH_OFFSET: u64 = 0;
-    fn id(self) -> u64 {
-        self as u64
-    }
-}
-
 /// Salt of [`ElastStream::ContextScenes`]: the scenes must never repeat
 /// the draws the dataset's own contexts came from.
 pub(crate) const SCENE_SALT: u64 = 0x005e_ed5c_eee5;
 
-/// The streams of HTM's training.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-#[repr(u64)]
-pub(crate) enum HtmStream {
+stream_family! {
+    /// The streams of HTM's training.
+    HtmStream, salt = 0x4854_4d00, torch_offset = 700;
     /// Initialisation of the networks and the split.
     Init = 0,
     /// CVAE: validation frames, decoder bias, batch order.
@@ -86,14 +101,6 @@ pub(crate) enum HtmStream {
     EnergyVal = 20,
     /// Counting the energy model's steps per epoch.
     EnergySteps = 21,
-}
-
-impl Streams for HtmStream {
-    const SALT: u64 = 0x4854_4d00;
-    const TORCH_OFFSET: u64 = 700;
-    fn id(self) -> u64 {
-        self as u64
-    }
 }
 
 /// The generator of stream `s` under `seed`.

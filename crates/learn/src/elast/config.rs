@@ -220,24 +220,13 @@ impl TrainConfig {
 
     /// A preset by name (`quick` | `full`).
     pub fn preset(name: &str) -> Result<Self> {
-        match name {
-            "quick" => Ok(TrainConfig::quick()),
-            "full" => Ok(TrainConfig::full()),
-            _ => Err(LearnError::Config(format!(
-                "preset `{name}`: expected quick or full"
-            ))),
-        }
+        crate::common::config::preset_by_name("", name, TrainConfig::quick, TrainConfig::full)
     }
 
     /// Checks every value for range.
     pub fn validate(&self) -> Result<()> {
         let bad = |m: String| Err(LearnError::Config(m));
-        if !(self.val_fraction > 0.0 && self.val_fraction < 1.0) {
-            return bad(format!(
-                "val_fraction {} must be in (0, 1)",
-                self.val_fraction
-            ));
-        }
+        crate::common::config::check_val_fraction(self.val_fraction).or_else(bad)?;
         if self.mlp_layers == 0 || self.mlp_width == 0 {
             return bad("MLPs need at least one hidden layer of width > 0".into());
         }

@@ -147,24 +147,13 @@ impl HtmConfig {
 
     /// A preset by name (`quick` | `full`).
     pub fn preset(name: &str) -> Result<Self> {
-        match name {
-            "quick" => Ok(HtmConfig::quick()),
-            "full" => Ok(HtmConfig::full()),
-            _ => Err(LearnError::Config(format!(
-                "HTM preset `{name}`: expected quick or full"
-            ))),
-        }
+        crate::common::config::preset_by_name("HTM ", name, HtmConfig::quick, HtmConfig::full)
     }
 
     /// Checks every value for range.
     pub fn validate(&self) -> Result<()> {
         let bad = |m: String| Err(LearnError::Config(format!("htm: {m}")));
-        if !(self.val_fraction > 0.0 && self.val_fraction < 1.0) {
-            return bad(format!(
-                "val_fraction {} must be in (0, 1)",
-                self.val_fraction
-            ));
-        }
+        crate::common::config::check_val_fraction(self.val_fraction).or_else(bad)?;
         if !(1..=4096).contains(&self.latent_dim) {
             return bad(format!(
                 "latent_dim {} must be in 1..=4096",

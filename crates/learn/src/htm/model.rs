@@ -23,7 +23,7 @@ use tch::nn::VarStore;
 use tch::{Device, Tensor};
 
 use super::config::HtmConfig;
-use super::nets::{Cvae, Energy, image_bytes, unit_images};
+use super::nets::{Cvae, Energy, ImageNetDims, image_bytes, unit_images};
 use crate::common::checkpoint;
 use crate::common::inference::image_count;
 use crate::common::io::write_atomic;
@@ -140,22 +140,16 @@ impl HtmNets {
     /// Fresh (randomly initialised) networks for `meta`.
     pub fn new(meta: &HtmMeta) -> Self {
         let c = &meta.config;
+        let dims = ImageNetDims {
+            channels: &c.channels,
+            image_size: meta.image_size,
+            latent: c.latent_dim,
+            context: meta.context,
+        };
         let cvae_vs = VarStore::new(Device::Cpu);
-        let cvae = Cvae::new(
-            &(cvae_vs.root() / "cvae"),
-            &c.channels,
-            meta.image_size,
-            c.latent_dim,
-            meta.context,
-        );
+        let cvae = Cvae::new(&(cvae_vs.root() / "cvae"), dims);
         let energy_vs = VarStore::new(Device::Cpu);
-        let energy = Energy::new(
-            &(energy_vs.root() / "energy"),
-            &c.channels,
-            meta.image_size,
-            c.latent_dim,
-            meta.context,
-        );
+        let energy = Energy::new(&(energy_vs.root() / "energy"), dims);
         let actor_vs = VarStore::new(Device::Cpu);
         let dims = mlp_widths(
             2 * c.latent_dim,

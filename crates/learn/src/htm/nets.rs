@@ -230,6 +230,27 @@ pub struct CvaeLoss {
     pub kl: Tensor,
 }
 
+/// What both of HTM's image networks (the CVAE and the energy model) are
+/// built from, so that the two are always made to the same shape.
+#[derive(Clone, Copy, Debug)]
+pub struct ImageNetDims<'a> {
+    /// Encoder conv channels.
+    pub channels: &'a [usize],
+    /// Image side in pixels.
+    pub image_size: usize,
+    /// Latent width.
+    pub latent: usize,
+    /// A context image is stacked on the observation.
+    pub context: bool,
+}
+
+impl ImageNetDims<'_> {
+    /// The observation encoder under `p`.
+    fn encoder(&self, p: &Path) -> ConvGaussian {
+        ConvGaussian::observation(p, self.channels, self.image_size, self.latent, self.context)
+    }
+}
+
 /// The conditional VAE.
 #[derive(Debug)]
 pub struct Cvae {
@@ -244,15 +265,15 @@ pub struct Cvae {
 
 impl Cvae {
     /// Under `p` (`encoder`, `prior`, `decoder`).
-    pub fn new(
-        p: &Path,
-        channels: &[usize],
-        image_size: usize,
-        latent: usize,
-        context: bool,
-    ) -> Self {
+    pub fn new(p: &Path, dims: ImageNetDims<'_>) -> Self {
+        let ImageNetDims {
+            channels,
+            image_size,
+            latent,
+            context,
+        } = dims;
         Cvae {
-            encoder: ConvGaussian::observation(p, channels, image_size, latent, context),
+            encoder: dims.encoder(p),
             prior: context
                 .then(|| ConvGaussian::new(&(p / "prior"), 3, channels, image_size, latent)),
             decoder: Decoder::new(&(p / "decoder"), channels, image_size, latent),
@@ -354,15 +375,9 @@ pub struct Energy {
 
 impl Energy {
     /// Under `p` (`encoder`, `w`).
-    pub fn new(
-        p: &Path,
-        channels: &[usize],
-        image_size: usize,
-        latent: usize,
-        context: bool,
-    ) -> Self {
-        let encoder = ConvGaussian::observation(p, channels, image_size, latent, context);
-        let d = latent as i64;
+    pub fn new(p: &Path, dims: ImageNetDims<'_>) -> Self {
+        let encoder = dims.encoder(p);
+        let d = dims.latent as i64;
         let w = p.var("w", &[d, d], nn::Init::Const(0.0));
         tch::no_grad(|| {
             w.shallow_clone()

@@ -80,24 +80,13 @@ impl VisualBcConfig {
 
     /// A preset by name (`quick` | `full`).
     pub fn preset(name: &str) -> Result<Self> {
-        match name {
-            "quick" => Ok(VisualBcConfig::quick()),
-            "full" => Ok(VisualBcConfig::full()),
-            _ => Err(LearnError::Config(format!(
-                "preset `{name}`: expected quick or full"
-            ))),
-        }
+        crate::common::config::preset_by_name("", name, VisualBcConfig::quick, VisualBcConfig::full)
     }
 
     /// Checks every value for range.
     pub fn validate(&self) -> Result<()> {
         let bad = |m: String| Err(LearnError::Config(format!("visual-bc: {m}")));
-        if !(self.val_fraction > 0.0 && self.val_fraction < 1.0) {
-            return bad(format!(
-                "val_fraction {} must be in (0, 1)",
-                self.val_fraction
-            ));
-        }
+        crate::common::config::check_val_fraction(self.val_fraction).or_else(bad)?;
         let s = &self.stage;
         if self.mlp_layers == 0 || self.mlp_width == 0 {
             return bad("the MLP needs at least one hidden layer of width > 0".into());
