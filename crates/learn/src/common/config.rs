@@ -127,7 +127,8 @@ pub(crate) fn check_val_fraction(v: f64) -> std::result::Result<(), String> {
     }
 }
 
-/// Tests of every preset: it validates and survives a JSON round trip.
+/// Tests of every preset: it validates and survives a JSON round trip; a
+/// name that is no preset is refused.
 #[cfg(test)]
 pub(crate) fn assert_presets<T>(
     preset: impl Fn(&str) -> Result<T>,
@@ -140,6 +141,7 @@ pub(crate) fn assert_presets<T>(
         validate(&c).expect("valid");
         assert_json_round_trip(&c);
     }
+    assert!(preset("medium").is_err());
 }
 
 /// `c` survives a JSON round trip.

@@ -51,6 +51,40 @@ pub(crate) struct Header<'a> {
     pub layout: Option<&'a str>,
 }
 
+/// `fn header(&self) -> Header` for a method's meta struct, from the
+/// `env`, `layout` and `elast_version` fields that every one of them has,
+/// so that all checkpoints describe themselves the same way.
+macro_rules! impl_header {
+    ($meta:ty, $kind:expr, $format:expr) => {
+        impl $meta {
+            fn header(&self) -> $crate::common::meta::Header<'_> {
+                $crate::common::meta::Header {
+                    kind: $kind,
+                    format: $format,
+                    elast_version: &self.elast_version,
+                    env: &self.env,
+                    layout: self.layout.as_deref(),
+                }
+            }
+        }
+    };
+}
+pub(crate) use impl_header;
+
+/// `Debug` for a trained model: its meta (the tensors would say nothing).
+macro_rules! debug_by_meta {
+    ($model:ident) => {
+        impl std::fmt::Debug for $model {
+            fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+                f.debug_struct(stringify!($model))
+                    .field("meta", &self.meta)
+                    .finish_non_exhaustive()
+            }
+        }
+    };
+}
+pub(crate) use debug_by_meta;
+
 /// Builds a checkpoint's metadata.
 pub(crate) struct MetaWriter(HashMap<String, String>);
 

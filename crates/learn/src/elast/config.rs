@@ -271,7 +271,6 @@ mod tests {
     #[test]
     fn presets_are_valid_and_round_trip_as_json() {
         crate::common::config::assert_presets(TrainConfig::preset, TrainConfig::validate);
-        assert!(TrainConfig::preset("slow").is_err());
         let mut c = TrainConfig::quick();
         c.ensemble.members = 1;
         assert!(c.validate().is_err());

@@ -34,7 +34,7 @@ use tch::{Device, Tensor};
 
 use crate::common::checkpoint::{self, problem as bad};
 use crate::common::inference::{KernelRows, check_context, encode_images, first_code, scene_code};
-use crate::common::meta::{self, Header, MetaReader, MetaWriter};
+use crate::common::meta::{self, MetaReader, MetaWriter};
 use crate::common::nets::{ContextAe, Encoder, MlpNet, OutAct, mlp_widths, tensor_to_vec};
 use crate::elast::config::{Precision, TrainConfig};
 use crate::error::{LearnError, Result};
@@ -85,17 +85,12 @@ const K_R_NEIGH: &str = "r_neigh";
 const K_R_DISCARD: &str = "r_discard";
 const K_SIGMA: &str = "noise_sigma";
 
+meta::impl_header!(ModelMeta, CHECKPOINT_KIND, CHECKPOINT_VERSION);
+
 impl ModelMeta {
     fn to_metadata(&self) -> Result<HashMap<String, String>> {
         let t = self.thresholds;
-        let header = Header {
-            kind: CHECKPOINT_KIND,
-            format: CHECKPOINT_VERSION,
-            elast_version: &self.elast_version,
-            env: &self.env,
-            layout: self.layout.as_deref(),
-        };
-        let mut w = MetaWriter::new(&header, &self.config)?;
+        let mut w = MetaWriter::new(&self.header(), &self.config)?;
         w.put(meta::LATENT_DIM, self.latent_dim)
             .put(meta::ACTION_DIM, self.action_dim)
             .put(meta::CONTEXT_DIM, self.context_dim)
@@ -282,13 +277,7 @@ pub struct LearnedModel {
     goal_policy: Option<GoalPolicy>,
 }
 
-impl std::fmt::Debug for LearnedModel {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("LearnedModel")
-            .field("meta", &self.meta)
-            .finish_non_exhaustive()
-    }
-}
+meta::debug_by_meta!(LearnedModel);
 
 impl LearnedModel {
     pub(crate) fn from_parts(

@@ -222,14 +222,12 @@ mod tests {
 
     #[test]
     fn presets_validate_and_round_trip() {
+        crate::common::config::assert_presets(HtmConfig::preset, HtmConfig::validate);
         for name in ["quick", "full"] {
             let c = HtmConfig::preset(name).expect("preset");
-            c.validate().expect("valid");
-            crate::common::config::assert_json_round_trip(&c);
             c.check_image_size(64).expect("64 px");
             assert!(c.check_image_size(48).is_err());
         }
-        assert!(HtmConfig::preset("slow").is_err());
         let mut c = HtmConfig::quick();
         c.beta = f64::NAN;
         assert!(c.validate().is_err());

@@ -27,7 +27,7 @@ use super::nets::{Cvae, Energy, ImageNetDims, image_bytes, unit_images};
 use crate::common::checkpoint;
 use crate::common::inference::image_count;
 use crate::common::io::write_atomic;
-use crate::common::meta::{self, Header, MetaReader, MetaWriter};
+use crate::common::meta::{self, MetaReader, MetaWriter};
 use crate::common::nets::{MlpNet, OutAct, mlp_widths, tensor_to_vec};
 use crate::error::{LearnError, Result};
 
@@ -64,16 +64,11 @@ pub struct HtmMeta {
     pub elast_version: String,
 }
 
+meta::impl_header!(HtmMeta, HTM_KIND, HTM_FORMAT);
+
 impl HtmMeta {
     fn to_metadata(&self) -> Result<HashMap<String, String>> {
-        let header = Header {
-            kind: HTM_KIND,
-            format: HTM_FORMAT,
-            elast_version: &self.elast_version,
-            env: &self.env,
-            layout: self.layout.as_deref(),
-        };
-        let mut w = MetaWriter::new(&header, &self.config)?;
+        let mut w = MetaWriter::new(&self.header(), &self.config)?;
         w.put(meta::IMAGE_SIZE, self.image_size)
             .put(meta::ACTION_DIM, self.action_dim)
             .put(meta::LATENT_DIM, self.latent_dim)
@@ -186,13 +181,7 @@ pub struct HtmModel {
     scene: Option<Tensor>,
 }
 
-impl std::fmt::Debug for HtmModel {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("HtmModel")
-            .field("meta", &self.meta)
-            .finish_non_exhaustive()
-    }
-}
+meta::debug_by_meta!(HtmModel);
 
 impl HtmModel {
     pub(crate) fn from_nets(meta: HtmMeta, nets: HtmNets) -> Self {

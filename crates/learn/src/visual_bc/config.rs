@@ -108,7 +108,6 @@ mod tests {
     #[test]
     fn presets_are_valid_and_round_trip_as_json() {
         crate::common::config::assert_presets(VisualBcConfig::preset, VisualBcConfig::validate);
-        assert!(VisualBcConfig::preset("medium").is_err());
         let mut c = VisualBcConfig::quick();
         c.feature_dim = Some(0);
         assert!(c.validate().is_err());

@@ -13,7 +13,7 @@ use super::config::VisualBcConfig;
 use crate::common::checkpoint;
 use crate::common::inference::{KernelRows, check_context, encode_images, first_code, scene_code};
 use crate::common::io::write_atomic;
-use crate::common::meta::{self, Header, MetaReader, MetaWriter};
+use crate::common::meta::{self, MetaReader, MetaWriter};
 use crate::common::nets::{ContextAe, Encoder, MlpNet, OutAct, mlp_widths};
 use crate::elast::config::Precision;
 use crate::error::{LearnError, Result};
@@ -48,16 +48,11 @@ const K_FEATURE: &str = "feature_dim";
 const HEAD: &str = "head";
 const INPUT_MEAN: &str = "input_mean";
 
+meta::impl_header!(VisualBcMeta, VISUAL_BC_KIND, VISUAL_BC_VERSION);
+
 impl VisualBcMeta {
     fn to_metadata(&self) -> Result<HashMap<String, String>> {
-        let header = Header {
-            kind: VISUAL_BC_KIND,
-            format: VISUAL_BC_VERSION,
-            elast_version: &self.elast_version,
-            env: &self.env,
-            layout: self.layout.as_deref(),
-        };
-        let mut w = MetaWriter::new(&header, &self.config)?;
+        let mut w = MetaWriter::new(&self.header(), &self.config)?;
         w.put(meta::ACTION_DIM, self.action_dim)
             .put(meta::CONTEXT_DIM, self.context_dim)
             .put(meta::IMAGE_SIZE, self.image_size)
@@ -120,13 +115,7 @@ pub struct VisualBcModel {
     rows: KernelRows,
 }
 
-impl std::fmt::Debug for VisualBcModel {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("VisualBcModel")
-            .field("meta", &self.meta)
-            .finish_non_exhaustive()
-    }
-}
+meta::debug_by_meta!(VisualBcModel);
 
 impl VisualBcModel {
     pub(super) fn from_parts(
