@@ -8,29 +8,23 @@ use std::sync::{LazyLock, Mutex, MutexGuard};
 use elast_learn::Progress;
 use elast_learn::htm::graph::best_node;
 use elast_learn::htm::{HtmConfig, HtmModel, HtmTrained, MemoryGraph, PLAN_SAMPLES, plan_path};
-use elast_sim::dataset::{CollectSize, CollectSpec, Dataset, collect};
+use elast_sim::dataset::{CollectSize, Dataset};
 use elast_sim::{Env, make_env};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 const PX: usize = 64 * 64 * 3;
 
+mod support;
+
+/// A 1-context block-s dataset of `episodes` episodes of 25 steps.
 fn dataset(episodes: usize, seed: u64) -> Dataset {
-    collect(
-        &CollectSpec {
-            env: "block-s",
-            layout: None,
-            resolution: 64,
-            size: CollectSize {
-                contexts: 1,
-                episodes_per_context: episodes,
-                episode_len: 25,
-            },
-            seed,
-        },
-        &|_| {},
-    )
-    .expect("collect")
+    let size = CollectSize {
+        contexts: 1,
+        episodes_per_context: episodes,
+        episode_len: 25,
+    };
+    support::dataset("block-s", size, seed)
 }
 
 static TRAINED: LazyLock<Mutex<HtmTrained>> = LazyLock::new(|| {

@@ -15,7 +15,7 @@ use elast_sim::dataset::{CollectSize, Dataset};
 use elast_sim::{Env, make_env};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use support::dataset;
+use support::{Closer, dataset, dist};
 
 static TRAINING: Mutex<()> = Mutex::new(());
 
@@ -255,10 +255,8 @@ fn policy_moves_towards_the_next_state() {
     let z = t.model.encode(&ho.frames).expect("encode");
     let d = t.model.meta().latent_dim;
     let mut env = make_env("block-s", None, 64).expect("env");
-    let dist = |a: &[f32], b: &[f32]| ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt();
-    let (mut closer, mut total) = (0, 0);
     let mut rng = ChaCha8Rng::seed_from_u64(9);
-    let (mut random_closer, mut a) = (0, vec![0.0f32; 2]);
+    let (mut tally, mut a) = (Closer::default(), vec![0.0f32; 2]);
     for i in ho.transitions() {
         let (s, s1) = (ho.state(i), ho.state(i + 1));
         // A step against a wall may not move at all; "closer" means nothing there.
@@ -268,20 +266,9 @@ fn policy_moves_towards_the_next_state() {
         t.model
             .act(row(&z, i, d), row(&z, i + 1, d), &mut a)
             .expect("act");
-        env.set_state(s).expect("state");
-        env.step(&a).expect("step");
-        closer += usize::from(dist(&env.state(), s1) < dist(s, s1));
-        let r = [
-            rng.random_range(-1.0f32..1.0),
-            rng.random_range(-1.0f32..1.0),
-        ];
-        env.set_state(s).expect("state");
-        env.step(&r).expect("step");
-        random_closer += usize::from(dist(&env.state(), s1) < dist(s, s1));
-        total += 1;
+        tally.add(env.as_mut(), &mut rng, s, s1, &a);
     }
-    let frac = closer as f64 / total as f64;
-    let random = random_closer as f64 / total as f64;
+    let ((frac, random), total) = (tally.fractions(), tally.total);
     eprintln!(
         "policy gets closer to the next state in {frac:.3} of {total} held-out steps (random actions: {random:.3})"
     );
@@ -579,9 +566,8 @@ fn cpc_bc_policy_moves_towards_later_goals() {
     let z = t.model.encode(&ho.frames).expect("encode");
     let d = t.model.meta().latent_dim;
     let mut env = make_env("block-s", None, 64).expect("env");
-    let dist = |a: &[f32], b: &[f32]| ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt();
     let mut rng = ChaCha8Rng::seed_from_u64(11);
-    let (mut closer, mut random_closer, mut total) = (0, 0, 0);
+    let mut tally = Closer::default();
     let mut a = vec![0.0f32; 2];
     let last = |i: usize| {
         let e = ho.episode_starts.partition_point(|&s| s as usize <= i);
@@ -600,20 +586,9 @@ fn cpc_bc_policy_moves_towards_later_goals() {
         t.model
             .act_goal(row(&z, i, d), row(&z, g, d), &mut a)
             .expect("act_goal");
-        env.set_state(s).expect("state");
-        env.step(&a).expect("step");
-        closer += usize::from(dist(&env.state(), sg) < dist(s, sg));
-        let r = [
-            rng.random_range(-1.0f32..1.0),
-            rng.random_range(-1.0f32..1.0),
-        ];
-        env.set_state(s).expect("state");
-        env.step(&r).expect("step");
-        random_closer += usize::from(dist(&env.state(), sg) < dist(s, sg));
-        total += 1;
+        tally.add(env.as_mut(), &mut rng, s, sg, &a);
     }
-    let frac = closer as f64 / total as f64;
-    let random = random_closer as f64 / total as f64;
+    let ((frac, random), total) = (tally.fractions(), tally.total);
     eprintln!(
         "CPC-BC first action gets closer to a goal 3-8 steps ahead in {frac:.3} of {total} \
          held-out cases (random actions: {random:.3})"

@@ -12,7 +12,7 @@ use elast_sim::dataset::CollectSize;
 use elast_sim::{Env, make_env};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use support::dataset;
+use support::{Closer, dataset, dist};
 
 fn render(env: &mut dyn Env, s: &[f32; 2]) -> Vec<u8> {
     let mut f = vec![0u8; 64 * 64 * 3];
@@ -73,10 +73,9 @@ fn visual_bc_learns_goal_directed_actions_from_images() {
     let mut env = make_env("block-s", None, 64).expect("env");
     let mut rng = ChaCha8Rng::seed_from_u64(21);
     let lanes = [(-0.92f32, -0.47f32), (-0.20, 0.20), (0.47, 0.92)];
-    let (mut cos_sum, mut closer, mut random_closer) = (0.0f64, 0, 0);
+    let (mut cos_sum, mut tally) = (0.0f64, Closer::default());
     let n = 150;
     let mut a = vec![0.0f32; 2];
-    let dist = |p: &[f32], q: &[f32]| ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2)).sqrt();
     let mut k = 0;
     while k < n {
         let (lo, hi) = lanes[rng.random_range(0..3)];
@@ -91,19 +90,10 @@ fn visual_bc_learns_goal_directed_actions_from_images() {
         let dir = [g[0] - s[0], g[1] - s[1]];
         let na = (a[0] * a[0] + a[1] * a[1]).sqrt().max(1e-6);
         cos_sum += f64::from((a[0] * dir[0] + a[1] * dir[1]) / (na * dist(&s, &g)));
-        env.set_state(&s).expect("state");
-        env.step(&a).expect("step");
-        closer += usize::from(dist(&env.state(), &g) < dist(&s, &g));
-        let r = [
-            rng.random_range(-1.0f32..1.0),
-            rng.random_range(-1.0f32..1.0),
-        ];
-        env.set_state(&s).expect("state");
-        env.step(&r).expect("step");
-        random_closer += usize::from(dist(&env.state(), &g) < dist(&s, &g));
+        tally.add(env.as_mut(), &mut rng, &s, &g, &a);
     }
     let cos = cos_sum / n as f64;
-    let (frac, random) = (closer as f64 / n as f64, random_closer as f64 / n as f64);
+    let (frac, random) = tally.fractions();
     eprintln!(
         "rendered same-lane goals 0.3-0.8 away: mean cos(action, goal direction) {cos:.3}; \
          a step gets closer in {frac:.3} of {n} (random actions {random:.3})"
