@@ -29,7 +29,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     println!("{}", serde_json::to_string_pretty(&r.final_metrics)?);
     println!(
         "{} frames, {:.1} s, written to {}",
-        r.frames,
+        r.data.frames,
         r.total_seconds,
         out.display()
     );

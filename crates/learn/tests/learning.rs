@@ -433,36 +433,25 @@ fn bad_checkpoints_are_errors_not_panics() {
             st.tensors().into_iter().collect();
         safetensors::serialize(views, Some(meta)).expect("serialize")
     };
-    let msg = expect_err(
-        &write("latent16.safetensors", &retag("elast.latent_dim", "16")),
-        "latent 16",
-    );
-    assert!(msg.contains("shape"), "{msg}");
-    expect_err(
-        &write("ctx.safetensors", &retag("elast.context_dim", "4")),
-        "context 4",
-    );
-    expect_err(
-        &write("kind.safetensors", &retag("elast.kind", "something-else")),
-        "kind",
-    );
-    expect_err(
-        &write("fmt.safetensors", &retag("elast.format_version", "99")),
-        "format",
-    );
-    expect_err(
-        &write("tau.safetensors", &retag("elast.tau_t", "not-a-number")),
-        "tau",
-    );
-    expect_err(
-        &write("huge.safetensors", &retag("elast.image_size", "1048576")),
-        "image 1048576",
-    );
-    let msg = expect_err(
-        &write("img.safetensors", &retag("elast.image_size", "32")),
-        "image 32",
-    );
-    assert!(msg.contains("shape"), "{msg}");
+    // (file, key, value, what the error must mention besides refusing)
+    let retagged = [
+        ("latent16", "elast.latent_dim", "16", Some("shape")),
+        ("ctx", "elast.context_dim", "4", None),
+        ("kind", "elast.kind", "something-else", None),
+        ("fmt", "elast.format_version", "99", None),
+        ("tau", "elast.tau_t", "not-a-number", None),
+        ("huge", "elast.image_size", "1048576", None),
+        ("img", "elast.image_size", "32", Some("shape")),
+    ];
+    for (file, key, value, mention) in retagged {
+        let msg = expect_err(
+            &write(&format!("{file}.safetensors"), &retag(key, value)),
+            &format!("{key} = {value}"),
+        );
+        if let Some(m) = mention {
+            assert!(msg.contains(m), "{msg}");
+        }
+    }
     // A planner model file (no encoder) is not a learned model.
     let plain = dir.join("plain.safetensors");
     t.model

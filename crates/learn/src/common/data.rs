@@ -5,6 +5,7 @@ use elast_sim::Env;
 use elast_sim::dataset::{Dataset, DatasetMeta};
 use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
 use tch::{Kind, Tensor};
 
 use crate::common::nets::images_to_tensor;
@@ -21,6 +22,35 @@ pub struct Split {
     pub train: Vec<usize>,
     /// Transition indices of the validation episodes.
     pub val: Vec<usize>,
+}
+
+/// How much data a training saw, as ELAST's and Visual-BC's reports record
+/// it (flattened into their JSON: the field names stay top-level).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct SplitCounts {
+    /// Frames in the dataset.
+    pub frames: usize,
+    /// Training trajectories.
+    pub episodes_train: usize,
+    /// Validation trajectories.
+    pub episodes_val: usize,
+    /// Training transitions.
+    pub transitions_train: usize,
+    /// Validation transitions.
+    pub transitions_val: usize,
+}
+
+impl SplitCounts {
+    /// The counts of `split` of `ds`.
+    pub fn of(ds: &Dataset, split: &Split) -> Self {
+        SplitCounts {
+            frames: ds.len(),
+            episodes_train: split.train_episodes.len(),
+            episodes_val: split.val_episodes.len(),
+            transitions_train: split.train.len(),
+            transitions_val: split.val.len(),
+        }
+    }
 }
 
 /// Checks that `ds` is something this crate can train on.

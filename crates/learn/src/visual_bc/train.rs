@@ -13,7 +13,7 @@ use tch::{Device, Kind, Tensor};
 
 use super::config::VisualBcConfig;
 use super::model::{VisualBcMeta, VisualBcModel};
-use crate::common::data::{self, Split};
+use crate::common::data::{self, Split, SplitCounts};
 use crate::common::io::{create_dir, write_json};
 use crate::common::memory::peak_rss_mib;
 use crate::common::metrics::{metrics, scalar};
@@ -199,16 +199,9 @@ pub struct VisualBcReport {
     pub elast_version: String,
     /// The configuration used.
     pub config: VisualBcConfig,
-    /// Frames in the dataset.
-    pub frames: usize,
-    /// Training / validation trajectories.
-    pub episodes_train: usize,
-    /// Validation trajectories.
-    pub episodes_val: usize,
-    /// Training transitions.
-    pub transitions_train: usize,
-    /// Validation transitions.
-    pub transitions_val: usize,
+    /// Frames, trajectories and transitions trained and validated on.
+    #[serde(flatten)]
+    pub data: SplitCounts,
     /// Encoder output width per image.
     pub feature_dim: usize,
     /// Context width (0 without context).
@@ -326,11 +319,7 @@ pub fn train_visual_bc(
         env: meta.env.clone(),
         elast_version: crate::common::meta::VERSION.to_string(),
         config: cfg.clone(),
-        frames: ds.len(),
-        episodes_train: split.train_episodes.len(),
-        episodes_val: split.val_episodes.len(),
-        transitions_train: split.train.len(),
-        transitions_val: split.val.len(),
+        data: SplitCounts::of(ds, &split),
         feature_dim,
         context_dim: dc,
         context_source: context_source.into(),

@@ -23,7 +23,7 @@ pub use context::train_context;
 pub use encoder::infonce;
 pub use report::{FinalMetrics, TrainReport, Trained};
 
-use crate::common::data::{self, Split};
+use crate::common::data::{self, Split, SplitCounts};
 use crate::common::nets::{ContextAe, Encoder, MlpNet, codes_to_vec};
 use crate::cpc_bc;
 use crate::elast::config::TrainConfig;
@@ -244,11 +244,7 @@ fn train_heads(
         env: meta.env.clone(),
         elast_version: crate::common::meta::VERSION.to_string(),
         config: cfg.clone(),
-        frames: ds.len(),
-        episodes_train: split.train_episodes.len(),
-        episodes_val: split.val_episodes.len(),
-        transitions_train: split.train.len(),
-        transitions_val: split.val.len(),
+        data: SplitCounts::of(ds, split),
         latent_dim,
         context_dim: dc,
         thresholds,

@@ -3,6 +3,7 @@
 use elast_plan::ModelThresholds;
 use serde::{Deserialize, Serialize};
 
+use crate::common::data::SplitCounts;
 use crate::common::stage::StageReport;
 use crate::elast::config::TrainConfig;
 use crate::elast::model::LearnedModel;
@@ -40,16 +41,9 @@ pub struct TrainReport {
     pub elast_version: String,
     /// The configuration used.
     pub config: TrainConfig,
-    /// Frames in the dataset.
-    pub frames: usize,
-    /// Training / validation trajectories.
-    pub episodes_train: usize,
-    /// Validation trajectories.
-    pub episodes_val: usize,
-    /// Training transitions.
-    pub transitions_train: usize,
-    /// Validation transitions.
-    pub transitions_val: usize,
+    /// Frames, trajectories and transitions trained and validated on.
+    #[serde(flatten)]
+    pub data: SplitCounts,
     /// Latent width.
     pub latent_dim: usize,
     /// Context width (0 without context).
