@@ -70,6 +70,15 @@ fn held_out(env: &str) -> Dataset {
     )
 }
 
+/// Block-s's held-out data, encoded by `model`: the dataset, its latents
+/// `[T, d]` and `d`.
+fn held_out_latents(model: &LearnedModel) -> (Dataset, Vec<f32>, usize) {
+    let ho = held_out("block-s");
+    let z = model.encode(&ho.frames).expect("encode");
+    let d = model.meta().latent_dim;
+    (ho, z, d)
+}
+
 #[test]
 fn encoder_top1_far_above_chance() {
     let t = lock(&BLOCK_S);
@@ -105,9 +114,7 @@ fn latent_distance_grows_with_true_distance() {
     let (mut truth, mut latent) = (Vec::new(), Vec::new());
     for p in 0..states.len() / 2 {
         let (a, b) = (states[2 * p], states[2 * p + 1]);
-        truth.push(f64::from(
-            ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt(),
-        ));
+        truth.push(f64::from(dist(&a, &b)));
         latent.push(f64::from(elast_plan::dist(
             row(&z, 2 * p, d),
             row(&z, 2 * p + 1, d),
@@ -121,9 +128,7 @@ fn latent_distance_grows_with_true_distance() {
 #[test]
 fn density_ranks_real_transitions_above_shuffled_pairs() {
     let mut t = lock(&BLOCK_S);
-    let ho = held_out("block-s");
-    let z = t.model.encode(&ho.frames).expect("encode");
-    let d = t.model.meta().latent_dim;
+    let (ho, z, d) = held_out_latents(&t.model);
     let tr: Vec<usize> = ho.transitions().collect();
     let mut rng = ChaCha8Rng::seed_from_u64(6);
     let (mut from, mut real, mut shuffled) = (Vec::new(), Vec::new(), Vec::new());
@@ -191,9 +196,7 @@ fn density_scores_down_the_stream_above_up_it() {
 #[test]
 fn ensemble_is_more_uncertain_off_the_data() {
     let mut t = lock(&BLOCK_S);
-    let ho = held_out("block-s");
-    let z = t.model.encode(&ho.frames).expect("encode");
-    let d = t.model.meta().latent_dim;
+    let (ho, z, d) = held_out_latents(&t.model);
     let tr: Vec<usize> = ho.transitions().collect();
     let n = tr.len();
     let (mut zs, mut acts) = (Vec::new(), Vec::new());
@@ -251,9 +254,7 @@ fn ensemble_is_more_uncertain_off_the_data() {
 #[test]
 fn policy_moves_towards_the_next_state() {
     let mut t = lock(&BLOCK_S);
-    let ho = held_out("block-s");
-    let z = t.model.encode(&ho.frames).expect("encode");
-    let d = t.model.meta().latent_dim;
+    let (ho, z, d) = held_out_latents(&t.model);
     let mut env = make_env("block-s", None, 64).expect("env");
     let mut rng = ChaCha8Rng::seed_from_u64(9);
     let (mut tally, mut a) = (Closer::default(), vec![0.0f32; 2]);
@@ -551,9 +552,7 @@ fn cpc_bc_policy_moves_towards_later_goals() {
         best["zero_action_mse"]
     );
     assert!(best["loss"] < 0.8 * best["zero_action_mse"]);
-    let ho = held_out("block-s");
-    let z = t.model.encode(&ho.frames).expect("encode");
-    let d = t.model.meta().latent_dim;
+    let (ho, z, d) = held_out_latents(&t.model);
     let mut env = make_env("block-s", None, 64).expect("env");
     let mut rng = ChaCha8Rng::seed_from_u64(11);
     let mut tally = Closer::default();
