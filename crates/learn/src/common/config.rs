@@ -127,29 +127,65 @@ pub(crate) fn check_val_fraction(v: f64) -> std::result::Result<(), String> {
     }
 }
 
-/// Tests of every preset: it validates and survives a JSON round trip; a
-/// name that is no preset is refused.
 #[cfg(test)]
-pub(crate) fn assert_presets<T>(
-    preset: impl Fn(&str) -> Result<T>,
-    validate: impl Fn(&T) -> Result<()>,
-) where
-    T: Serialize + serde::de::DeserializeOwned + PartialEq + std::fmt::Debug,
-{
-    for name in ["quick", "full"] {
-        let c = preset(name).expect("preset");
-        validate(&c).expect("valid");
-        assert_json_round_trip(&c);
-    }
-    assert!(preset("medium").is_err());
-}
+mod tests {
+    use super::*;
+    use crate::elast::config::TrainConfig;
+    use crate::htm::HtmConfig;
+    use crate::visual_bc::VisualBcConfig;
 
-/// `c` survives a JSON round trip.
-#[cfg(test)]
-pub(crate) fn assert_json_round_trip<T>(c: &T)
-where
-    T: Serialize + serde::de::DeserializeOwned + PartialEq + std::fmt::Debug,
-{
-    let back: T = serde_json::from_str(&serde_json::to_string(c).expect("json")).expect("parse");
-    assert_eq!(&back, c);
+    /// Every preset validates and survives a JSON round trip; a name that
+    /// is no preset is refused.
+    fn assert_presets<T>(preset: impl Fn(&str) -> Result<T>, validate: impl Fn(&T) -> Result<()>)
+    where
+        T: Serialize + serde::de::DeserializeOwned + PartialEq + std::fmt::Debug,
+    {
+        for name in ["quick", "full"] {
+            let c = preset(name).expect("preset");
+            validate(&c).expect("valid");
+            let json = serde_json::to_string(&c).expect("json");
+            let back: T = serde_json::from_str(&json).expect("parse");
+            assert_eq!(back, c);
+        }
+        assert!(preset("medium").is_err());
+    }
+
+    /// `validate` refuses `base` once `change` has been made to it.
+    fn assert_rejects<T>(
+        mut base: T,
+        validate: impl Fn(&T) -> Result<()>,
+        change: impl FnOnce(&mut T),
+    ) {
+        change(&mut base);
+        assert!(validate(&base).is_err());
+    }
+
+    // One test for the three methods' configs: they are checked alike.
+    #[test]
+    fn presets_are_valid_and_round_trip_as_json() {
+        let elast = TrainConfig::validate;
+        assert_presets(TrainConfig::preset, elast);
+        assert_rejects(TrainConfig::quick(), elast, |c| c.ensemble.members = 1);
+        assert_rejects(TrainConfig::quick(), elast, |c| {
+            c.density.noise_scale = f64::NAN;
+        });
+        let vbc = VisualBcConfig::validate;
+        assert_presets(VisualBcConfig::preset, vbc);
+        assert_rejects(VisualBcConfig::quick(), vbc, |c| c.feature_dim = Some(0));
+        // The full preset spends about the encoder's step budget.
+        assert_eq!(
+            VisualBcConfig::full().stage.max_steps,
+            TrainConfig::full().encoder.stage.max_steps
+        );
+        let htm = HtmConfig::validate;
+        assert_presets(HtmConfig::preset, htm);
+        assert_rejects(HtmConfig::quick(), htm, |c| c.beta = f64::NAN);
+        assert_rejects(HtmConfig::quick(), htm, |c| c.channels.clear());
+    }
+
+    #[test]
+    fn precision_parses() {
+        assert_eq!("bf16".parse::<Precision>().ok(), Some(Precision::Bf16));
+        assert!("fp16".parse::<Precision>().is_err());
+    }
 }

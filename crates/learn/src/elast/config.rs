@@ -269,19 +269,6 @@ mod tests {
     use super::*;
 
     #[test]
-    fn presets_are_valid_and_round_trip_as_json() {
-        crate::common::config::assert_presets(TrainConfig::preset, TrainConfig::validate);
-        let mut c = TrainConfig::quick();
-        c.ensemble.members = 1;
-        assert!(c.validate().is_err());
-        let mut c = TrainConfig::quick();
-        c.density.noise_scale = f64::NAN;
-        assert!(c.validate().is_err());
-        assert_eq!("bf16".parse::<Precision>().ok(), Some(Precision::Bf16));
-        assert!("fp16".parse::<Precision>().is_err());
-    }
-
-    #[test]
     fn configs_without_bc_policy_still_parse() {
         let mut v = serde_json::to_value(TrainConfig::quick()).expect("json");
         v.as_object_mut().expect("object").remove("bc_policy");

@@ -220,19 +220,13 @@ impl HtmConfig {
 mod tests {
     use super::*;
 
+    // Validation and round trip of the presets: `common::config`'s tests.
     #[test]
-    fn presets_validate_and_round_trip() {
-        crate::common::config::assert_presets(HtmConfig::preset, HtmConfig::validate);
+    fn presets_suit_64_px_images() {
         for name in ["quick", "full"] {
             let c = HtmConfig::preset(name).expect("preset");
             c.check_image_size(64).expect("64 px");
             assert!(c.check_image_size(48).is_err());
         }
-        let mut c = HtmConfig::quick();
-        c.beta = f64::NAN;
-        assert!(c.validate().is_err());
-        let mut c = HtmConfig::quick();
-        c.channels.clear();
-        assert!(c.validate().is_err());
     }
 }

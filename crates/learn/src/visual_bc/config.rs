@@ -99,22 +99,3 @@ impl VisualBcConfig {
         crate::common::config::check_threads(self.threads)
     }
 }
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::elast::config::TrainConfig;
-
-    #[test]
-    fn presets_are_valid_and_round_trip_as_json() {
-        crate::common::config::assert_presets(VisualBcConfig::preset, VisualBcConfig::validate);
-        let mut c = VisualBcConfig::quick();
-        c.feature_dim = Some(0);
-        assert!(c.validate().is_err());
-        // The full preset spends about the encoder's step budget.
-        assert_eq!(
-            VisualBcConfig::full().stage.max_steps,
-            TrainConfig::full().encoder.stage.max_steps
-        );
-    }
-}
