@@ -69,6 +69,12 @@ impl StageConfig {
         }
     }
 
+    /// The same with at most `max_steps` optimiser steps.
+    pub fn capped(mut self, max_steps: usize) -> Self {
+        self.max_steps = Some(max_steps);
+        self
+    }
+
     /// The error (for the stage `name`) unless it can run: at least one
     /// epoch, batches of two or more, a positive learning rate.
     pub fn check(&self, name: &str) -> Result<()> {

@@ -149,26 +149,14 @@ impl TrainConfig {
             mlp_width: 64,
             threads: None,
             encoder: EncoderConfig {
-                stage: StageConfig {
-                    max_epochs: 30,
-                    patience: 4,
-                    batch_size: 128,
-                    lr: 1e-3,
-                    max_steps: Some(3000),
-                },
+                stage: StageConfig::adam(30, 4, 128).capped(3000),
                 mse_weight: 1.0,
                 precision: Precision::Fp32,
             },
             // Still improving at 100 epochs on block-s (validation MSE
             // 0.075 -> 0.065 by 400); an epoch costs about 0.1 s.
             ensemble: EnsembleConfig {
-                stage: StageConfig {
-                    max_epochs: 400,
-                    patience: 30,
-                    batch_size: 256,
-                    lr: 1e-3,
-                    max_steps: None,
-                },
+                stage: StageConfig::adam(400, 30, 256),
                 members: 5,
                 bootstrap: true,
             },
@@ -185,13 +173,7 @@ impl TrainConfig {
             },
             bc_policy: small_net_stage(),
             context: ContextConfig {
-                stage: StageConfig {
-                    max_epochs: 60,
-                    patience: 8,
-                    batch_size: 32,
-                    lr: 1e-3,
-                    max_steps: None,
-                },
+                stage: StageConfig::adam(60, 8, 32),
                 dim: 8,
                 extra_scenes: 3000,
             },

@@ -54,13 +54,7 @@ impl VisualBcConfig {
             mlp_layers: t.mlp_layers,
             mlp_width: t.mlp_width,
             threads: None,
-            stage: StageConfig {
-                max_epochs: 30,
-                patience: 4,
-                batch_size: 128,
-                lr: 1e-3,
-                max_steps: Some(3000),
-            },
+            stage: StageConfig::adam(30, 4, 128).capped(3000),
             precision: Precision::Fp32,
             context: t.context,
         }
