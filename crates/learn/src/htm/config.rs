@@ -110,19 +110,13 @@ impl HtmConfig {
     pub fn quick() -> Self {
         let mut c = HtmConfig::full();
         c.preset = "quick".into();
-        c.cvae.max_epochs = 12;
-        c.cvae.patience = 3;
-        c.cvae.batch_size = 32;
-        c.cvae.max_steps = Some(450);
+        c.cvae = StageConfig::adam(12, 3, 32).capped(450);
         c.kl_hold_steps = 300;
         c.kl_warmup_steps = 100;
-        c.energy.max_epochs = 8;
-        c.energy.patience = 3;
-        c.energy.batch_size = 32;
+        c.energy = StageConfig::adam(8, 3, 32).capped(100);
         c.negatives_per_batch = 32;
         c.pool_without_context = 512;
         c.pool_per_context = 32;
-        c.energy.max_steps = Some(100);
         c.actor.max_epochs = 60;
         c
     }

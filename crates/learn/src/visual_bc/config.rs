@@ -64,10 +64,7 @@ impl VisualBcConfig {
     pub fn quick() -> Self {
         let mut c = VisualBcConfig::full();
         c.preset = "quick".into();
-        c.stage.max_epochs = 3;
-        c.stage.patience = 2;
-        c.stage.batch_size = 64;
-        c.stage.max_steps = None;
+        c.stage = StageConfig::adam(3, 2, 64);
         c.context = TrainConfig::quick().context;
         c
     }
