@@ -28,7 +28,8 @@
 //! One folder per method, each with its configuration, model and training:
 //! [`elast`] (ELAST itself), [`cpc_bc`] (the goal policy on ELAST's
 //! latents, stored in its checkpoint), [`visual_bc`], [`htm`]. What they
-//! share is in [`common`]: the stage runner (`run_stage`, one per stage of
+//! share is in [`common`]: the stage runner (`run_stage`, or `run_shuffled`
+//! for stages that reshuffle their batches every epoch; one per stage of
 //! every method), named random streams, metrics, the networks' layers, the
 //! dataset helpers, the checkpoint container with its one metadata schema,
 //! and [`write_atomic`].

@@ -5,6 +5,8 @@
 use std::time::Instant;
 
 use indicatif::ProgressBar;
+use rand::seq::SliceRandom;
+use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use tch::Tensor;
 use tch::nn::{self, OptimizerConfig, VarStore};
@@ -87,6 +89,10 @@ pub(crate) struct Stage<'a> {
     pub steps_per_epoch: usize,
     /// What the kept epoch restores.
     pub restore: Restore,
+    /// The variables it trains.
+    pub vs: &'a VarStore,
+    /// Where it reports.
+    pub progress: Progress,
 }
 
 impl<'a> Stage<'a> {
@@ -95,12 +101,16 @@ impl<'a> Stage<'a> {
         cfg: &'a StageConfig,
         steps_per_epoch: usize,
         restore: Restore,
+        vs: &'a VarStore,
+        progress: Progress,
     ) -> Self {
         Stage {
             name,
             cfg,
             steps_per_epoch,
             restore,
+            vs,
+            progress,
         }
     }
 }
@@ -113,8 +123,6 @@ impl<'a> Stage<'a> {
 /// exists; stages that never report `warmup` are unaffected.
 pub(crate) fn run_stage(
     stage: Stage<'_>,
-    vs: &VarStore,
-    progress: Progress,
     mut train_epoch: impl FnMut(&mut nn::Optimizer, &ProgressBar) -> Result<Metrics>,
     mut validate: impl FnMut(usize) -> Result<Metrics>,
 ) -> Result<StageReport> {
@@ -123,6 +131,8 @@ pub(crate) fn run_stage(
         cfg,
         steps_per_epoch,
         restore,
+        vs,
+        progress,
     } = stage;
     let t0 = Instant::now();
     let mut opt = nn::Adam::default().build(vs, cfg.lr)?;
@@ -196,6 +206,30 @@ pub(crate) fn run_stage(
         stopped_early,
         seconds: t0.elapsed().as_secs_f64(),
     })
+}
+
+/// [`run_stage`] for the stages whose every epoch starts by shuffling their
+/// batch order `order` with their stream `rng`: `train_epoch` gets the
+/// shuffled order, and the stream for any further draws of the epoch.
+pub(crate) fn run_shuffled(
+    stage: Stage<'_>,
+    (order, rng): (&mut [usize], &mut ChaCha8Rng),
+    mut train_epoch: impl FnMut(
+        &mut nn::Optimizer,
+        &ProgressBar,
+        &[usize],
+        &mut ChaCha8Rng,
+    ) -> Result<Metrics>,
+    validate: impl FnMut(usize) -> Result<Metrics>,
+) -> Result<StageReport> {
+    run_stage(
+        stage,
+        |opt, bar| {
+            order.shuffle(rng);
+            train_epoch(opt, bar, order, rng)
+        },
+        validate,
+    )
 }
 
 /// One batch's loss and the metrics to average over the epoch (`loss`

@@ -6,7 +6,6 @@ use std::path::Path;
 use std::time::Instant;
 
 use elast_sim::dataset::Dataset;
-use rand::seq::SliceRandom;
 use serde::{Deserialize, Serialize};
 use tch::nn::VarStore;
 use tch::{Device, Kind, Tensor};
@@ -21,7 +20,7 @@ use crate::common::nets::{
     ContextAe, Encoder, MlpNet, OutAct, codes_to_vec, images_to_tensor, mlp_widths,
 };
 use crate::common::seed::{ElastStream, stream, torch_seed};
-use crate::common::stage::{Restore, Stage, StageReport, batch_plan, run_stage, train_batches};
+use crate::common::stage::{Restore, Stage, StageReport, batch_plan, run_shuffled, train_batches};
 use crate::cpc_bc::train::hindsight_goal;
 use crate::elast::config::TrainConfig;
 use crate::elast::model::LearnedModel;
@@ -138,18 +137,16 @@ fn train_visual(
     let vy = actions.index_select(0, &data::index_tensor(&split.val));
     let zero_mse = scalar(&vy.square().mean(Kind::Float));
     let (mut order, b, steps) = batch_plan(&split.train, st.batch_size);
-    let report = run_stage(
-        Stage::new(VISUAL_STAGE, st, steps, Restore::Trainable),
-        &vs,
-        progress,
-        |opt, bar| {
-            order.shuffle(&mut rng);
+    let report = run_shuffled(
+        Stage::new(VISUAL_STAGE, st, steps, Restore::Trainable, &vs, progress),
+        (&mut order, &mut rng),
+        |opt, bar, order, rng| {
             let t0 = std::time::Instant::now();
             let mut images = 0usize;
             let mut m = train_batches(opt, bar, order.chunks_exact(b), |idx| {
                 let goal: Vec<usize> = idx
                     .iter()
-                    .map(|&t| hindsight_goal(&last, t, &mut rng))
+                    .map(|&t| hindsight_goal(&last, t, &mut *rng))
                     .collect();
                 let (pred, y) = predict(&enc, &head, idx, &goal)?;
                 let loss = pred.mse_loss(&y, tch::Reduction::Mean);

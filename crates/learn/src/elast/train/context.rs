@@ -9,7 +9,7 @@ use crate::common::data;
 use crate::common::metrics::{metrics, scalar};
 use crate::common::nets::{ContextAe, images_to_tensor};
 use crate::common::seed::{ElastStream, SCENE_SALT, stream, torch_seed};
-use crate::common::stage::{Restore, Stage, StageReport, batches, run_stage, train_batches};
+use crate::common::stage::{Restore, Stage, StageReport, batches, run_shuffled, train_batches};
 use crate::elast::config::TrainConfig;
 use crate::error::{LearnError, Result};
 use crate::progress::Progress;
@@ -70,13 +70,11 @@ pub fn train_context(
     let st = &cfg.context.stage;
     let steps = batches(&train_idx, st.batch_size).len();
     let x_val = x_all.index_select(0, &val_idx);
-    let report = run_stage(
-        Stage::new("context_ae", st, steps, Restore::Trainable),
-        &vs,
-        progress,
-        |opt, bar| {
-            train_idx.shuffle(&mut rng);
-            train_batches(opt, bar, batches(&train_idx, st.batch_size), |b| {
+    let report = run_shuffled(
+        Stage::new("context_ae", st, steps, Restore::Trainable, &vs, progress),
+        (&mut train_idx, &mut rng),
+        |opt, bar, train_idx, _| {
+            train_batches(opt, bar, batches(train_idx, st.batch_size), |b| {
                 let x = x_all.index_select(0, &data::index_tensor(b));
                 let loss = ae.reconstruction_loss(&x);
                 let l = scalar(&loss);

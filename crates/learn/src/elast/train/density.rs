@@ -1,13 +1,12 @@
 //! The transition density `psi`, by NCE against `N(z_t, sigma^2 I)`.
 
-use rand::seq::SliceRandom;
 use tch::nn::VarStore;
 use tch::{Device, Kind, Tensor};
 
 use crate::common::metrics::{metrics, scalar};
 use crate::common::nets::{MlpNet, OutAct};
 use crate::common::seed::{ElastStream, stream, torch_seed};
-use crate::common::stage::{Restore, Stage, StageReport, batch_plan, run_stage, train_batches};
+use crate::common::stage::{Restore, Stage, StageReport, batch_plan, run_shuffled, train_batches};
 use crate::elast::config::TrainConfig;
 use crate::elast::latents::Latents;
 use crate::error::Result;
@@ -104,12 +103,10 @@ pub(super) fn train_density(
         (Kind::Float, Device::Cpu),
     );
     let (mut order, b, steps) = batch_plan(&lat.train, st.batch_size);
-    let report = run_stage(
-        Stage::new("density", st, steps, Restore::Trainable),
-        &vs,
-        progress,
-        |opt, bar| {
-            order.shuffle(&mut rng);
+    let report = run_shuffled(
+        Stage::new("density", st, steps, Restore::Trainable, &vs, progress),
+        (&mut order, &mut rng),
+        |opt, bar, order, _| {
             train_batches(opt, bar, order.chunks_exact(b), |idx| {
                 let (z, z1, c) = pieces(idx);
                 let noise = Tensor::randn([b as i64, nu, d as i64], (Kind::Float, Device::Cpu));

@@ -12,7 +12,7 @@ use crate::common::metrics::{Mean, scalar};
 use crate::common::nets::{Encoder, MlpNet, OutAct};
 use crate::common::seed::{ElastStream, stream, torch_seed};
 use crate::common::stage::{
-    BatchOut, Restore, Stage, StageReport, batches, run_stage, train_batches,
+    BatchOut, Restore, Stage, StageReport, batches, run_shuffled, train_batches,
 };
 use crate::elast::config::{Precision, TrainConfig};
 use crate::error::{LearnError, Result};
@@ -138,15 +138,13 @@ pub(super) fn train_encoder(
     let steps = batches(&order, st.batch_size).len();
     let val_batch = st.batch_size.min(val_order.len());
     let mut last_val = (0.0, 0.0);
-    let report = run_stage(
-        Stage::new("encoder", st, steps, Restore::Trainable),
-        &vs,
-        progress,
-        |opt, bar| {
-            order.shuffle(&mut rng);
+    let report = run_shuffled(
+        Stage::new("encoder", st, steps, Restore::Trainable, &vs, progress),
+        (&mut order, &mut rng),
+        |opt, bar, order, _| {
             let t = Instant::now();
             let mut pairs = 0usize;
-            let mut m = train_batches(opt, bar, batches(&order, st.batch_size), |b| {
+            let mut m = train_batches(opt, bar, batches(order, st.batch_size), |b| {
                 pairs += b.len();
                 ed.batch(&enc, &hf, b)
             })?;

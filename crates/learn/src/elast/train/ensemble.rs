@@ -64,9 +64,7 @@ pub(super) fn train_ensemble(
     let b = st.batch_size.min(n);
     let steps = n / b;
     let report = run_stage(
-        Stage::new("ensemble", st, steps, Restore::Trainable),
-        &vs,
-        progress,
+        Stage::new("ensemble", st, steps, Restore::Trainable, &vs, progress),
         |opt, bar| {
             for m in &mut member_idx {
                 m.shuffle(&mut rng);

@@ -4,7 +4,6 @@
 //! goals (`cpc_bc/train.rs`).
 
 use rand::RngExt;
-use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
 use tch::nn::VarStore;
 use tch::{Device, Kind};
@@ -12,7 +11,7 @@ use tch::{Device, Kind};
 use crate::common::metrics::{metrics, scalar};
 use crate::common::nets::{MlpNet, OutAct};
 use crate::common::seed::{ElastStream, stream, torch_seed};
-use crate::common::stage::{Restore, Stage, StageReport, batch_plan, run_stage, train_batches};
+use crate::common::stage::{Restore, Stage, StageReport, batch_plan, run_shuffled, train_batches};
 use crate::elast::config::{StageConfig, TrainConfig};
 use crate::elast::latents::Latents;
 use crate::error::Result;
@@ -62,14 +61,12 @@ pub(crate) fn train_latent_policy<F: Fn(usize, &mut ChaCha8Rng) -> usize>(
     let (vx, vy) = lat.pair_io(&lat.val, &vtarget);
     let zero_mse = scalar(&vy.square().mean(Kind::Float));
     let (mut order, b, steps) = batch_plan(&lat.train, st.batch_size);
-    let report = run_stage(
-        Stage::new(spec.name, st, steps, Restore::Trainable),
-        &vs,
-        progress,
-        |opt, bar| {
-            order.shuffle(&mut rng);
+    let report = run_shuffled(
+        Stage::new(spec.name, st, steps, Restore::Trainable, &vs, progress),
+        (&mut order, &mut rng),
+        |opt, bar, order, rng| {
             train_batches(opt, bar, order.chunks_exact(b), |idx| {
-                let sub: Vec<usize> = idx.iter().map(|&t| target(t, &mut rng)).collect();
+                let sub: Vec<usize> = idx.iter().map(|&t| target(t, &mut *rng)).collect();
                 let (x, y) = lat.pair_io(idx, &sub);
                 let loss = net.forward1(&x).mse_loss(&y, tch::Reduction::Mean);
                 let l = scalar(&loss);

@@ -1,14 +1,13 @@
 //! HTM's actor: an MLP on frozen energy latents of consecutive frames.
 
 use elast_sim::dataset::Dataset;
-use rand::seq::SliceRandom;
 use tch::Tensor;
 use tch::nn::VarStore;
 
 use crate::common::data;
 use crate::common::metrics::{metrics, scalar};
 use crate::common::seed::{HtmStream, stream, torch_seed};
-use crate::common::stage::{Restore, Stage, StageReport, batch_plan, run_stage, train_batches};
+use crate::common::stage::{Restore, Stage, StageReport, batch_plan, run_shuffled, train_batches};
 use crate::error::Result;
 use crate::htm::config::HtmConfig;
 use crate::progress::Progress;
@@ -42,12 +41,10 @@ pub(super) fn train_actor(
     actor.set_normalization(&mean, &std, None);
     let (vx, vy) = io(&split.val);
     let (mut order, b, steps) = batch_plan(&split.train, st.batch_size);
-    let report = run_stage(
-        Stage::new("htm-actor", st, steps, Restore::AllVariables),
-        vs,
-        progress,
-        |opt, bar| {
-            order.shuffle(&mut rng);
+    let report = run_shuffled(
+        Stage::new("htm-actor", st, steps, Restore::AllVariables, vs, progress),
+        (&mut order, &mut rng),
+        |opt, bar, order, _| {
             train_batches(opt, bar, order.chunks_exact(b), |idx| {
                 let (x, y) = io(idx);
                 let loss = actor.forward1(&x).mse_loss(&y, tch::Reduction::Mean);

@@ -12,7 +12,7 @@ use super::frames::{Contexts, episode_frames, episode_partners, gather};
 use crate::common::data;
 use crate::common::metrics::{Mean, Metrics, scalar};
 use crate::common::seed::{HtmStream, stream, torch_seed};
-use crate::common::stage::{Restore, Stage, StageReport, run_stage, train_batches};
+use crate::common::stage::{Restore, Stage, StageReport, run_shuffled, train_batches};
 use crate::error::Result;
 use crate::htm::config::HtmConfig;
 use crate::htm::nets::Cvae;
@@ -144,12 +144,10 @@ pub(super) fn train_cvae(
         m.insert("warmup".into(), if warming { 1.0 } else { 0.0 });
         Ok(m)
     };
-    let report = run_stage(
-        Stage::new("htm-cvae", st, steps, Restore::AllVariables),
-        vs,
-        progress,
-        |opt, bar| {
-            order.shuffle(&mut rng);
+    let report = run_shuffled(
+        Stage::new("htm-cvae", st, steps, Restore::AllVariables, vs, progress),
+        (&mut order, &mut rng),
+        |opt, bar, order, _| {
             let began = Instant::now();
             let mut m = train_batches(opt, bar, order.chunks_exact(b), |idx| {
                 let x = gather(&ds.frames, size, idx)?;

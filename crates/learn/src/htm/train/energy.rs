@@ -296,9 +296,7 @@ pub(super) fn train_energy(
         )));
     }
     let report = run_stage(
-        Stage::new("htm-energy", st, steps, Restore::AllVariables),
-        vs,
-        progress,
+        Stage::new("htm-energy", st, steps, Restore::AllVariables, vs, progress),
         |opt, bar| {
             let pool = draw_pool(cvae, ctx, pool_size, &mut rng)?;
             let order = energy_batches(&split.train, ctx, b, groups, &mut rng);
