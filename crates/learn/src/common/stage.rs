@@ -126,17 +126,11 @@ pub(crate) fn run_stage(
     mut train_epoch: impl FnMut(&mut nn::Optimizer, &ProgressBar) -> Result<Metrics>,
     mut validate: impl FnMut(usize) -> Result<Metrics>,
 ) -> Result<StageReport> {
-    let Stage {
-        name,
-        cfg,
-        steps_per_epoch,
-        restore,
-        vs,
-        progress,
-    } = stage;
+    let (name, cfg, vs, progress) = (stage.name, stage.cfg, stage.vs, stage.progress);
+    let steps_per_epoch = stage.steps_per_epoch;
     let t0 = Instant::now();
     let mut opt = nn::Adam::default().build(vs, cfg.lr)?;
-    let vars: Vec<Tensor> = match restore {
+    let vars: Vec<Tensor> = match stage.restore {
         Restore::Trainable => vs.trainable_variables(),
         Restore::AllVariables => {
             let mut v: Vec<(String, Tensor)> = vs.variables().into_iter().collect();
