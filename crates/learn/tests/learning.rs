@@ -15,7 +15,7 @@ use elast_sim::dataset::{CollectSize, Dataset};
 use elast_sim::{Env, make_env};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use support::dataset;
+use support::{Closer, dataset, dist};
 
 static TRAINING: Mutex<()> = Mutex::new(());
 
@@ -70,6 +70,15 @@ fn held_out(env: &str) -> Dataset {
     )
 }
 
+/// Block-s's held-out data, encoded by `model`: the dataset, its latents
+/// `[T, d]` and `d`.
+fn held_out_latents(model: &LearnedModel) -> (Dataset, Vec<f32>, usize) {
+    let ho = held_out("block-s");
+    let z = model.encode(&ho.frames).expect("encode");
+    let d = model.meta().latent_dim;
+    (ho, z, d)
+}
+
 #[test]
 fn encoder_top1_far_above_chance() {
     let t = lock(&BLOCK_S);
@@ -105,9 +114,7 @@ fn latent_distance_grows_with_true_distance() {
     let (mut truth, mut latent) = (Vec::new(), Vec::new());
     for p in 0..states.len() / 2 {
         let (a, b) = (states[2 * p], states[2 * p + 1]);
-        truth.push(f64::from(
-            ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt(),
-        ));
+        truth.push(f64::from(dist(&a, &b)));
         latent.push(f64::from(elast_plan::dist(
             row(&z, 2 * p, d),
             row(&z, 2 * p + 1, d),
@@ -121,9 +128,7 @@ fn latent_distance_grows_with_true_distance() {
 #[test]
 fn density_ranks_real_transitions_above_shuffled_pairs() {
     let mut t = lock(&BLOCK_S);
-    let ho = held_out("block-s");
-    let z = t.model.encode(&ho.frames).expect("encode");
-    let d = t.model.meta().latent_dim;
+    let (ho, z, d) = held_out_latents(&t.model);
     let tr: Vec<usize> = ho.transitions().collect();
     let mut rng = ChaCha8Rng::seed_from_u64(6);
     let (mut from, mut real, mut shuffled) = (Vec::new(), Vec::new(), Vec::new());
@@ -191,9 +196,7 @@ fn density_scores_down_the_stream_above_up_it() {
 #[test]
 fn ensemble_is_more_uncertain_off_the_data() {
     let mut t = lock(&BLOCK_S);
-    let ho = held_out("block-s");
-    let z = t.model.encode(&ho.frames).expect("encode");
-    let d = t.model.meta().latent_dim;
+    let (ho, z, d) = held_out_latents(&t.model);
     let tr: Vec<usize> = ho.transitions().collect();
     let n = tr.len();
     let (mut zs, mut acts) = (Vec::new(), Vec::new());
@@ -251,14 +254,10 @@ fn ensemble_is_more_uncertain_off_the_data() {
 #[test]
 fn policy_moves_towards_the_next_state() {
     let mut t = lock(&BLOCK_S);
-    let ho = held_out("block-s");
-    let z = t.model.encode(&ho.frames).expect("encode");
-    let d = t.model.meta().latent_dim;
+    let (ho, z, d) = held_out_latents(&t.model);
     let mut env = make_env("block-s", None, 64).expect("env");
-    let dist = |a: &[f32], b: &[f32]| ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt();
-    let (mut closer, mut total) = (0, 0);
     let mut rng = ChaCha8Rng::seed_from_u64(9);
-    let (mut random_closer, mut a) = (0, vec![0.0f32; 2]);
+    let (mut tally, mut a) = (Closer::default(), vec![0.0f32; 2]);
     for i in ho.transitions() {
         let (s, s1) = (ho.state(i), ho.state(i + 1));
         // A step against a wall may not move at all; "closer" means nothing there.
@@ -268,20 +267,9 @@ fn policy_moves_towards_the_next_state() {
         t.model
             .act(row(&z, i, d), row(&z, i + 1, d), &mut a)
             .expect("act");
-        env.set_state(s).expect("state");
-        env.step(&a).expect("step");
-        closer += usize::from(dist(&env.state(), s1) < dist(s, s1));
-        let r = [
-            rng.random_range(-1.0f32..1.0),
-            rng.random_range(-1.0f32..1.0),
-        ];
-        env.set_state(s).expect("state");
-        env.step(&r).expect("step");
-        random_closer += usize::from(dist(&env.state(), s1) < dist(s, s1));
-        total += 1;
+        tally.add(env.as_mut(), &mut rng, s, s1, &a);
     }
-    let frac = closer as f64 / total as f64;
-    let random = random_closer as f64 / total as f64;
+    let ((frac, random), total) = (tally.fractions(), tally.total);
     eprintln!(
         "policy gets closer to the next state in {frac:.3} of {total} held-out steps (random actions: {random:.3})"
     );
@@ -446,36 +434,25 @@ fn bad_checkpoints_are_errors_not_panics() {
             st.tensors().into_iter().collect();
         safetensors::serialize(views, Some(meta)).expect("serialize")
     };
-    let msg = expect_err(
-        &write("latent16.safetensors", &retag("elast.latent_dim", "16")),
-        "latent 16",
-    );
-    assert!(msg.contains("shape"), "{msg}");
-    expect_err(
-        &write("ctx.safetensors", &retag("elast.context_dim", "4")),
-        "context 4",
-    );
-    expect_err(
-        &write("kind.safetensors", &retag("elast.kind", "something-else")),
-        "kind",
-    );
-    expect_err(
-        &write("fmt.safetensors", &retag("elast.format_version", "99")),
-        "format",
-    );
-    expect_err(
-        &write("tau.safetensors", &retag("elast.tau_t", "not-a-number")),
-        "tau",
-    );
-    expect_err(
-        &write("huge.safetensors", &retag("elast.image_size", "1048576")),
-        "image 1048576",
-    );
-    let msg = expect_err(
-        &write("img.safetensors", &retag("elast.image_size", "32")),
-        "image 32",
-    );
-    assert!(msg.contains("shape"), "{msg}");
+    // (file, key, value, what the error must mention besides refusing)
+    let retagged = [
+        ("latent16", "elast.latent_dim", "16", Some("shape")),
+        ("ctx", "elast.context_dim", "4", None),
+        ("kind", "elast.kind", "something-else", None),
+        ("fmt", "elast.format_version", "99", None),
+        ("tau", "elast.tau_t", "not-a-number", None),
+        ("huge", "elast.image_size", "1048576", None),
+        ("img", "elast.image_size", "32", Some("shape")),
+    ];
+    for (file, key, value, mention) in retagged {
+        let msg = expect_err(
+            &write(&format!("{file}.safetensors"), &retag(key, value)),
+            &format!("{key} = {value}"),
+        );
+        if let Some(m) = mention {
+            assert!(msg.contains(m), "{msg}");
+        }
+    }
     // A planner model file (no encoder) is not a learned model.
     let plain = dir.join("plain.safetensors");
     t.model
@@ -575,13 +552,10 @@ fn cpc_bc_policy_moves_towards_later_goals() {
         best["zero_action_mse"]
     );
     assert!(best["loss"] < 0.8 * best["zero_action_mse"]);
-    let ho = held_out("block-s");
-    let z = t.model.encode(&ho.frames).expect("encode");
-    let d = t.model.meta().latent_dim;
+    let (ho, z, d) = held_out_latents(&t.model);
     let mut env = make_env("block-s", None, 64).expect("env");
-    let dist = |a: &[f32], b: &[f32]| ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt();
     let mut rng = ChaCha8Rng::seed_from_u64(11);
-    let (mut closer, mut random_closer, mut total) = (0, 0, 0);
+    let mut tally = Closer::default();
     let mut a = vec![0.0f32; 2];
     let last = |i: usize| {
         let e = ho.episode_starts.partition_point(|&s| s as usize <= i);
@@ -600,20 +574,9 @@ fn cpc_bc_policy_moves_towards_later_goals() {
         t.model
             .act_goal(row(&z, i, d), row(&z, g, d), &mut a)
             .expect("act_goal");
-        env.set_state(s).expect("state");
-        env.step(&a).expect("step");
-        closer += usize::from(dist(&env.state(), sg) < dist(s, sg));
-        let r = [
-            rng.random_range(-1.0f32..1.0),
-            rng.random_range(-1.0f32..1.0),
-        ];
-        env.set_state(s).expect("state");
-        env.step(&r).expect("step");
-        random_closer += usize::from(dist(&env.state(), sg) < dist(s, sg));
-        total += 1;
+        tally.add(env.as_mut(), &mut rng, s, sg, &a);
     }
-    let frac = closer as f64 / total as f64;
-    let random = random_closer as f64 / total as f64;
+    let ((frac, random), total) = (tally.fractions(), tally.total);
     eprintln!(
         "CPC-BC first action gets closer to a goal 3-8 steps ahead in {frac:.3} of {total} \
          held-out cases (random actions: {random:.3})"

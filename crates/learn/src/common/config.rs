@@ -69,6 +69,12 @@ impl StageConfig {
         }
     }
 
+    /// The same with at most `max_steps` optimiser steps.
+    pub fn capped(mut self, max_steps: usize) -> Self {
+        self.max_steps = Some(max_steps);
+        self
+    }
+
     /// The error (for the stage `name`) unless it can run: at least one
     /// epoch, batches of two or more, a positive learning rate.
     pub fn check(&self, name: &str) -> Result<()> {
@@ -100,27 +106,92 @@ pub fn check_threads(threads: Option<usize>) -> Result<()> {
     Ok(())
 }
 
-/// Tests of every preset: it validates and survives a JSON round trip.
-#[cfg(test)]
-pub(crate) fn assert_presets<T>(
-    preset: impl Fn(&str) -> Result<T>,
-    validate: impl Fn(&T) -> Result<()>,
-) where
-    T: Serialize + serde::de::DeserializeOwned + PartialEq + std::fmt::Debug,
-{
-    for name in ["quick", "full"] {
-        let c = preset(name).expect("preset");
-        validate(&c).expect("valid");
-        assert_json_round_trip(&c);
+/// The `quick` or `full` preset by `name`; every method's configs offer
+/// the same two. `what` starts the error (e.g. `"HTM "`).
+pub(crate) fn preset_by_name<T>(
+    what: &str,
+    name: &str,
+    quick: fn() -> T,
+    full: fn() -> T,
+) -> Result<T> {
+    match name {
+        "quick" => Ok(quick()),
+        "full" => Ok(full()),
+        _ => Err(LearnError::Config(format!(
+            "{what}preset `{name}`: expected quick or full"
+        ))),
     }
 }
 
-/// `c` survives a JSON round trip.
+/// The complaint unless the held-out fraction `v` is in (0, 1): a split
+/// needs both a training and a validation side.
+pub(crate) fn check_val_fraction(v: f64) -> std::result::Result<(), String> {
+    if v > 0.0 && v < 1.0 {
+        Ok(())
+    } else {
+        Err(format!("val_fraction {v} must be in (0, 1)"))
+    }
+}
+
 #[cfg(test)]
-pub(crate) fn assert_json_round_trip<T>(c: &T)
-where
-    T: Serialize + serde::de::DeserializeOwned + PartialEq + std::fmt::Debug,
-{
-    let back: T = serde_json::from_str(&serde_json::to_string(c).expect("json")).expect("parse");
-    assert_eq!(&back, c);
+mod tests {
+    use super::*;
+    use crate::elast::config::TrainConfig;
+    use crate::htm::HtmConfig;
+    use crate::visual_bc::VisualBcConfig;
+
+    /// Every preset validates and survives a JSON round trip; a name that
+    /// is no preset is refused.
+    fn assert_presets<T>(preset: impl Fn(&str) -> Result<T>, validate: impl Fn(&T) -> Result<()>)
+    where
+        T: Serialize + serde::de::DeserializeOwned + PartialEq + std::fmt::Debug,
+    {
+        for name in ["quick", "full"] {
+            let c = preset(name).expect("preset");
+            validate(&c).expect("valid");
+            let json = serde_json::to_string(&c).expect("json");
+            let back: T = serde_json::from_str(&json).expect("parse");
+            assert_eq!(back, c);
+        }
+        assert!(preset("medium").is_err());
+    }
+
+    /// `validate` refuses `base` once `change` has been made to it.
+    fn assert_rejects<T>(
+        mut base: T,
+        validate: impl Fn(&T) -> Result<()>,
+        change: impl FnOnce(&mut T),
+    ) {
+        change(&mut base);
+        assert!(validate(&base).is_err());
+    }
+
+    // One test for the three methods' configs: they are checked alike.
+    #[test]
+    fn presets_are_valid_and_round_trip_as_json() {
+        let elast = TrainConfig::validate;
+        assert_presets(TrainConfig::preset, elast);
+        assert_rejects(TrainConfig::quick(), elast, |c| c.ensemble.members = 1);
+        assert_rejects(TrainConfig::quick(), elast, |c| {
+            c.density.noise_scale = f64::NAN;
+        });
+        let vbc = VisualBcConfig::validate;
+        assert_presets(VisualBcConfig::preset, vbc);
+        assert_rejects(VisualBcConfig::quick(), vbc, |c| c.feature_dim = Some(0));
+        // The full preset spends about the encoder's step budget.
+        assert_eq!(
+            VisualBcConfig::full().stage.max_steps,
+            TrainConfig::full().encoder.stage.max_steps
+        );
+        let htm = HtmConfig::validate;
+        assert_presets(HtmConfig::preset, htm);
+        assert_rejects(HtmConfig::quick(), htm, |c| c.beta = f64::NAN);
+        assert_rejects(HtmConfig::quick(), htm, |c| c.channels.clear());
+    }
+
+    #[test]
+    fn precision_parses() {
+        assert_eq!("bf16".parse::<Precision>().ok(), Some(Precision::Bf16));
+        assert!("fp16".parse::<Precision>().is_err());
+    }
 }

@@ -149,26 +149,14 @@ impl TrainConfig {
             mlp_width: 64,
             threads: None,
             encoder: EncoderConfig {
-                stage: StageConfig {
-                    max_epochs: 30,
-                    patience: 4,
-                    batch_size: 128,
-                    lr: 1e-3,
-                    max_steps: Some(3000),
-                },
+                stage: StageConfig::adam(30, 4, 128).capped(3000),
                 mse_weight: 1.0,
                 precision: Precision::Fp32,
             },
             // Still improving at 100 epochs on block-s (validation MSE
             // 0.075 -> 0.065 by 400); an epoch costs about 0.1 s.
             ensemble: EnsembleConfig {
-                stage: StageConfig {
-                    max_epochs: 400,
-                    patience: 30,
-                    batch_size: 256,
-                    lr: 1e-3,
-                    max_steps: None,
-                },
+                stage: StageConfig::adam(400, 30, 256),
                 members: 5,
                 bootstrap: true,
             },
@@ -185,13 +173,7 @@ impl TrainConfig {
             },
             bc_policy: small_net_stage(),
             context: ContextConfig {
-                stage: StageConfig {
-                    max_epochs: 60,
-                    patience: 8,
-                    batch_size: 32,
-                    lr: 1e-3,
-                    max_steps: None,
-                },
+                stage: StageConfig::adam(60, 8, 32),
                 dim: 8,
                 extra_scenes: 3000,
             },
@@ -220,24 +202,13 @@ impl TrainConfig {
 
     /// A preset by name (`quick` | `full`).
     pub fn preset(name: &str) -> Result<Self> {
-        match name {
-            "quick" => Ok(TrainConfig::quick()),
-            "full" => Ok(TrainConfig::full()),
-            _ => Err(LearnError::Config(format!(
-                "preset `{name}`: expected quick or full"
-            ))),
-        }
+        crate::common::config::preset_by_name("", name, TrainConfig::quick, TrainConfig::full)
     }
 
     /// Checks every value for range.
     pub fn validate(&self) -> Result<()> {
         let bad = |m: String| Err(LearnError::Config(m));
-        if !(self.val_fraction > 0.0 && self.val_fraction < 1.0) {
-            return bad(format!(
-                "val_fraction {} must be in (0, 1)",
-                self.val_fraction
-            ));
-        }
+        crate::common::config::check_val_fraction(self.val_fraction).or_else(bad)?;
         if self.mlp_layers == 0 || self.mlp_width == 0 {
             return bad("MLPs need at least one hidden layer of width > 0".into());
         }
@@ -278,20 +249,6 @@ impl TrainConfig {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn presets_are_valid_and_round_trip_as_json() {
-        crate::common::config::assert_presets(TrainConfig::preset, TrainConfig::validate);
-        assert!(TrainConfig::preset("slow").is_err());
-        let mut c = TrainConfig::quick();
-        c.ensemble.members = 1;
-        assert!(c.validate().is_err());
-        let mut c = TrainConfig::quick();
-        c.density.noise_scale = f64::NAN;
-        assert!(c.validate().is_err());
-        assert_eq!("bf16".parse::<Precision>().ok(), Some(Precision::Bf16));
-        assert!("fp16".parse::<Precision>().is_err());
-    }
 
     #[test]
     fn configs_without_bc_policy_still_parse() {

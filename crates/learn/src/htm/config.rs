@@ -92,32 +92,14 @@ impl HtmConfig {
             beta: 10.0,
             kl_hold_steps: 1200,
             kl_warmup_steps: 600,
-            cvae: StageConfig {
-                max_epochs: 30,
-                patience: 4,
-                batch_size: 64,
-                lr: 1e-3,
-                max_steps: Some(2500),
-            },
-            energy: StageConfig {
-                max_epochs: 20,
-                patience: 4,
-                batch_size: 64,
-                lr: 1e-3,
-                max_steps: Some(1200),
-            },
+            cvae: StageConfig::adam(30, 4, 64).capped(2500),
+            energy: StageConfig::adam(20, 4, 64).capped(1200),
             negatives_per_batch: 64,
             real_negative_fraction: 0.5,
             context_groups: 4,
             pool_per_context: 64,
             pool_without_context: 2048,
-            actor: StageConfig {
-                max_epochs: 100,
-                patience: 10,
-                batch_size: 256,
-                lr: 1e-3,
-                max_steps: None,
-            },
+            actor: StageConfig::adam(100, 10, 256),
             actor_layers: 4,
             actor_width: 64,
             threads: None,
@@ -128,43 +110,26 @@ impl HtmConfig {
     pub fn quick() -> Self {
         let mut c = HtmConfig::full();
         c.preset = "quick".into();
-        c.cvae.max_epochs = 12;
-        c.cvae.patience = 3;
-        c.cvae.batch_size = 32;
-        c.cvae.max_steps = Some(450);
+        c.cvae = StageConfig::adam(12, 3, 32).capped(450);
         c.kl_hold_steps = 300;
         c.kl_warmup_steps = 100;
-        c.energy.max_epochs = 8;
-        c.energy.patience = 3;
-        c.energy.batch_size = 32;
+        c.energy = StageConfig::adam(8, 3, 32).capped(100);
         c.negatives_per_batch = 32;
         c.pool_without_context = 512;
         c.pool_per_context = 32;
-        c.energy.max_steps = Some(100);
         c.actor.max_epochs = 60;
         c
     }
 
     /// A preset by name (`quick` | `full`).
     pub fn preset(name: &str) -> Result<Self> {
-        match name {
-            "quick" => Ok(HtmConfig::quick()),
-            "full" => Ok(HtmConfig::full()),
-            _ => Err(LearnError::Config(format!(
-                "HTM preset `{name}`: expected quick or full"
-            ))),
-        }
+        crate::common::config::preset_by_name("HTM ", name, HtmConfig::quick, HtmConfig::full)
     }
 
     /// Checks every value for range.
     pub fn validate(&self) -> Result<()> {
         let bad = |m: String| Err(LearnError::Config(format!("htm: {m}")));
-        if !(self.val_fraction > 0.0 && self.val_fraction < 1.0) {
-            return bad(format!(
-                "val_fraction {} must be in (0, 1)",
-                self.val_fraction
-            ));
-        }
+        crate::common::config::check_val_fraction(self.val_fraction).or_else(bad)?;
         if !(1..=4096).contains(&self.latent_dim) {
             return bad(format!(
                 "latent_dim {} must be in 1..=4096",
@@ -231,21 +196,13 @@ impl HtmConfig {
 mod tests {
     use super::*;
 
+    // Validation and round trip of the presets: `common::config`'s tests.
     #[test]
-    fn presets_validate_and_round_trip() {
+    fn presets_suit_64_px_images() {
         for name in ["quick", "full"] {
             let c = HtmConfig::preset(name).expect("preset");
-            c.validate().expect("valid");
-            crate::common::config::assert_json_round_trip(&c);
             c.check_image_size(64).expect("64 px");
             assert!(c.check_image_size(48).is_err());
         }
-        assert!(HtmConfig::preset("slow").is_err());
-        let mut c = HtmConfig::quick();
-        c.beta = f64::NAN;
-        assert!(c.validate().is_err());
-        let mut c = HtmConfig::quick();
-        c.channels.clear();
-        assert!(c.validate().is_err());
     }
 }

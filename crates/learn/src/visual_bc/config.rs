@@ -54,13 +54,7 @@ impl VisualBcConfig {
             mlp_layers: t.mlp_layers,
             mlp_width: t.mlp_width,
             threads: None,
-            stage: StageConfig {
-                max_epochs: 30,
-                patience: 4,
-                batch_size: 128,
-                lr: 1e-3,
-                max_steps: Some(3000),
-            },
+            stage: StageConfig::adam(30, 4, 128).capped(3000),
             precision: Precision::Fp32,
             context: t.context,
         }
@@ -70,34 +64,20 @@ impl VisualBcConfig {
     pub fn quick() -> Self {
         let mut c = VisualBcConfig::full();
         c.preset = "quick".into();
-        c.stage.max_epochs = 3;
-        c.stage.patience = 2;
-        c.stage.batch_size = 64;
-        c.stage.max_steps = None;
+        c.stage = StageConfig::adam(3, 2, 64);
         c.context = TrainConfig::quick().context;
         c
     }
 
     /// A preset by name (`quick` | `full`).
     pub fn preset(name: &str) -> Result<Self> {
-        match name {
-            "quick" => Ok(VisualBcConfig::quick()),
-            "full" => Ok(VisualBcConfig::full()),
-            _ => Err(LearnError::Config(format!(
-                "preset `{name}`: expected quick or full"
-            ))),
-        }
+        crate::common::config::preset_by_name("", name, VisualBcConfig::quick, VisualBcConfig::full)
     }
 
     /// Checks every value for range.
     pub fn validate(&self) -> Result<()> {
         let bad = |m: String| Err(LearnError::Config(format!("visual-bc: {m}")));
-        if !(self.val_fraction > 0.0 && self.val_fraction < 1.0) {
-            return bad(format!(
-                "val_fraction {} must be in (0, 1)",
-                self.val_fraction
-            ));
-        }
+        crate::common::config::check_val_fraction(self.val_fraction).or_else(bad)?;
         let s = &self.stage;
         if self.mlp_layers == 0 || self.mlp_width == 0 {
             return bad("the MLP needs at least one hidden layer of width > 0".into());
@@ -108,25 +88,5 @@ impl VisualBcConfig {
         s.check("visual-bc")?;
         self.context.check()?;
         crate::common::config::check_threads(self.threads)
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::elast::config::TrainConfig;
-
-    #[test]
-    fn presets_are_valid_and_round_trip_as_json() {
-        crate::common::config::assert_presets(VisualBcConfig::preset, VisualBcConfig::validate);
-        assert!(VisualBcConfig::preset("medium").is_err());
-        let mut c = VisualBcConfig::quick();
-        c.feature_dim = Some(0);
-        assert!(c.validate().is_err());
-        // The full preset spends about the encoder's step budget.
-        assert_eq!(
-            VisualBcConfig::full().stage.max_steps,
-            TrainConfig::full().encoder.stage.max_steps
-        );
     }
 }
