@@ -8,7 +8,7 @@ use elast_learn::LearnError;
 use elast_plan::{ConfigError, PlanError};
 use elast_sim::SimError;
 
-use crate::method::Method;
+use crate::method::id::{Method, UnknownMethod};
 
 #[derive(Debug, thiserror::Error)]
 pub enum RunError {
@@ -56,8 +56,8 @@ pub enum RunError {
     },
     #[error("latent model: {0}")]
     LatentModel(elast_plan::ModelError),
-    #[error("unknown method '{name}'; known: {known}")]
-    UnknownMethod { name: String, known: String },
+    #[error(transparent)]
+    UnknownMethod(#[from] UnknownMethod),
     /// plotters' error (generic over its backend; kept as its text).
     #[error("plot: {0}")]
     Plot(String),

@@ -133,7 +133,7 @@ pub fn reproduce(grid: &Grid, on: &dyn Fn(Event)) -> Result<()> {
                 load_or_generate(&grid.out.testcases(), &id, grid.cases, &Generate::default())?;
             let name = id.name();
             for &method in &grid.methods {
-                let model = run.model_of(method);
+                let model = method.model_file(&run);
                 let (path, _) = ensure_cell(&run, &suite, method, model.as_deref(), seed)?;
                 let success = read_json::<CellResult>(&path)
                     .ok()

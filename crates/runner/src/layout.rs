@@ -17,7 +17,7 @@ use std::path::{Path, PathBuf};
 use elast_learn::htm::{HTM_METRICS_FILE, HTM_MODEL_FILE};
 use elast_learn::{METRICS_FILE, MODEL_FILE};
 
-use crate::method::Method;
+use crate::method::id::Method;
 
 /// The default results folder of every command that writes one.
 pub const DEFAULT_RESULTS: &str = "results";
@@ -112,17 +112,6 @@ impl RunLayout {
     }
     pub fn htm_metrics(&self) -> PathBuf {
         self.htm_dir().join(HTM_METRICS_FILE)
-    }
-    /// The checkpoint a method acts with, if it needs one.
-    pub fn model_of(&self, method: Method) -> Option<PathBuf> {
-        match method {
-            Method::Elast | Method::ElastPaper | Method::CpcCem | Method::CpcBc => {
-                Some(self.elast_model())
-            }
-            Method::VisualBc => Some(self.visual_bc_model()),
-            Method::Htm => Some(self.htm_model()),
-            Method::Random | Method::Oracle => None,
-        }
     }
     pub fn eval(&self) -> PathBuf {
         self.dir.join("eval")

@@ -59,7 +59,7 @@ fn htm_trains_resumably_runs_an_episode_and_draws_its_graph() {
         began.elapsed().as_secs_f64()
     );
     assert_eq!(path, run.htm_model());
-    assert_eq!(run.model_of(Method::Htm), Some(path.clone()));
+    assert_eq!(Method::Htm.model_file(&run), Some(path.clone()));
     for f in ["htm.safetensors", "htm-metrics.json", "timing.json"] {
         assert!(dir.join("htm").join(f).exists(), "{f} missing");
     }

@@ -50,7 +50,7 @@ pub fn run(a: &Args) -> Result<()> {
         None => suites_of(&a.env),
     };
     let run = RunLayout::new(&a.run_dir);
-    let model = run.model_of(a.method);
+    let model = a.method.model_file(&run);
     if let Some(m) = model.as_ref().filter(|m| !m.exists()) {
         let how = match a.method {
             Method::VisualBc | Method::Htm => {

@@ -3,7 +3,7 @@
 //! docs of [`super`] for the layout and numerics).
 
 use super::Isa;
-use super::network::Linear;
+use super::layer::Linear;
 
 // Inlined into `Mlp::forward` as when both lived in one module (one codegen
 // unit): the portable path is measurably slower behind a call.

@@ -52,6 +52,7 @@
 //! AVX-512).
 
 mod kernel;
+mod layer;
 mod network;
 mod tensor_file;
 

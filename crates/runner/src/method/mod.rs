@@ -1,94 +1,31 @@
 //! The methods of Table 1, one file each: what it needs trained, where its
-//! files live ([`crate::layout::RunLayout::model_of`]) and its agent.
+//! files live ([`Method::model_file`]) and its agent.
 //!
-//! A method is a [`Method`]; its name is parsed in one place
-//! ([`Method::from_str`]) and written by [`Method::name`] (the names of
+//! A method is a [`Method`] (`id.rs`); its name is parsed in one place
+//! (`Method::from_str`) and written by [`Method::name`] (the names of
 //! records, tables and the command line: `elast`, `cpc-cem`, ...).
 
 pub mod cpc_bc;
 pub mod cpc_cem;
 pub mod elast;
 pub mod htm;
+pub(crate) mod id;
 pub mod oracle;
 pub mod random;
 pub mod visual_bc;
 
-use std::fmt;
 use std::path::{Path, PathBuf};
-use std::str::FromStr;
 use std::time::Instant;
-
-use serde::{Deserialize, Serialize};
 
 use elast_control::Agent;
 use elast_learn::Progress;
 
+pub use id::{Method, UnknownMethod};
+
 use crate::layout::RunLayout;
 use crate::{Result, RunError};
 
-/// A method of Table 1.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum Method {
-    Elast,
-    /// ELAST with Table 4's settings unchanged: the runner's deviations off
-    /// ([`elast::Variant::Paper`]). Not a Table 1 row; for comparison.
-    ElastPaper,
-    CpcCem,
-    CpcBc,
-    Htm,
-    VisualBc,
-    Random,
-    Oracle,
-}
-
 impl Method {
-    /// The methods of Table 1, in its row order (ours first, the oracle
-    /// last): what a grid runs unless told otherwise.
-    pub const TABLE1: [Method; 7] = [
-        Method::Elast,
-        Method::CpcCem,
-        Method::CpcBc,
-        Method::Htm,
-        Method::VisualBc,
-        Method::Random,
-        Method::Oracle,
-    ];
-
-    /// The methods the runner knows besides Table 1's.
-    pub const EXTRA: [Method; 1] = [Method::ElastPaper];
-
-    /// Every method the runner knows.
-    pub fn all() -> impl Iterator<Item = Method> {
-        Method::TABLE1.into_iter().chain(Method::EXTRA)
-    }
-
-    pub fn name(self) -> &'static str {
-        match self {
-            Method::Elast => "elast",
-            Method::ElastPaper => "elast-paper",
-            Method::CpcCem => "cpc-cem",
-            Method::CpcBc => "cpc-bc",
-            Method::Htm => "htm",
-            Method::VisualBc => "visual-bc",
-            Method::Random => "random",
-            Method::Oracle => "oracle",
-        }
-    }
-
-    /// Whether the method acts with a trained model.
-    pub fn needs_model(self) -> bool {
-        !matches!(self, Method::Random | Method::Oracle)
-    }
-
-    /// Whether it runs on the ELAST checkpoint (encoder `phi` and its heads).
-    pub fn uses_elast_model(self) -> bool {
-        matches!(
-            self,
-            Method::Elast | Method::ElastPaper | Method::CpcCem | Method::CpcBc
-        )
-    }
-
     /// The paper's Table 1 row of the method (mean, std per column), if the
     /// paper has one.
     pub fn paper_row(self) -> Option<[(f64, f64); 6]> {
@@ -100,6 +37,18 @@ impl Method {
             Method::VisualBc => Some(visual_bc::PAPER),
             Method::Random => Some(random::PAPER),
             Method::Oracle => None,
+        }
+    }
+
+    /// The checkpoint the method acts with in run folder `run`, if it needs one.
+    pub fn model_file(self, run: &RunLayout) -> Option<PathBuf> {
+        match self {
+            Method::Elast | Method::ElastPaper | Method::CpcCem | Method::CpcBc => {
+                Some(run.elast_model())
+            }
+            Method::VisualBc => Some(run.visual_bc_model()),
+            Method::Htm => Some(run.htm_model()),
+            Method::Random | Method::Oracle => None,
         }
     }
 
@@ -128,27 +77,6 @@ impl Method {
             Method::Random => random::agent(),
             Method::Oracle => oracle::agent(env, layout)?,
         })
-    }
-}
-
-impl fmt::Display for Method {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(self.name())
-    }
-}
-
-impl FromStr for Method {
-    type Err = RunError;
-    fn from_str(s: &str) -> Result<Method> {
-        Method::all()
-            .find(|m| m.name() == s)
-            .ok_or_else(|| RunError::UnknownMethod {
-                name: s.to_string(),
-                known: Method::all()
-                    .map(Method::name)
-                    .collect::<Vec<_>>()
-                    .join(", "),
-            })
     }
 }
 
