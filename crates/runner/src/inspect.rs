@@ -127,10 +127,17 @@ pub fn inspect(
     held_out_seed: u64,
     suite: Option<&TestSuite>,
 ) -> Result<HealthReport> {
-    if let Some(layout) = &data.meta.layout {
+    // Datasets record their block layout's text; a built-in env's is the
+    // embedded file. The held-out data is collected on the built-in env.
+    let custom = elast_sim::EnvKind::from_name(&data.meta.env).is_none()
+        || data.meta.layout.as_deref().is_some_and(|text| {
+            elast_sim::layout::BlockLayout::builtin_text(&data.meta.env) != Some(text)
+        });
+    if custom {
         return Err(RunError::Invalid(format!(
-            "the dataset was collected on a custom layout ({layout}); the health report \
-             supports the built-in envs only so far"
+            "the dataset of '{}' was collected on a custom layout; the health report \
+             supports the built-in envs only so far",
+            data.meta.env
         )));
     }
     let mut model = LearnedModel::load(model_path)?;
