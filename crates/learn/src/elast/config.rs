@@ -32,6 +32,11 @@ pub struct EncoderConfig {
     pub mse_weight: f64,
     /// Convolution arithmetic.
     pub precision: Precision,
+    /// Draw every InfoNCE batch from one context (context envs), so that no
+    /// negative can be told from the positive by the scene alone. Not in the
+    /// paper (whose batches are drawn from all the data); off by default.
+    #[serde(default)]
+    pub context_batches: bool,
 }
 
 /// Dynamics ensemble `H_f`.
@@ -152,6 +157,7 @@ impl TrainConfig {
                 stage: StageConfig::adam(30, 4, 128).capped(3000),
                 mse_weight: 1.0,
                 precision: Precision::Fp32,
+                context_batches: false,
             },
             // Still improving at 100 epochs on block-s (validation MSE
             // 0.075 -> 0.065 by 400); an epoch costs about 0.1 s.

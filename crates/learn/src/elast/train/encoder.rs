@@ -4,6 +4,7 @@ use std::time::Instant;
 
 use elast_sim::dataset::Dataset;
 use rand::seq::SliceRandom;
+use rand_chacha::ChaCha8Rng;
 use tch::nn::VarStore;
 use tch::{Device, Kind, Tensor};
 
@@ -141,10 +142,17 @@ pub(super) fn train_encoder(
     let report = run_shuffled(
         Stage::new("encoder", st, steps, Restore::Trainable, &vs, progress),
         (&mut order, &mut rng),
-        |opt, bar, order, _| {
+        |opt, bar, order, rng| {
             let t = Instant::now();
             let mut pairs = 0usize;
-            let mut m = train_batches(opt, bar, batches(order, st.batch_size), |b| {
+            let grouped;
+            let epoch_batches = if ec.context_batches && ds.meta.context_dim > 0 {
+                grouped = context_batches(&ds.context_id, order, st.batch_size, rng);
+                grouped.iter().map(Vec::as_slice).collect()
+            } else {
+                batches(order, st.batch_size)
+            };
+            let mut m = train_batches(opt, bar, epoch_batches, |b| {
                 pairs += b.len();
                 ed.batch(&enc, &hf, b)
             })?;
@@ -174,6 +182,28 @@ pub(super) fn train_encoder(
     Ok((enc, hf, report, (top1, nce, 1.0 / val_batch as f64)))
 }
 
+/// Batches of `b` transitions of one context each, from the (shuffled)
+/// `order`: each context's transitions in their shuffled order, cut into
+/// whole batches (a context's remainder sits this epoch out), the batches
+/// then shuffled.
+fn context_batches(
+    context_of: &[i64],
+    order: &[usize],
+    b: usize,
+    rng: &mut ChaCha8Rng,
+) -> Vec<Vec<usize>> {
+    let mut by_context: std::collections::BTreeMap<i64, Vec<usize>> = Default::default();
+    for &t in order {
+        by_context.entry(context_of[t]).or_default().push(t);
+    }
+    let mut out: Vec<Vec<usize>> = by_context
+        .values()
+        .flat_map(|ts| ts.chunks_exact(b.max(1)).map(<[usize]>::to_vec))
+        .collect();
+    out.shuffle(rng);
+    out
+}
+
 /// The collapsed solution maps every image to one point: InfoNCE then sits
 /// at `ln B` and top-1 at chance `1 / B`. Give it two epochs to leave that
 /// plateau; after that, or at the end, fail loudly.
@@ -199,6 +229,26 @@ fn check_collapse(epoch: usize, nce: f64, top1: f64, batch: usize) -> Result<()>
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn context_batches_hold_one_context_each_and_whole_batches_only() {
+        use rand::SeedableRng;
+        // 3 contexts of 10, 7 and 4 frames; batches of 4.
+        let context_of: Vec<i64> = (0..21)
+            .map(|t| [0, 1, 2][(t >= 10) as usize + (t >= 17) as usize])
+            .collect();
+        let order: Vec<usize> = (0..21).rev().collect();
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let bs = context_batches(&context_of, &order, 4, &mut rng);
+        assert_eq!(bs.len(), 2 + 1 + 1);
+        for b in &bs {
+            assert_eq!(b.len(), 4);
+            assert!(
+                b.iter().all(|&t| context_of[t] == context_of[b[0]]),
+                "{b:?}"
+            );
+        }
+    }
 
     #[test]
     fn collapse_is_detected_after_the_grace_epochs() {
