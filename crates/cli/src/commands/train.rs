@@ -34,6 +34,10 @@ pub struct Args {
     /// Encoder convolutions: fp32 or bf16.
     #[arg(long)]
     precision: Option<Precision>,
+    /// Draw every InfoNCE batch from one context (context envs): negatives
+    /// then share the positive's scene. Not in the paper; off by default.
+    #[arg(long)]
+    context_batches: bool,
     /// libtorch threads (default: the cores).
     #[arg(long)]
     threads: Option<usize>,
@@ -71,6 +75,9 @@ pub fn run(a: &Args) -> Result<()> {
     }
     if let Some(p) = a.precision {
         cfg.encoder.precision = p;
+    }
+    if a.context_batches {
+        cfg.encoder.context_batches = true;
     }
     if a.threads.is_some() {
         cfg.threads = a.threads;
