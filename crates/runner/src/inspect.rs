@@ -237,8 +237,15 @@ struct Sample {
     context: usize,
 }
 
+/// Contexts sampled per dataset at the most: the held-out quick dataset's
+/// 10, so that both splits give each context's probe the same ~200 samples.
+const MAX_CONTEXTS: i64 = 10;
+
 fn sample(data: &Dataset, rng: &mut ChaCha8Rng) -> Vec<Sample> {
-    let transitions: Vec<usize> = data.transitions().collect();
+    let transitions: Vec<usize> = data
+        .transitions()
+        .filter(|&t| data.context_id[t] < MAX_CONTEXTS)
+        .collect();
     let n = transitions.len().min(SAMPLES);
     let mut picked: Vec<Sample> = (0..n)
         .map(|_| {
