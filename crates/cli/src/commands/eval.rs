@@ -6,6 +6,7 @@ use std::path::PathBuf;
 use anyhow::{Result, bail};
 
 use elast_runner::io::write_json;
+use elast_runner::layout::suite_file;
 use elast_runner::suites::{Generate, SuiteId, load_or_generate, suites_of};
 use elast_runner::{CellSpec, Method, RunLayout, evaluate};
 
@@ -65,8 +66,14 @@ pub fn run(a: &Args) -> Result<()> {
         );
     }
     for id in ids {
-        let (mut suite, _) =
-            load_or_generate(&a.cases, &id, a.n.max(SUITE_SIZE), &Generate::default())?;
+        // A suite file that is there needs only the cases asked for; a new
+        // one gets the paper's 100, so that later calls can use it too.
+        let size = if suite_file(&a.cases, &id.name()).exists() {
+            a.n
+        } else {
+            a.n.max(SUITE_SIZE)
+        };
+        let (mut suite, _) = load_or_generate(&a.cases, &id, size, &Generate::default())?;
         suite.cases.truncate(a.n);
         let pb = bar(suite.cases.len(), a.method.name());
         let spec = CellSpec {
