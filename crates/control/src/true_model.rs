@@ -1,7 +1,7 @@
 //! An environment's true model as a planner latent model.
 
 use elast_plan::{LatentModel, ModelResult, ModelThresholds};
-use elast_sim::dataset::{derived_rng, random_actions};
+use elast_sim::dataset::{CollectSize, derived_rng, random_actions};
 use elast_sim::{Env, EnvKind, SimError};
 
 /// Log density of a transition the simulator can make in one step, and of one
@@ -67,6 +67,9 @@ pub struct TrueModel {
     scratch: Vec<f32>,
 }
 
+/// Random episodes `TrueModel::new` measures `r_neigh` on.
+const R_NEIGH_EPISODES: usize = 200;
+
 impl TrueModel {
     /// Wrap an env whose context is already set. `r_neigh` is measured as in
     /// SPEC §3, the mean latent step length of random-action transitions
@@ -77,9 +80,13 @@ impl TrueModel {
         let mut rng = derived_rng(seed, 17, 0);
         let (mut sum, mut n) = (0.0f64, 0usize);
         let (mut z0, mut z1) = (Vec::new(), Vec::new());
-        for _ in 0..20 {
+        // The paper's episode length and 200 episodes: 20 episodes of 10
+        // steps gave 0.062 on block-s, 200 of 24 give 0.055, its 25,000
+        // dataset steps 0.053.
+        let episode_len = CollectSize::paper(env.context_dim() > 0).episode_len;
+        for _ in 0..R_NEIGH_EPISODES {
             env.reset(&mut rng);
-            for a in random_actions(&mut rng, env.action_dim(), 10) {
+            for a in random_actions(&mut rng, env.action_dim(), episode_len - 1) {
                 embedding.to_latent(&env.state(), &mut z0);
                 env.step(&a)?;
                 embedding.to_latent(&env.state(), &mut z1);

@@ -1,22 +1,15 @@
 //! Block agents in walled 2-D worlds: `block-s`, `block-asym`, `block-param`.
 //!
 //! The agent is a square moved by `step_scale * a` per step (plus any stream it
-//! is in). It is a rapier kinematic character controller, so it slides along
-//! walls instead of stopping at them.
-
-use rand::RngExt;
-use rand_chacha::ChaCha8Rng;
-use rapier2d::control::{CharacterLength, KinematicCharacterController};
-use rapier2d::parry::shape::Cuboid;
-use rapier2d::prelude::{ColliderBuilder, PhysicsWorld, Pose, RigidBodyBuilder, Vector};
+//! is in). It slides along walls instead of stopping at them: a kinematic
+//! collide-and-slide, exact for its axis-aligned boxes (`slide.rs`).
 
 use crate::layout::{Aabb, BlockLayout};
 use crate::render::{AGENT, SceneCanvas, WALL, WHITE};
+use crate::slide::slide;
 use crate::{Env, SimError, StepInfo, sanitize_action};
-
-/// Gap the character controller keeps from walls. Small against a pixel
-/// (1/32 world units at 64x64), so it does not show.
-const SKIN: f32 = 1e-3;
+use rand::RngExt;
+use rand_chacha::ChaCha8Rng;
 
 pub struct BlockEnv {
     layout: BlockLayout,
@@ -24,35 +17,18 @@ pub struct BlockEnv {
     context: Vec<f32>,
     /// Interior walls now in force (layout walls plus the context wall).
     walls: Vec<Aabb>,
-    world: PhysicsWorld,
-    controller: KinematicCharacterController,
-    shape: Cuboid,
+    /// What the agent slides along: `walls` and the workspace boundary.
+    obstacles: Vec<Aabb>,
     pos: [f32; 2],
     canvas: SceneCanvas,
 }
 
 impl BlockEnv {
     pub fn new(layout: BlockLayout, resolution: usize) -> Result<Self, SimError> {
-        let half = layout.agent_size / 2.0;
         let mut env = BlockEnv {
             context: Vec::new(),
             walls: Vec::new(),
-            world: PhysicsWorld::new(),
-            controller: KinematicCharacterController {
-                up: Vector::Y,
-                offset: CharacterLength::Absolute(SKIN),
-                slide: true,
-                autostep: None,
-                // Top-down world: no contact is a wall too steep to climb
-                // (climb angle pi) and none a non-slip slope (slide angle 0),
-                // so every contact just removes the normal component of the
-                // motion, whatever its direction relative to `up`.
-                max_slope_climb_angle: std::f32::consts::PI,
-                min_slope_slide_angle: 0.0,
-                snap_to_ground: None,
-                normal_nudge_factor: 1e-4,
-            },
-            shape: Cuboid::new(Vector::new(half, half)),
+            obstacles: Vec::new(),
             pos: [0.0, 0.0],
             canvas: SceneCanvas::new(resolution)?,
             layout,
@@ -90,13 +66,12 @@ impl BlockEnv {
         })
     }
 
-    /// Rebuild the physics world and the cached background after the walls changed.
+    /// Rebuild the obstacles and the cached background after the walls changed.
     fn rebuild(&mut self) {
         self.walls = self.layout.walls.clone();
         if let Some(w) = self.context_wall() {
             self.walls.push(w);
         }
-        let mut world = PhysicsWorld::new();
         // The workspace boundary as four thick walls just outside [-1, 1]^2.
         let boundary = [
             Aabb {
@@ -116,17 +91,7 @@ impl BlockEnv {
                 max: [2.0, 2.0],
             },
         ];
-        for w in boundary.iter().chain(&self.walls) {
-            let center = Vector::new(0.5 * (w.min[0] + w.max[0]), 0.5 * (w.min[1] + w.max[1]));
-            let half = [0.5 * (w.max[0] - w.min[0]), 0.5 * (w.max[1] - w.min[1])];
-            world.insert(
-                RigidBodyBuilder::fixed().translation(center),
-                ColliderBuilder::cuboid(half[0], half[1]),
-            );
-        }
-        // One step puts the colliders into the broad phase that queries use.
-        world.step();
-        self.world = world;
+        self.obstacles = boundary.iter().chain(&self.walls).copied().collect();
         self.canvas.scene.clear(WHITE);
         for w in &self.walls {
             self.canvas.scene.fill_box(w.min, w.max, WALL);
@@ -193,15 +158,10 @@ impl BlockEnv {
     fn move_from(&self, pos: [f32; 2], a: [f32; 2]) -> [f32; 2] {
         let s = self.layout.step_scale;
         let stream = self.stream_at(pos);
-        let desired = Vector::new(s * a[0] + stream[0], s * a[1] + stream[1]);
-        let queries = self.world.query_pipeline();
-        let pose = Pose::from_translation(Vector::new(pos[0], pos[1]));
-        let m = self
-            .controller
-            .move_shape(1.0, &queries, &self.shape, &pose, desired, |_| {});
-        let next = [pos[0] + m.translation.x, pos[1] + m.translation.y];
-        // The controller keeps a skin gap; this guard keeps the invariant exact
-        // even if a degenerate contact lets it creep into a corner.
+        let desired = [s * a[0] + stream[0], s * a[1] + stream[1]];
+        let next = slide(pos, desired, self.half_size(), &self.obstacles);
+        // The slide keeps a skin gap; this guard keeps the invariant exact
+        // even if rounding lets it creep into a corner.
         if self.collides(next) { pos } else { next }
     }
 }

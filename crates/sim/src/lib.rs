@@ -22,6 +22,7 @@ pub mod oracle;
 pub mod registry;
 pub mod render;
 pub mod seed;
+mod slide;
 pub mod testcases;
 
 pub use env::{ContextParams, Env, StepInfo, sanitize_action};

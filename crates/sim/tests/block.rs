@@ -5,7 +5,7 @@ use elast_sim::layout::BlockLayout;
 use elast_sim::render::world_to_pixel;
 use elast_sim::{Env, SimError, make_env};
 use proptest::prelude::*;
-use rand::SeedableRng;
+use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 fn block(name: &str) -> BlockEnv {
@@ -216,4 +216,99 @@ fn reachable_is_true_for_real_steps_and_false_for_jumps() {
     // Up the stream is not reachable.
     assert!(!env.reachable(&[-0.72, 0.0], &[-0.72, 0.05], 0.01));
     assert!(env.reachable(&[-0.72, 0.0], &[-0.72, -0.1], 0.01));
+}
+
+/// A layout's image under a map of the plane that permutes or flips the
+/// axes: `f` sends a point to its image, boxes go corner by corner.
+fn mapped_layout(layout: &BlockLayout, f: impl Fn([f32; 2]) -> [f32; 2]) -> BlockLayout {
+    let map_box = |min: [f32; 2], max: [f32; 2]| {
+        let (a, b) = (f(min), f(max));
+        (
+            [a[0].min(b[0]), a[1].min(b[1])],
+            [a[0].max(b[0]), a[1].max(b[1])],
+        )
+    };
+    let mut out = layout.clone();
+    for w in &mut out.walls {
+        (w.min, w.max) = map_box(w.min, w.max);
+    }
+    out
+}
+
+/// The plane maps a top-down world has no reason to tell apart: the swap
+/// of x and y and the two mirrors.
+const SYMMETRIES: [fn([f32; 2]) -> [f32; 2]; 3] =
+    [|p| [p[1], p[0]], |p| [-p[0], p[1]], |p| [p[0], -p[1]]];
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(64))]
+
+    /// Sliding along a wall does not depend on which way the wall faces: a
+    /// random walk in a world turned by a symmetry is the turned walk.
+    #[test]
+    fn block_motion_is_symmetric_under_swapping_and_mirroring_axes(
+        seed in 0u64..1000,
+        actions in actions_strategy(40),
+        which in 0usize..3,
+        sym in 0usize..3,
+    ) {
+        let f = SYMMETRIES[sym];
+        let base = BlockLayout::builtin(["block-s", "block-asym", "block-param"][which]).unwrap();
+        // Streams are directional and the param wall is a context: keep the
+        // fixed walls only, which is what the symmetry is about.
+        let layout = BlockLayout { streams: Vec::new(), param_wall: None, ..base };
+        let mut env = BlockEnv::new(layout.clone(), 32).unwrap();
+        let mut turned = BlockEnv::new(mapped_layout(&layout, f), 32).unwrap();
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        env.reset(&mut rng);
+        let s = env.state();
+        turned.set_state(&f([s[0], s[1]])).unwrap();
+        for (ax, ay) in actions {
+            env.step(&[ax, ay]).unwrap();
+            turned.step(&f([ax, ay])).unwrap();
+            let (s, t) = (env.state(), turned.state());
+            let want = f([s[0], s[1]]);
+            prop_assert!(
+                (want[0] - t[0]).abs() < 1e-5 && (want[1] - t[1]).abs() < 1e-5,
+                "symmetry {sym}: turned walk at {t:?}, turned state {want:?}"
+            );
+        }
+    }
+}
+
+/// The measurement behind the symmetry test: random-walk steps move as far
+/// along vertical walls as along horizontal ones.
+#[test]
+fn sliding_along_vertical_and_horizontal_walls_covers_the_same_distance() {
+    let layout = BlockLayout {
+        streams: Vec::new(),
+        param_wall: None,
+        ..BlockLayout::builtin("block-s").unwrap()
+    };
+    let swap = SYMMETRIES[0];
+    let mut env = BlockEnv::new(layout.clone(), 32).unwrap();
+    let mut turned = BlockEnv::new(mapped_layout(&layout, swap), 32).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    let (mut along, mut along_turned) = (0.0f64, 0.0f64);
+    for _ in 0..200 {
+        env.reset(&mut rng);
+        let s = env.state();
+        turned.set_state(&swap([s[0], s[1]])).unwrap();
+        for _ in 0..25 {
+            let a = [
+                rng.random_range(-1.0f32..=1.0),
+                rng.random_range(-1.0f32..=1.0),
+            ];
+            let (b, bt) = (env.state(), turned.state());
+            env.step(&a).unwrap();
+            turned.step(&swap(a)).unwrap();
+            along += (env.state()[0] - b[0]).abs() as f64;
+            along_turned += (turned.state()[1] - bt[1]).abs() as f64;
+        }
+    }
+    let ratio = along_turned / along;
+    assert!(
+        (ratio - 1.0).abs() < 1e-3,
+        "along vertical walls / along horizontal = {ratio}"
+    );
 }
