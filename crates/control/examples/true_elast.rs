@@ -1,10 +1,11 @@
 //! ELAST-MPC on an env's true model with a perfect state read-out: how often
 //! do planner settings reach the goal? `cargo run --release -p elast-control
 //! --example true_elast -- block-s medium 5000 1 20`
-//! (env, level or -, n_iter, replan period, cases).
+//! (env, level or -, n_iter, replan period, cases, and `runner` for the
+//! runner's settings instead of the paper's).
 
 use elast_control::agents::ElastAgent;
-use elast_control::{AgentError, Encoder, TargetPolicy, TrueModel, run_episode};
+use elast_control::{AgentError, Encoder, StateEmbedding, TargetPolicy, TrueModel, run_episode};
 use elast_plan::PlannerConfig;
 use elast_sim::make_env;
 use elast_sim::testcases::{TEST_SEED, generate};
@@ -26,12 +27,28 @@ impl Encoder for StateEncoder {
     }
 }
 
-struct Straight(f32);
+/// Straight at the target in state space: the true local policy.
+struct Straight {
+    embedding: StateEmbedding,
+    step: f32,
+}
 impl TargetPolicy for Straight {
     fn act(&mut self, z: &[f32], t: &[f32]) -> Result<Vec<f32>, AgentError> {
-        Ok(z.iter()
-            .zip(t)
-            .map(|(a, b)| ((b - a) / self.0).clamp(-1.0, 1.0))
+        let (mut s, mut g) = (Vec::new(), Vec::new());
+        self.embedding.to_state(z, &mut s);
+        self.embedding.to_state(t, &mut g);
+        let wraps = self.embedding == StateEmbedding::WrappedFirstAngle;
+        Ok(s.iter()
+            .zip(&g)
+            .enumerate()
+            .map(|(i, (a, b))| {
+                let mut d = b - a;
+                if wraps && i == 0 {
+                    d = (d + std::f32::consts::PI).rem_euclid(std::f32::consts::TAU)
+                        - std::f32::consts::PI;
+                }
+                (d / self.step).clamp(-1.0, 1.0)
+            })
             .collect())
     }
 }
@@ -43,23 +60,43 @@ fn main() {
     let n_iter: usize = args.get(3).and_then(|s| s.parse().ok()).unwrap_or(5000);
     let replan: usize = args.get(4).and_then(|s| s.parse().ok()).unwrap_or(1);
     let n: usize = args.get(5).and_then(|s| s.parse().ok()).unwrap_or(20);
+    // "runner": the runner's ELAST settings (r_discard 0.75 r_neigh, 4 x
+    // n_iter while no exact plan is held); anything else: the paper's.
+    let runner = args.get(6).map(String::as_str) == Some("runner");
     let suite = generate(env_name, level, None, n, TEST_SEED, &|_| {}).expect("suite");
     let (mut ok, mut steps, mut plan_s, mut plans) = (0, 0, 0.0, 0);
     for case in &suite.cases {
         // The encoder cannot see the env, so wrap the episode by hand: the
         // agent's encode() returns the state we put in before each act().
-        let model = TrueModel::new(make_env(env_name, None, 32).unwrap(), 0).unwrap();
+        let mut model_env = make_env(env_name, None, 32).unwrap();
+        model_env.set_context(&case.draft.context).unwrap();
+        let model = TrueModel::new(model_env, 0).unwrap();
         let cfg = PlannerConfig {
             n_iter,
             seed: case.id as u64,
+            r_discard_factor: runner.then_some(0.75),
             ..PlannerConfig::default()
         };
-        let agent = ElastAgent::new(
+        let mut agent = ElastAgent::new(
             StateEncoder { latest: Vec::new() },
             model,
-            Straight(0.1),
+            Straight {
+                embedding: StateEmbedding::for_env(env_name),
+                // SPEC §2: the arm's joints move 0.12 a, a block 0.1 a.
+                step: if env_name == "planar-robot" {
+                    0.12
+                } else {
+                    0.1
+                },
+            },
             cfg,
         );
+        agent.replan_every = replan;
+        if runner {
+            agent.unsolved_iterations = Some(4 * n_iter);
+        } else {
+            agent.keep_exact_plan = false;
+        }
         let mut env = make_env(env_name, None, 32).unwrap();
         let mut wrapped = Wrapped { agent };
         let rec = run_episode(env.as_mut(), &mut wrapped, case, 0, None).unwrap();
@@ -69,7 +106,6 @@ fn main() {
         }
         plan_s += rec.planning_seconds.iter().sum::<f64>();
         plans += rec.planning_seconds.len();
-        let _ = replan;
     }
     println!(
         "{env_name} {level:?} n_iter {n_iter}: success {ok}/{} mean steps {:.1}, planning {:.1} ms/call",

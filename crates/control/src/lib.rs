@@ -15,4 +15,4 @@ pub mod true_model;
 
 pub use agent::{Agent, AgentError, Decision, Encoder, EpisodeSetup, Observation, TargetPolicy};
 pub use episode::{EpisodeRecord, EpisodeStart, EpisodeTrace, run_episode};
-pub use true_model::TrueModel;
+pub use true_model::{StateEmbedding, TrueModel};

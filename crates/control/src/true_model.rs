@@ -156,7 +156,15 @@ impl LatentModel for TrueModel {
         for (i, u) in unc.iter_mut().enumerate() {
             self.embedding
                 .to_state(&z[i * dz..(i + 1) * dz], &mut self.state);
-            self.env.set_state(&self.state)?;
+            // A state the env stopped at contact can, decoded from its
+            // latent (the arm's cos/sin round trip), overlap the obstacle by
+            // rounding. It cannot move: its successor is itself, which the
+            // planner discards as a duplicate.
+            if self.env.set_state(&self.state).is_err() {
+                next[i * dz..(i + 1) * dz].copy_from_slice(&z[i * dz..(i + 1) * dz]);
+                *u = 0.0;
+                continue;
+            }
             self.env.step(&a[i * da..(i + 1) * da])?;
             self.embedding
                 .to_latent(&self.env.state(), &mut self.scratch);

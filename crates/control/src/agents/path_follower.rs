@@ -10,8 +10,11 @@ use crate::agent::{
 };
 
 /// The subgoal on `path`: the first node not yet within `reach` of `z`,
-/// from `cursor` on (the goal once the path is used up). Progress only
-/// moves forward, so that a node left behind never pulls the agent back.
+/// from `cursor` on, and the goal itself once every node is (SPEC §5 is
+/// silent there; a path ends up to `r_neigh` short of the goal, and a root
+/// already in the goal region has a path of one node, the agent's own
+/// latent). Progress only moves forward, so that a node left behind never
+/// pulls the agent back.
 pub fn subgoal(
     path: &[Vec<f32>],
     cursor: &mut usize,
@@ -19,7 +22,7 @@ pub fn subgoal(
     reach: f32,
     goal: &[f32],
 ) -> Vec<f32> {
-    while *cursor + 1 < path.len() && dist(&path[*cursor], z) <= reach {
+    while *cursor < path.len() && dist(&path[*cursor], z) <= reach {
         *cursor += 1;
     }
     path.get(*cursor).cloned().unwrap_or_else(|| goal.to_vec())
@@ -71,5 +74,34 @@ impl<E: Encoder, P: TargetPolicy> Agent for PathFollowerAgent<E, P> {
             latent: Some(z),
             ..Decision::default()
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::subgoal;
+
+    #[test]
+    fn subgoals_advance_along_the_path_and_end_at_the_goal() {
+        let path = vec![vec![0.0], vec![1.0], vec![2.0]];
+        let goal = vec![2.5];
+        let mut cursor = 1;
+        // Not yet at node 1: pursue it.
+        assert_eq!(subgoal(&path, &mut cursor, &[0.2], 0.5, &goal), vec![1.0]);
+        // Within reach of node 1: the next node.
+        assert_eq!(subgoal(&path, &mut cursor, &[0.9], 0.5, &goal), vec![2.0]);
+        // Back near the start: progress is kept.
+        assert_eq!(subgoal(&path, &mut cursor, &[0.0], 0.5, &goal), vec![2.0]);
+        // Every node reached: the goal itself, not the last node again.
+        assert_eq!(subgoal(&path, &mut cursor, &[2.1], 0.5, &goal), goal);
+    }
+
+    #[test]
+    fn a_path_of_only_the_root_pursues_the_goal() {
+        let (mut cursor, z) = (0, vec![1.0]);
+        assert_eq!(
+            subgoal(&[z.clone()], &mut cursor, &z, 0.5, &[1.3]),
+            vec![1.3]
+        );
     }
 }
