@@ -443,6 +443,8 @@ fn bad_checkpoints_are_errors_not_panics() {
         ("tau", "elast.tau_t", "not-a-number", None),
         ("huge", "elast.image_size", "1048576", None),
         ("img", "elast.image_size", "32", Some("shape")),
+        // Each number within its cap, their product beyond the file.
+        ("members", "elast.ensemble_size", "1024", Some("parameters")),
     ];
     for (file, key, value, mention) in retagged {
         let msg = expect_err(

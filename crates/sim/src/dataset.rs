@@ -26,7 +26,8 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::layout::BlockLayout;
-use crate::npz::{NpyArray, NpyData, read_npz, write_npz};
+use crate::limits::{check_fits, checked_bytes};
+use crate::npz::{NpyArray, NpyData, read_npz_arrays, write_npz};
 use crate::{Env, SimError, make_env};
 
 /// Standard deviation of the Gaussian action increments (paper A.1).
@@ -77,11 +78,13 @@ impl CollectSize {
             }
         }
     }
+    /// Saturating: an absurd size stays absurd instead of wrapping to a
+    /// small one ([`collect`] refuses it).
     pub fn episodes(&self) -> usize {
-        self.contexts * self.episodes_per_context
+        self.contexts.saturating_mul(self.episodes_per_context)
     }
     pub fn frames(&self) -> usize {
-        self.episodes() * self.episode_len
+        self.episodes().saturating_mul(self.episode_len)
     }
 }
 
@@ -201,6 +204,19 @@ pub fn collect(spec: &CollectSpec, progress: &(dyn Fn(usize) + Sync)) -> Result<
     let contexts_n = if context_dim > 0 { size.contexts } else { 1 };
     let res = probe.resolution();
     let frame_bytes = res * res * 3;
+    // Episodes are gathered, then copied into one buffer: each frame twice,
+    // with its action and state.
+    let per_frame = 2 * (frame_bytes + 4 * (probe.action_dim() + probe.state_dim()) + 16);
+    let frames_n = contexts_n
+        .checked_mul(size.episodes_per_context)
+        .and_then(|e| e.checked_mul(size.episode_len));
+    check_fits(
+        &format!(
+            "a dataset of {contexts_n} contexts x {} episodes x {} frames at {res}x{res}",
+            size.episodes_per_context, size.episode_len
+        ),
+        frames_n.and_then(|f| checked_bytes(&[f, per_frame])),
+    )?;
     let mut contexts = Vec::with_capacity(contexts_n * context_dim);
     let mut context_images = vec![0u8; contexts_n * frame_bytes];
     for c in 0..contexts_n {
@@ -343,10 +359,23 @@ impl Dataset {
         write_npz(path, &refs)
     }
 
+    /// The arrays of a dataset file; others in it are ignored.
+    const ARRAYS: [&'static str; 9] = [
+        "metadata",
+        "frames",
+        "actions",
+        "states",
+        "episode",
+        "context_id",
+        "episode_starts",
+        "contexts",
+        "context_images",
+    ];
+
     /// Load and check a dataset: every array present, shapes consistent with
     /// each other and with the metadata.
     pub fn load(path: &Path) -> Result<Dataset, SimError> {
-        let mut arrays = read_npz(path)?;
+        let mut arrays = read_npz_arrays(path, Some(&Self::ARRAYS))?;
         let bad = |m: String| SimError::file(path, m);
         let mut take = |name: &str| {
             arrays

@@ -105,9 +105,24 @@ impl BlockLayout {
         BUILTIN.iter().find(|(n, _)| *n == name).map(|(_, t)| *t)
     }
 
+    /// A user's layout file. It may not take a built-in env's name unless
+    /// it is that env's layout: test cases and results are filed by name,
+    /// and a built-in run would pick up the custom world's.
     pub fn from_file(path: &Path) -> Result<BlockLayout, SimError> {
         let text = std::fs::read_to_string(path).map_err(|e| SimError::io(path, e))?;
-        BlockLayout::parse(&text, &path.display().to_string())
+        let layout = BlockLayout::parse(&text, &path.display().to_string())?;
+        if crate::ENV_NAMES.contains(&layout.name.as_str())
+            && BlockLayout::builtin(&layout.name).as_ref() != Some(&layout)
+        {
+            return Err(SimError::Layout {
+                source_name: path.display().to_string(),
+                message: format!(
+                    "field 'name' = '{}' is a built-in env's name; give a changed world a name of its own",
+                    layout.name
+                ),
+            });
+        }
+        Ok(layout)
     }
 
     /// Parse and validate; `source_name` appears in error messages.
@@ -188,16 +203,52 @@ impl BlockLayout {
                     ));
                 }
             }
-            if p.height[0] <= 0.0 {
+            if p.height[0] <= 0.0 || p.height[1] > 2.0 {
                 return Err(format!(
-                    "param_wall.height = {:?} must be positive",
+                    "param_wall.height = {:?} must lie in (0, 2]",
                     p.height
                 ));
             }
+            // The wall, at every extreme of its ranges, inside the workspace.
+            let (hw, hh) = (p.width / 2.0, p.height[1] / 2.0);
+            if p.center_x[0] - hw < -1.0 || p.center_x[1] + hw > 1.0 {
+                return Err(format!(
+                    "param_wall.center_x = {:?} with width {} puts the wall outside [-1, 1]",
+                    p.center_x, p.width
+                ));
+            }
+            if p.center_y[0] - hh < -1.0 || p.center_y[1] + hh > 1.0 {
+                return Err(format!(
+                    "param_wall.center_y = {:?} with height up to {} puts the wall outside [-1, 1]",
+                    p.center_y, p.height[1]
+                ));
+            }
         }
-        // A layout must leave room for the agent somewhere.
+        // A layout must leave room for the agent, whatever the context.
+        if !self.has_free_space(&self.walls) {
+            return Err("the walls leave no free space for the agent".into());
+        }
+        if let Some(p) = &self.param_wall {
+            for (h, cx, cy) in corners(p) {
+                let mut walls = self.walls.clone();
+                walls.push(Aabb {
+                    min: [cx - p.width / 2.0, cy - h / 2.0],
+                    max: [cx + p.width / 2.0, cy + h / 2.0],
+                });
+                if !self.has_free_space(&walls) {
+                    return Err(format!(
+                        "with the param wall of height {h} at ({cx}, {cy}) the walls leave no free space for the agent"
+                    ));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Is there a free agent position on a 41x41 grid among `walls`?
+    fn has_free_space(&self, walls: &[Aabb]) -> bool {
         let half = self.agent_size / 2.0;
-        let free = (0..41 * 41).any(|i| {
+        (0..41 * 41).any(|i| {
             let p = [
                 -1.0 + half + (2.0 - 2.0 * half) * (i % 41) as f32 / 40.0,
                 -1.0 + half + (2.0 - 2.0 * half) * (i / 41) as f32 / 40.0,
@@ -206,13 +257,15 @@ impl BlockLayout {
                 min: [p[0] - half, p[1] - half],
                 max: [p[0] + half, p[1] + half],
             };
-            !self.walls.iter().any(|w| w.overlaps(&b))
-        });
-        if !free {
-            return Err("the walls leave no free space for the agent".into());
-        }
-        Ok(())
+            !walls.iter().any(|w| w.overlaps(&b))
+        })
     }
+}
+
+/// The param wall's `(height, centre_x, centre_y)` at the ends of its
+/// ranges: the largest walls and their extreme places.
+fn corners(p: &ParamWall) -> impl Iterator<Item = (f32, f32, f32)> + '_ {
+    (0..8).map(move |i| (p.height[1], p.center_x[i & 1], p.center_y[(i >> 1) & 1]))
 }
 
 #[cfg(test)]

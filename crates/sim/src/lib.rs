@@ -17,6 +17,7 @@ pub mod env;
 mod error;
 pub mod io;
 pub mod layout;
+pub mod limits;
 pub mod npz;
 pub mod oracle;
 pub mod registry;

@@ -173,7 +173,10 @@ impl NpyArray {
                     .map_err(|_| format!("{what}: bad shape entry '{s}'"))
             })
             .collect::<Result<Vec<_>, _>>()?;
-        let count: usize = shape.iter().product();
+        let count = shape
+            .iter()
+            .try_fold(1usize, |acc, &d| acc.checked_mul(d))
+            .ok_or_else(|| format!("{what}: shape {shape:?} too large"))?;
         let body = &bytes[hstart + hlen..];
         let need = |size: usize| -> Result<&[u8], String> {
             let n = count
@@ -209,8 +212,9 @@ impl NpyArray {
                         "{what}: only scalar strings are supported, got shape {shape:?}"
                     ));
                 }
-                let raw = body
-                    .get(..n * 4)
+                let raw = n
+                    .checked_mul(4)
+                    .and_then(|len| body.get(..len))
                     .ok_or_else(|| format!("{what}: truncated string"))?;
                 let s: String = raw
                     .chunks_exact(4)
@@ -263,33 +267,100 @@ pub fn write_npz(path: &Path, arrays: &[(&str, &NpyArray)]) -> Result<(), SimErr
 
 /// Read every array of an `.npz`.
 pub fn read_npz(path: &Path) -> Result<BTreeMap<String, NpyArray>, SimError> {
-    let file = std::fs::File::open(path).map_err(|e| SimError::io(path, e))?;
-    read_npz_from(std::io::BufReader::new(file), path)
+    read_npz_arrays(path, None)
 }
+
+/// Read the arrays named in `wanted` (every array: `None`) of an `.npz`;
+/// the others are skipped undecoded. No entry's header is trusted: each
+/// entry's declared size is checked against what its compressed bytes can
+/// hold and all of them together against the memory available before a
+/// byte is allocated, and an entry is never read past its declared size.
+pub fn read_npz_arrays(
+    path: &Path,
+    wanted: Option<&[&str]>,
+) -> Result<BTreeMap<String, NpyArray>, SimError> {
+    let file = std::fs::File::open(path).map_err(|e| SimError::io(path, e))?;
+    read_npz_from(std::io::BufReader::new(file), path, wanted)
+}
+
+/// Deflate expands at most about 1032:1; an entry claiming more than this
+/// over its compressed size lies.
+const MAX_DEFLATE_RATIO: u64 = 1100;
 
 fn read_npz_from<R: Read + Seek>(
     reader: R,
     path: &Path,
+    wanted: Option<&[&str]>,
 ) -> Result<BTreeMap<String, NpyArray>, SimError> {
     let mut zip = ZipArchive::new(reader)
         .map_err(|e| SimError::file(path, format!("not a readable .npz archive ({e})")))?;
+    let key_of = |name: &str| name.strip_suffix(".npy").unwrap_or(name).to_string();
+    let is_wanted = |key: &str| wanted.is_none_or(|w| w.contains(&key));
+    // First pass: the declared sizes of the entries to decode, checked.
+    let mut total = 0u64;
+    for i in 0..zip.len() {
+        let entry = zip
+            .by_index_raw(i)
+            .map_err(|e| SimError::file(path, format!("entry {i}: {e}")))?;
+        let name = entry
+            .name()
+            .map_err(|e| SimError::file(path, format!("entry {i}: {e}")))?
+            .to_string();
+        if !is_wanted(&key_of(&name)) {
+            continue;
+        }
+        let (size, packed) = (entry.size(), entry.compressed_size());
+        let most = packed
+            .saturating_mul(MAX_DEFLATE_RATIO)
+            .saturating_add(1024);
+        if size > most {
+            return Err(SimError::file(
+                path,
+                format!(
+                    "entry '{name}' declares {size} bytes from {packed} compressed: not a real archive"
+                ),
+            ));
+        }
+        total = total.saturating_add(size);
+    }
+    crate::limits::check_fits(&format!("reading {}", path.display()), Some(total))
+        .map_err(|e| SimError::file(path, e.to_string()))?;
     let mut out = BTreeMap::new();
     for i in 0..zip.len() {
-        let mut entry = zip
+        let entry = zip
             .by_index(i)
             .map_err(|e| SimError::file(path, format!("entry {i}: {e}")))?;
         let name = entry
             .name()
             .map_err(|e| SimError::file(path, format!("entry {i}: {e}")))?
             .to_string();
-        let mut bytes = Vec::with_capacity(entry.size() as usize);
-        entry.read_to_end(&mut bytes).map_err(|e| {
-            SimError::file(
+        let key = key_of(&name);
+        if !is_wanted(&key) {
+            continue;
+        }
+        let size = entry.size();
+        let mut bytes = Vec::with_capacity(usize::try_from(size).unwrap_or(0));
+        // One byte past the declared size tells a lying header.
+        entry
+            .take(size.saturating_add(1))
+            .read_to_end(&mut bytes)
+            .map_err(|e| {
+                SimError::file(
+                    path,
+                    format!("entry '{name}' is corrupt or truncated ({e})"),
+                )
+            })?;
+        let got = bytes.len() as u64;
+        if got != size {
+            return Err(SimError::file(
                 path,
-                format!("entry '{name}' is corrupt or truncated ({e})"),
-            )
-        })?;
-        let key = name.strip_suffix(".npy").unwrap_or(&name).to_string();
+                if got > size {
+                    format!("entry '{name}' holds more than the {size} bytes it declares")
+                } else {
+                    format!("entry '{name}' is truncated: {got} of the {size} bytes it declares")
+                },
+            ));
+        }
         let array = NpyArray::from_npy_bytes(&bytes, &name).map_err(|m| SimError::file(path, m))?;
         out.insert(key, array);
     }
@@ -335,6 +406,64 @@ mod tests {
         std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
         let e = read_npz(&cut).unwrap_err().to_string();
         assert!(e.contains("cut.npz"), "{e}");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    /// An archive of one array whose headers are rewritten to declare
+    /// `size` uncompressed bytes (a zip bomb's or a forger's header).
+    fn lying_archive(dir: &Path, size: u32) -> std::path::PathBuf {
+        let path = dir.join(format!("lie-{size}.npz"));
+        let a = NpyArray::u8(vec![64], vec![7; 64]);
+        write_npz(&path, &[("frames", &a)]).unwrap();
+        let mut bytes = std::fs::read(&path).unwrap();
+        // Uncompressed size: offset 22 of a local header, 24 of a central one.
+        for (sig, at) in [(0x04034b50u32, 22), (0x02014b50, 24)] {
+            let pos = (0..bytes.len() - 4)
+                .find(|&i| bytes[i..i + 4] == sig.to_le_bytes())
+                .unwrap();
+            bytes[pos + at..pos + at + 4].copy_from_slice(&size.to_le_bytes());
+        }
+        std::fs::write(&path, bytes).unwrap();
+        path
+    }
+
+    #[test]
+    fn declared_sizes_are_checked_before_anything_is_allocated() {
+        let dir = std::env::temp_dir().join(format!("elast-npz-lie-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        // Far more than deflate can make of a few dozen bytes.
+        let e = read_npz(&lying_archive(&dir, u32::MAX - 1))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("declares") && e.contains("frames.npy"), "{e}");
+        // Plausible, but not what the entry holds.
+        let e = read_npz(&lying_archive(&dir, 100_000))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("frames.npy"), "{e}");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn shapes_whose_product_overflows_are_errors() {
+        let mut bytes = NpyArray::u8(vec![1], vec![0]).to_npy_bytes();
+        let at = bytes.windows(4).position(|w| w == b"(1,)").unwrap();
+        let huge = b"(99999999999,99999999999,)";
+        // Keep the header length: overwrite the padding after the shape.
+        bytes.splice(at..at + 4, huge.iter().copied());
+        bytes.drain(at + huge.len()..at + huge.len() + huge.len() - 4);
+        let e = NpyArray::from_npy_bytes(&bytes, "x").unwrap_err();
+        assert!(e.contains("too large"), "{e}");
+    }
+
+    #[test]
+    fn only_the_wanted_arrays_are_decoded() {
+        let dir = std::env::temp_dir().join(format!("elast-npz-want-{}", std::process::id()));
+        let path = dir.join("a.npz");
+        let (a, b) = (NpyArray::u8(vec![2], vec![1, 2]), NpyArray::string("x"));
+        write_npz(&path, &[("a", &a), ("b", &b)]).unwrap();
+        let got = read_npz_arrays(&path, Some(&["b"])).unwrap();
+        assert_eq!(got.keys().collect::<Vec<_>>(), ["b"]);
         let _ = std::fs::remove_dir_all(&dir);
     }
 }

@@ -23,6 +23,9 @@ use crate::{Env, SimError, make_env};
 /// The fixed seed every method is evaluated with.
 pub const TEST_SEED: u64 = 0x7E57_CA5E;
 pub const FORMAT_VERSION: u32 = 1;
+/// The most test cases one suite may hold (the paper's suites have 100; an
+/// oracle search each, a hundred thousand would take days).
+pub const MAX_CASES: usize = 100_000;
 
 /// A test suite: an env and, for block-s, a level.
 pub const SUITES: [(&str, Option<&str>); 6] = [
@@ -228,6 +231,11 @@ pub fn generate(
     progress: &dyn Fn(usize),
 ) -> Result<TestSuite, SimError> {
     check_level(env_name, level)?;
+    if n > MAX_CASES {
+        return Err(SimError::Invalid(format!(
+            "{n} test cases asked for; a suite holds at most {MAX_CASES} (each is searched by the oracle)"
+        )));
+    }
     let mut env = make_env(env_name, layout, crate::DEFAULT_RESOLUTION)?;
     let max_steps = env.max_steps();
     let mut cases = Vec::with_capacity(n);

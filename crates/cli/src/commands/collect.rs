@@ -3,7 +3,7 @@
 use std::path::PathBuf;
 use std::time::Instant;
 
-use anyhow::{Context, Result};
+use anyhow::{Context, Result, bail};
 
 use elast_runner::data::{SizeRequest, collect_to};
 use elast_runner::report::inputs::{MONTAGE_FRAMES, dataset_montage};
@@ -52,6 +52,14 @@ pub fn run(a: &Args) -> Result<()> {
         .out
         .clone()
         .unwrap_or_else(|| elast_sim::dataset::default_path(env, a.seed));
+    // The montage goes beside the dataset as .png: any other name could be
+    // the montage's (or another tool's) and be written over.
+    if out.extension().is_none_or(|e| e != "npz") {
+        bail!(
+            "--out {}: a dataset file must end in .npz (its montage is written beside it as .png)",
+            out.display()
+        );
+    }
     let pb = bar(size.episodes(), "episodes");
     let began = Instant::now();
     let spec = CollectSpec {

@@ -84,6 +84,18 @@ const PICTURE: usize = 512;
 
 pub fn run(a: &Args) -> Result<()> {
     a.env.check()?;
+    let png = a.png.clone().unwrap_or_else(|| {
+        a.json
+            .as_ref()
+            .map(|j| j.with_extension("png"))
+            .unwrap_or_else(|| PathBuf::from("plan.png"))
+    });
+    if let Some(path) = a.json.as_ref().filter(|j| **j == png) {
+        bail!(
+            "--json {0} and the picture {0} are the same file; give --png another name",
+            path.display()
+        );
+    }
     let env_name = &a.env.env;
     let layout = a.env.layout();
     let (context, start, goal) = match a.case {
@@ -146,12 +158,6 @@ pub fn run(a: &Args) -> Result<()> {
         s.rewirings,
         s.elapsed.as_secs_f64() * 1e3
     );
-    let png = a.png.clone().unwrap_or_else(|| {
-        a.json
-            .as_ref()
-            .map(|j| j.with_extension("png"))
-            .unwrap_or_else(|| PathBuf::from("plan.png"))
-    });
     if let Some(path) = &a.json {
         let states: Vec<Vec<f32>> = result.path.iter().map(|z| model.state_of(z)).collect();
         let record = serde_json::json!({

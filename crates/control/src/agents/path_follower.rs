@@ -100,7 +100,7 @@ mod tests {
     fn a_path_of_only_the_root_pursues_the_goal() {
         let (mut cursor, z) = (0, vec![1.0]);
         assert_eq!(
-            subgoal(&[z.clone()], &mut cursor, &z, 0.5, &[1.3]),
+            subgoal(std::slice::from_ref(&z), &mut cursor, &z, 0.5, &[1.3]),
             vec![1.3]
         );
     }

@@ -57,6 +57,20 @@ pub(crate) struct Decoded {
     pub tensors: HashMap<String, Tensor>,
 }
 
+/// The error unless a file of `file_bytes` can hold networks of at least
+/// `min_parameters` f32 parameters. A checkpoint's header says how large
+/// its networks are, and they are allocated before any tensor is compared:
+/// each dimension has a cap, this bounds their product by the file.
+pub(crate) fn check_holds(file_bytes: usize, min_parameters: u64) -> Result<()> {
+    let values = file_bytes as u64 / 4;
+    if min_parameters > values {
+        return Err(problem(format!(
+            "metadata asks for networks of at least {min_parameters} parameters; the file holds {values} values"
+        )));
+    }
+    Ok(())
+}
+
 /// Parses a safetensors file of finite f32 tensors.
 pub(crate) fn from_bytes(bytes: &[u8]) -> Result<Decoded> {
     let st = SafeTensors::deserialize(bytes)

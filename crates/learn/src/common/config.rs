@@ -97,11 +97,16 @@ impl StageConfig {
     }
 }
 
+/// The most libtorch threads a config may ask for (it takes an `i32`).
+pub const MAX_THREADS: usize = 1024;
+
 /// The error unless `threads` (libtorch's intra-op threads; `None`: its
-/// default) is positive.
+/// default) is in `1..=MAX_THREADS`.
 pub fn check_threads(threads: Option<usize>) -> Result<()> {
-    if threads == Some(0) {
-        return Err(LearnError::Config("threads must be positive".into()));
+    if let Some(t) = threads.filter(|t| !(1..=MAX_THREADS).contains(t)) {
+        return Err(LearnError::Config(format!(
+            "threads = {t}: must be in 1..={MAX_THREADS}"
+        )));
     }
     Ok(())
 }

@@ -165,6 +165,18 @@ impl ModelMeta {
         }
         Ok(meta)
     }
+
+    /// A lower bound on the parameters the networks of `self` hold: the
+    /// hidden layers of the ensemble's members, `h_f`, the density and the
+    /// policy, and a weight per latent dimension in the encoder. The caps
+    /// above bound each number; this bounds their product, against what a
+    /// file holds.
+    fn min_parameters(&self) -> u64 {
+        let c = &self.config;
+        let nets = self.ensemble_size as u64 + 3;
+        let hidden = (c.mlp_layers as u64).saturating_sub(1) * (c.mlp_width as u64).pow(2);
+        nets * hidden + self.latent_dim as u64
+    }
 }
 
 pub use crate::common::data::env_for;
@@ -580,6 +592,7 @@ impl LearnedModel {
     pub fn from_bytes(bytes: &[u8]) -> Result<Self> {
         let checkpoint::Decoded { metadata, tensors } = checkpoint::from_bytes(bytes)?;
         let meta = ModelMeta::from_metadata(&metadata)?;
+        checkpoint::check_holds(bytes.len(), meta.min_parameters())?;
         let vs = VarStore::new(Device::Cpu);
         let root = vs.root();
         let in_file = checkpoint::in_checkpoint;

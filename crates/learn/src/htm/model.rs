@@ -375,6 +375,16 @@ impl HtmModel {
         let bad = checkpoint::problem;
         let checkpoint::Decoded { metadata, tensors } = checkpoint::from_bytes(bytes)?;
         let meta = HtmMeta::from_metadata(&metadata)?;
+        // The 4x4 convolutions between consecutive channel counts (encoder
+        // and decoder) and the actor's hidden layers, at least.
+        let c = &meta.config;
+        let convs: u64 = c
+            .channels
+            .windows(2)
+            .map(|w| 2 * 16 * w[0] as u64 * w[1] as u64)
+            .sum();
+        let actor = (c.actor_layers as u64).saturating_sub(1) * (c.actor_width as u64).pow(2);
+        checkpoint::check_holds(bytes.len(), convs + actor)?;
         let nets = HtmNets::new(&meta);
         let wanted = nets.variables();
         for (name, src) in &tensors {

@@ -267,6 +267,13 @@ impl VisualBcModel {
     pub fn from_bytes(bytes: &[u8]) -> Result<Self> {
         let checkpoint::Decoded { metadata, tensors } = checkpoint::from_bytes(bytes)?;
         let meta = VisualBcMeta::from_metadata(&metadata)?;
+        // The head's hidden layers and a weight per feature, at least.
+        let c = &meta.config;
+        checkpoint::check_holds(
+            bytes.len(),
+            (c.mlp_layers as u64).saturating_sub(1) * (c.mlp_width as u64).pow(2)
+                + meta.feature_dim as u64,
+        )?;
         let in_file = checkpoint::in_checkpoint;
         let vs = VarStore::new(Device::Cpu);
         let root = vs.root();
