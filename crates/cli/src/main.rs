@@ -58,7 +58,15 @@ enum Command {
 }
 
 fn main() {
-    let cli = Cli::parse();
+    // Bad flags exit 1 like every other bad input (clap's own code is 2);
+    // --help and --version print and exit 0.
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) => {
+            let _ = e.print();
+            std::process::exit(if e.use_stderr() { 1 } else { 0 });
+        }
+    };
     let result = match &cli.command {
         Command::Demo(a) => demo::run(a),
         Command::Collect(a) => collect::run(a),

@@ -16,7 +16,7 @@ pub enum LearnError {
         source: std::io::Error,
     },
     /// A checkpoint is unreadable, incomplete or does not fit what it is loaded for.
-    #[error("checkpoint {path}: {problem}")]
+    #[error("checkpoint{}: {problem}", located(path))]
     Checkpoint {
         /// The file (or `<memory>`).
         path: String,
@@ -57,3 +57,13 @@ impl LearnError {
 
 /// Result alias of this crate.
 pub type Result<T, E = LearnError> = std::result::Result<T, E>;
+
+/// " PATH" for a checkpoint read from a file; nothing for one decoded
+/// from memory, whose caller names the file.
+fn located(path: &str) -> String {
+    if path == crate::common::checkpoint::IN_MEMORY {
+        String::new()
+    } else {
+        format!(" {path}")
+    }
+}

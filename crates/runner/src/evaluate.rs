@@ -51,6 +51,21 @@ pub fn evaluate(cell: &CellSpec, done: &(dyn Fn(usize) + Sync)) -> Result<CellRe
         (true, None) => return Err(RunError::MissingModel { method }),
         (false, _) => None,
     };
+    // A model trained on another world would run, and mean nothing.
+    if let (Some(b), Some(path)) = (bytes.as_deref(), model) {
+        let load_error = |e: elast_learn::LearnError| RunError::Load {
+            method,
+            path: path.to_path_buf(),
+            source: Box::new(e.into()),
+        };
+        let trained = elast_learn::trained_env(b).map_err(load_error)?;
+        if trained != env {
+            return Err(RunError::Invalid(format!(
+                "{}: the {method} model was trained on {trained}, not on {env} (the suite's env)",
+                path.display()
+            )));
+        }
+    }
     // Fail here, with the typed error, if the agent or the env cannot be
     // built at all; the workers then build their own.
     method

@@ -151,28 +151,66 @@ pub fn reproduce(grid: &Grid, on: &dyn Fn(Event)) -> Result<()> {
     Ok(())
 }
 
-/// Every cell under the results folder's runs.
-pub fn load_cells(out: &Results) -> Result<Vec<CellResult>> {
-    let mut paths = Vec::new();
+/// A results file the report left out, and why.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Skipped {
+    pub path: std::path::PathBuf,
+    pub reason: String,
+}
+
+/// The evaluated cells under `out/runs/<env>/seed<N>/eval/<suite>/`, sorted
+/// by path, and what was left out: a folder that is not `seed<N>` (a
+/// `seed0.bak` copy would count twice), a file that does not read as a
+/// cell, or one whose seed or suite disagrees with its folder. One bad file
+/// never hides the others.
+pub fn load_cells(out: &Results) -> (Vec<CellResult>, Vec<Skipped>) {
     let list = |dir: &std::path::Path| -> Vec<std::path::PathBuf> {
-        std::fs::read_dir(dir)
+        let mut v: Vec<_> = std::fs::read_dir(dir)
             .into_iter()
             .flatten()
             .flatten()
             .map(|e| e.path())
-            .collect()
+            .collect();
+        v.sort();
+        v
+    };
+    let (mut cells, mut skipped) = (Vec::new(), Vec::new());
+    let mut skip = |path: &std::path::Path, reason: String| {
+        skipped.push(Skipped {
+            path: path.to_path_buf(),
+            reason,
+        })
     };
     for env in list(&out.runs()) {
-        for seed in list(&env) {
-            for suite in list(&seed.join("eval")) {
-                paths.extend(
-                    list(&suite)
-                        .into_iter()
-                        .filter(|p| p.extension().is_some_and(|e| e == "json")),
-                );
+        for seed_dir in list(&env) {
+            let name = seed_dir.file_name().and_then(|n| n.to_str()).unwrap_or("");
+            let Some(seed) = name
+                .strip_prefix("seed")
+                .and_then(|n| n.parse::<u64>().ok())
+            else {
+                skip(&seed_dir, "not a seed<N> run folder".into());
+                continue;
+            };
+            for suite in list(&seed_dir.join("eval")) {
+                let suite_name = suite.file_name().and_then(|n| n.to_str()).unwrap_or("");
+                for path in list(&suite)
+                    .into_iter()
+                    .filter(|p| p.extension().is_some_and(|e| e == "json"))
+                {
+                    match read_json::<CellResult>(&path) {
+                        Err(e) => skip(&path, e.to_string()),
+                        Ok(c) if c.seed != seed => {
+                            skip(&path, format!("holds seed {}, in folder {name}", c.seed))
+                        }
+                        Ok(c) if c.suite != suite_name => skip(
+                            &path,
+                            format!("holds suite {}, in folder {suite_name}", c.suite),
+                        ),
+                        Ok(c) => cells.push(c),
+                    }
+                }
             }
         }
     }
-    paths.sort();
-    paths.iter().map(|p| read_json(p)).collect()
+    (cells, skipped)
 }

@@ -23,6 +23,6 @@ pub mod suites;
 
 pub use error::{Result, RunError};
 pub use evaluate::{CellSpec, ensure_cell, evaluate};
-pub use grid::{Event, Grid, load_cells, reproduce};
+pub use grid::{Event, Grid, Skipped, load_cells, reproduce};
 pub use layout::{Results, RunLayout};
 pub use method::Method;

@@ -32,7 +32,8 @@ fn quick_grid_produces_records_table_and_resumes() {
     assert!(run.data().exists() && model.exists());
     // Visual-BC has its own model; both BC baselines record training times.
     assert!(run.visual_bc_model().exists());
-    let cells = load_cells(&grid.out).unwrap();
+    let (cells, skipped) = load_cells(&grid.out);
+    assert!(skipped.is_empty(), "{skipped:?}");
     // Two suites (medium, hard) x every method, two episodes each.
     assert_eq!(cells.len(), 2 * Method::TABLE1.len());
     for c in &cells {
@@ -70,7 +71,7 @@ fn quick_grid_produces_records_table_and_resumes() {
     );
     assert!(figures.iter().all(|p| p.exists()));
     assert!(grid_figures(&grid).unwrap().is_empty());
-    let report = write_report(&grid.out).unwrap();
+    let report = write_report(&grid.out).unwrap().dir;
     let table = std::fs::read_to_string(report.join("TABLE1.md")).unwrap();
     for m in Method::TABLE1 {
         assert!(

@@ -69,7 +69,7 @@ pub fn run(a: &Args) -> Result<()> {
             &figs.join(format!("{name}-testcases.png")),
         )?;
     }
-    let report = write_report(&grid.out)?;
+    let report = write_report(&grid.out)?.dir;
     print!("{}", std::fs::read_to_string(report.join("TABLE1.md"))?);
     println!(
         "\ndone in {:.0} s. Open {}/index.html (table, training curves, Isomap with planned trees, episode GIFs).",

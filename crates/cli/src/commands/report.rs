@@ -15,7 +15,11 @@ pub struct Args {
 }
 
 pub fn run(a: &Args) -> Result<()> {
-    let dir = write_report(&Results::new(&a.out))?;
+    let written = write_report(&Results::new(&a.out))?;
+    for s in &written.skipped {
+        eprintln!("skipped {}: {}", s.path.display(), s.reason);
+    }
+    let dir = written.dir;
     print!("{}", std::fs::read_to_string(dir.join("TABLE1.md"))?);
     println!(
         "\nreport: {}/TABLE1.md, table1.csv and index.html",

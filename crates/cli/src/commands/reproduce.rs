@@ -83,7 +83,11 @@ pub fn run_grid(grid: &Grid) -> Result<()> {
             figures.len()
         );
     }
-    let dir = write_report(&grid.out)?;
+    let written = write_report(&grid.out)?;
+    for s in &written.skipped {
+        eprintln!("report: skipped {}: {}", s.path.display(), s.reason);
+    }
+    let dir = written.dir;
     println!(
         "report: {}/TABLE1.md and {}/index.html",
         dir.display(),

@@ -57,6 +57,19 @@ pub(crate) struct Decoded {
     pub tensors: HashMap<String, Tensor>,
 }
 
+/// The env a checkpoint of any kind (ELAST, HTM, Visual-BC) was trained
+/// on, from its header alone (`elast.env`).
+pub fn trained_env(bytes: &[u8]) -> Result<String> {
+    let (_, header) = SafeTensors::read_metadata(bytes)
+        .map_err(|e| problem(format!("not a readable safetensors file (truncated?): {e}")))?;
+    header
+        .metadata()
+        .as_ref()
+        .and_then(|m| m.get("elast.env"))
+        .cloned()
+        .ok_or_else(|| problem("metadata has no `elast.env`: not an elast checkpoint".into()))
+}
+
 /// The error unless a file of `file_bytes` can hold networks of at least
 /// `min_parameters` f32 parameters. A checkpoint's header says how large
 /// its networks are, and they are allocated before any tensor is compared:

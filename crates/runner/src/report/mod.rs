@@ -19,16 +19,27 @@ pub mod table;
 
 use std::path::PathBuf;
 
-use crate::Result;
-use crate::grid::load_cells;
+use crate::grid::{Skipped, load_cells};
 use crate::io::write_file;
 use crate::layout::Results;
+use crate::{Result, RunError};
 use table::{summarize, table1_csv, table1_markdown};
 
-/// Writes the report folder's `TABLE1.md`, `table1.csv` and `index.html`;
-/// returns the folder. Figures already in its `figures/` are linked.
-pub fn write_report(out: &Results) -> Result<PathBuf> {
-    let cells = load_cells(out)?;
+/// Writes the report folder's `TABLE1.md`, `table1.csv` and `index.html`
+/// from every readable cell, naming the files it left out; an error when no
+/// cell is readable. Figures already in its `figures/` are linked.
+pub fn write_report(out: &Results) -> Result<Written> {
+    let (cells, skipped) = load_cells(out);
+    if cells.is_empty() {
+        let why = skipped
+            .iter()
+            .map(|s| format!("\n  skipped {}: {}", s.path.display(), s.reason))
+            .collect::<String>();
+        return Err(RunError::Invalid(format!(
+            "no evaluated cells under {} (run `elast reproduce` or `elast eval` first){why}",
+            out.runs().display()
+        )));
+    }
     let summaries = summarize(&cells);
     let dir = out.report();
     let md = table1_markdown(&summaries);
@@ -58,8 +69,27 @@ pub fn write_report(out: &Results) -> Result<PathBuf> {
             html.push_str(&format!("<figure><img src=\"figures/{f}\" alt=\"{f}\"><figcaption>{f}</figcaption></figure>\n"));
         }
     }
+    if !skipped.is_empty() {
+        html.push_str("<h2>Left out</h2>\n<ul>\n");
+        for s in &skipped {
+            html.push_str(&format!(
+                "<li><code>{}</code>: {}</li>\n",
+                escape(&s.path.display().to_string()),
+                escape(&s.reason)
+            ));
+        }
+        html.push_str("</ul>\n");
+    }
     write("index.html", &html)?;
-    Ok(dir)
+    Ok(Written { dir, skipped })
+}
+
+/// What [`write_report`] wrote, and the results files it left out.
+#[derive(Debug)]
+pub struct Written {
+    /// The report folder (TABLE1.md, table1.csv, index.html).
+    pub dir: PathBuf,
+    pub skipped: Vec<Skipped>,
 }
 
 /// Just enough Markdown for our own tables and headings.

@@ -1,0 +1,71 @@
+//! The report reads what it can: one bad results file never hides the
+//! others, copies of run folders do not count twice, and what it leaves
+//! out is named.
+
+use elast_runner::io::write_json;
+use elast_runner::report::table::CellResult;
+use elast_runner::report::write_report;
+use elast_runner::{Method, Results, load_cells};
+
+fn cell(suite: &str, seed: u64) -> CellResult {
+    CellResult {
+        suite: suite.into(),
+        method: Method::Random,
+        seed,
+        episodes: Vec::new(),
+        train_seconds: None,
+    }
+}
+
+#[test]
+fn bad_and_misplaced_results_are_skipped_and_named() {
+    let dir = std::env::temp_dir().join(format!("elast-report-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let out = Results::new(&dir);
+    let eval = |seed_folder: &str| {
+        dir.join("runs/block-asym")
+            .join(seed_folder)
+            .join("eval/block-asym")
+    };
+    write_json(&eval("seed0").join("random.json"), &cell("block-asym", 0)).unwrap();
+    // A backup copy of the run folder, a corrupt record, a misfiled one.
+    write_json(
+        &eval("seed0.bak").join("random.json"),
+        &cell("block-asym", 0),
+    )
+    .unwrap();
+    std::fs::write(eval("seed0").join("oracle.json"), b"{ not json").unwrap();
+    write_json(&eval("seed1").join("random.json"), &cell("block-asym", 7)).unwrap();
+    let (cells, skipped) = load_cells(&out);
+    assert_eq!(cells.len(), 1, "{cells:?}");
+    assert_eq!(skipped.len(), 3, "{skipped:?}");
+    let reasons: Vec<String> = skipped
+        .iter()
+        .map(|s| format!("{}: {}", s.path.display(), s.reason))
+        .collect();
+    assert!(
+        reasons.iter().any(|r| r.contains("seed0.bak")),
+        "{reasons:?}"
+    );
+    assert!(
+        reasons.iter().any(|r| r.contains("oracle.json")),
+        "{reasons:?}"
+    );
+    assert!(
+        reasons.iter().any(|r| r.contains("holds seed 7")),
+        "{reasons:?}"
+    );
+    // The report is written from the good cell and lists the others.
+    let written = write_report(&out).unwrap();
+    assert_eq!(written.skipped, skipped);
+    let html = std::fs::read_to_string(written.dir.join("index.html")).unwrap();
+    assert!(html.contains("Left out") && html.contains("oracle.json"));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_results_folder_without_cells_is_an_error() {
+    let dir = std::env::temp_dir().join(format!("elast-report-empty-{}", std::process::id()));
+    let e = write_report(&Results::new(&dir)).unwrap_err().to_string();
+    assert!(e.contains("no evaluated cells"), "{e}");
+}
