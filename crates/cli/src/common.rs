@@ -8,6 +8,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 
 use elast_runner::Event;
 use elast_runner::layout::DEFAULT_RESULTS;
+use elast_runner::provenance::Status;
 use elast_sim::ENV_NAMES;
 
 /// The env a command works on.
@@ -91,10 +92,20 @@ pub fn show_event(began: Instant, ev: Event) {
             env,
             seed,
             stage,
-            skipped,
+            status,
         } => {
-            let how = if skipped { "(done before)" } else { "done" };
+            let how = match status {
+                Status::Made => "done".to_string(),
+                Status::Reused => "(done before, same settings)".to_string(),
+                Status::Redone(why) => format!("done again: the one there was not made so ({why})"),
+            };
             println!("[{t:>6.0} s] {env} seed {seed}: {stage} {how}");
+        }
+        Event::StaleTemp { path } => {
+            println!(
+                "[{t:>6.0} s] removed {}, left by a killed run",
+                path.display()
+            );
         }
         Event::Cell {
             env,

@@ -1,10 +1,11 @@
 //! Datasets: the size a run or a user asks for, and the run's collection stage.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use elast_sim::dataset::{CollectSize, CollectSpec, Dataset, collect};
 use elast_sim::{DEFAULT_RESOLUTION, make_env};
 
+use crate::provenance::{self, Record, Status};
 use crate::{Result, RunError};
 
 /// A dataset size: a preset, with any of its numbers replaced.
@@ -66,17 +67,9 @@ pub fn collect_to(
     Ok(data)
 }
 
-/// Stage: the run's dataset at `path`, of the requested size; returns
-/// whether it was there already.
-pub fn ensure_data(
-    path: &Path,
-    env: &str,
-    seed: u64,
-    size: &SizeRequest,
-) -> Result<(PathBuf, bool)> {
-    if path.exists() {
-        return Ok((path.to_path_buf(), true));
-    }
+/// Stage: the run's dataset at `path`, of the requested size, unless one
+/// collected with the same settings is there; returns how it stood.
+pub fn ensure_data(path: &Path, env: &str, seed: u64, size: &SizeRequest) -> Result<Status> {
     let spec = CollectSpec {
         env,
         layout: None,
@@ -84,6 +77,17 @@ pub fn ensure_data(
         size: size.resolve(env, None)?,
         seed,
     };
-    collect_to(&spec, path, &|_| {})?;
-    Ok((path.to_path_buf(), false))
+    let record = Record::new(
+        "collect",
+        serde_json::json!({
+            "env": env,
+            "seed": seed,
+            "size": spec.size,
+            "resolution": spec.resolution,
+        }),
+    );
+    provenance::ensure(path, &record, || {
+        collect_to(&spec, path, &|_| {})?;
+        Ok(())
+    })
 }

@@ -13,6 +13,7 @@ use elast_sim::{DEFAULT_RESOLUTION, SimError, make_env};
 use crate::io::{train_seconds, write_json};
 use crate::layout::RunLayout;
 use crate::method::Method;
+use crate::provenance::{self, Record, Status};
 use crate::report::table::CellResult;
 use crate::{Result, RunError};
 
@@ -129,26 +130,36 @@ pub fn evaluate(cell: &CellSpec, done: &(dyn Fn(usize) + Sync)) -> Result<CellRe
     })
 }
 
-/// Stage: one evaluated cell of a run, written as JSON; returns its path and
-/// whether it was there already.
+/// Stage: one evaluated cell of a run, written as JSON, unless one made
+/// from the same suite (by its bytes, in `suite_file`), model (by its
+/// record) and seed is there; returns its path and how it stood.
 pub fn ensure_cell(
     run: &RunLayout,
-    suite: &TestSuite,
+    suite: (&TestSuite, &Path),
     method: Method,
     model: Option<&Path>,
     seed: u64,
-) -> Result<(PathBuf, bool)> {
-    let path = run.cell(&suite_name(&suite.env, suite.level.as_deref()), method);
-    if path.exists() {
-        return Ok((path, true));
+) -> Result<(PathBuf, Status)> {
+    let (suite, suite_file) = suite;
+    let name = suite_name(&suite.env, suite.level.as_deref());
+    let path = run.cell(&name, method);
+    let mut record = Record::new(
+        "eval",
+        serde_json::json!({ "method": method, "seed": seed, "suite": name, "cases": suite.cases.len() }),
+    )
+    .input("suite", &provenance::file_id(suite_file)?);
+    if let Some(m) = model.filter(|_| method.needs_model()) {
+        record = record.input("model", &provenance::id_of(m)?);
     }
-    let spec = CellSpec {
-        suite,
-        method,
-        model,
-        seed,
-        layout: None,
-    };
-    write_json(&path, &evaluate(&spec, &|_| {})?)?;
-    Ok((path, false))
+    let status = provenance::ensure(&path, &record, || {
+        let spec = CellSpec {
+            suite,
+            method,
+            model,
+            seed,
+            layout: None,
+        };
+        write_json(&path, &evaluate(&spec, &|_| {})?)
+    })?;
+    Ok((path, status))
 }

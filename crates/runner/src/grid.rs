@@ -13,8 +13,9 @@ use crate::data::{SizeRequest, ensure_data};
 use crate::evaluate::ensure_cell;
 use crate::inspect::{HEALTH_FILE, held_out_seed, inspect};
 use crate::io::read_json;
-use crate::layout::Results;
+use crate::layout::{Results, suite_file};
 use crate::method::{Method, Stage, TrainPlan};
+use crate::provenance::{self, Record, Status};
 use crate::report::table::CellResult;
 use crate::suites::{Generate, load_or_generate, suites_of};
 use crate::{Result, RunError};
@@ -69,8 +70,10 @@ pub enum Event<'a> {
         env: &'a str,
         seed: u64,
         stage: &'a str,
-        skipped: bool,
+        status: &'a Status,
     },
+    /// A temporary file a killed run left, removed at the start.
+    StaleTemp { path: &'a std::path::Path },
     Cell {
         env: &'a str,
         seed: u64,
@@ -94,47 +97,66 @@ pub fn reproduce(grid: &Grid, on: &dyn Fn(Event)) -> Result<()> {
         episodes: grid.episodes,
         ..SizeRequest::default()
     };
+    for path in elast_sim::io::remove_stale_temps(grid.out.dir()) {
+        on(Event::StaleTemp { path: &path });
+    }
     for (env, seed) in grid.share() {
         let run = grid.out.run(env, seed);
-        let (data, had) = ensure_data(&run.data(), env, seed, &size)?;
-        let stage = |stage, skipped| {
+        let stage = |stage: &str, status: &Status| {
             on(Event::Stage {
                 env,
                 seed,
                 stage,
-                skipped,
+                status,
             })
         };
-        stage("collect", had);
+        let data = run.data();
+        stage("collect", &ensure_data(&data, env, seed, &size)?);
+        let data_id = provenance::id_of(&data)?;
         let plan = TrainPlan {
             run: &run,
             data: &data,
+            data_id: &data_id,
             seed,
             quick: grid.quick,
             progress: Progress::Bars,
         };
         for s in Stage::needed_by(&grid.methods) {
-            let (model, had) = s.ensure(&plan)?;
-            stage(s.label(), had);
+            let (model, status) = s.ensure(&plan)?;
+            stage(s.label(), &status);
             if s == Stage::Elast {
                 // The model health report, beside the checkpoint.
                 let health = model.with_file_name(HEALTH_FILE);
-                let had = health.exists();
-                if !had {
-                    let ds = elast_sim::dataset::Dataset::load(&data)?;
-                    let suite = grid.suite(env, 0)?;
-                    inspect(&model, &ds, held_out_seed(ds.meta.seed), suite.as_ref())?;
+                let suite = grid.suite(env, 0)?;
+                let mut record = Record::new("inspect", serde_json::Value::Null)
+                    .input("model", &provenance::id_of(&model)?);
+                if let Some(first) = suites_of(env).first().filter(|_| suite.is_some()) {
+                    let file = suite_file(&grid.out.testcases(), &first.name());
+                    record = record.input("suite", &provenance::file_id(&file)?);
                 }
-                stage("inspect", had);
+                let status = provenance::ensure(&health, &record, || {
+                    let ds = elast_sim::dataset::Dataset::load(&data)?;
+                    inspect(&model, &ds, held_out_seed(ds.meta.seed), suite.as_ref())?;
+                    Ok(())
+                })?;
+                stage("inspect", &status);
             }
         }
         for id in suites_of(env) {
             let (suite, _) =
                 load_or_generate(&grid.out.testcases(), &id, grid.cases, &Generate::default())?;
             let name = id.name();
+            let file = suite_file(&grid.out.testcases(), &name);
             for &method in &grid.methods {
                 let model = method.model_file(&run);
-                let (path, _) = ensure_cell(&run, &suite, method, model.as_deref(), seed)?;
+                let (path, status) =
+                    ensure_cell(&run, (&suite, &file), method, model.as_deref(), seed)?;
+                if let Status::Redone(why) = &status {
+                    stage(
+                        &format!("eval {name} {method}"),
+                        &Status::Redone(why.clone()),
+                    );
+                }
                 let success = read_json::<CellResult>(&path)
                     .ok()
                     .map(|c| c.success_rate());

@@ -18,6 +18,7 @@ pub mod inspect;
 pub mod io;
 pub mod layout;
 pub mod method;
+pub mod provenance;
 pub mod report;
 pub mod suites;
 

@@ -6,7 +6,7 @@ use std::time::SystemTime;
 
 use elast_runner::report::run_figures::grid_figures;
 use elast_runner::report::write_report;
-use elast_runner::{Grid, Method, Results, load_cells, reproduce};
+use elast_runner::{Event, Grid, Method, Results, load_cells, provenance, reproduce};
 
 fn mtime(p: &std::path::Path) -> SystemTime {
     std::fs::metadata(p).and_then(|m| m.modified()).unwrap()
@@ -106,6 +106,33 @@ fn quick_grid_produces_records_table_and_resumes() {
         began.elapsed()
     );
     assert_eq!((mtime(&model), mtime(&cell)), (m0, c0));
+    // A cell whose record does not match (here: a suite of other cases)
+    // is evaluated again, and the run says so; the model is reused.
+    let record = provenance::record_file(&cell);
+    let mut r: provenance::Record =
+        serde_json::from_str(&std::fs::read_to_string(&record).unwrap()).unwrap();
+    r.inputs.insert("suite".into(), "another-suite".into());
+    std::fs::write(&record, serde_json::to_string(&r).unwrap()).unwrap();
+    let redone = std::sync::Mutex::new(Vec::new());
+    reproduce(&grid, &|ev| {
+        if let Event::Stage {
+            stage,
+            status: provenance::Status::Redone(why),
+            ..
+        } = ev
+        {
+            redone.lock().unwrap().push(format!("{stage}: {why}"));
+        }
+    })
+    .unwrap();
+    let redone = redone.into_inner().unwrap();
+    assert_eq!(redone.len(), 1, "{redone:?}");
+    assert!(
+        redone[0].contains("block-s-medium elast") && redone[0].contains("suite"),
+        "{redone:?}"
+    );
+    assert_eq!(mtime(&model), m0);
+    assert_ne!(mtime(&cell), c0);
     // No temporary files were left behind anywhere.
     let mut stack = vec![out.clone()];
     while let Some(d) = stack.pop() {

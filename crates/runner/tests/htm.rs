@@ -8,6 +8,7 @@ use elast_learn::Progress;
 use elast_learn::htm::HtmModel;
 use elast_runner::RunLayout;
 use elast_runner::method::{Method, Stage, TrainPlan};
+use elast_runner::provenance::Status;
 use elast_runner::report::htm_figure::htm_case_figure;
 use elast_sim::dataset::{CollectSize, CollectSpec, collect};
 use elast_sim::make_env;
@@ -47,13 +48,14 @@ fn htm_trains_resumably_runs_an_episode_and_draws_its_graph() {
     let plan = TrainPlan {
         run: &run,
         data: &data,
+        data_id: "test-data",
         seed: 0,
         quick: true,
         progress: Progress::Quiet,
     };
     let began = std::time::Instant::now();
-    let (path, had) = Stage::Htm.ensure(&plan).expect("train");
-    assert!(!had);
+    let (path, status) = Stage::Htm.ensure(&plan).expect("train");
+    assert_eq!(status, Status::Made);
     eprintln!(
         "quick HTM on 1000 frames: {:.1} s",
         began.elapsed().as_secs_f64()
@@ -66,10 +68,9 @@ fn htm_trains_resumably_runs_an_episode_and_draws_its_graph() {
     // Resumable: a second call finds the model and rewrites nothing.
     let m0 = mtime(&path);
     let again = std::time::Instant::now();
-    assert!(Stage::Htm.ensure(&plan).expect("resume").1);
+    assert_eq!(Stage::Htm.ensure(&plan).expect("resume").1, Status::Reused);
     assert!(again.elapsed().as_secs_f64() < 2.0);
     assert_eq!(mtime(&path), m0);
-
     // One episode of the method as the runner builds it.
     let suite = generate("block-s", Some("medium"), None, 1, TEST_SEED, &|_| {}).expect("cases");
     let case = &suite.cases[0];

@@ -82,6 +82,61 @@ fn hostname() -> &'static str {
     })
 }
 
+/// Removes the temporary files that killed writers left under `root` (its
+/// whole tree), and returns them. A temporary file of a process still
+/// running on this host is kept; one of another host (a cluster sharing the
+/// folder) only once it is a day old, since that host's processes cannot be
+/// seen from here.
+pub fn remove_stale_temps(root: &Path) -> Vec<PathBuf> {
+    const OTHER_HOST_AGE: std::time::Duration = std::time::Duration::from_secs(24 * 3600);
+    let mut removed = Vec::new();
+    let mut stack = vec![root.to_path_buf()];
+    while let Some(dir) = stack.pop() {
+        let Ok(entries) = std::fs::read_dir(&dir) else {
+            continue;
+        };
+        for e in entries.flatten() {
+            let path = e.path();
+            let Ok(kind) = e.file_type() else { continue };
+            if kind.is_dir() {
+                stack.push(path);
+                continue;
+            }
+            let name = e.file_name().to_string_lossy().into_owned();
+            let Some((host, pid)) = temp_owner(&name) else {
+                continue;
+            };
+            let stale = if host == hostname() && cfg!(target_os = "linux") {
+                !Path::new(&format!("/proc/{pid}")).exists()
+            } else {
+                e.metadata()
+                    .and_then(|m| m.modified())
+                    .ok()
+                    .and_then(|t| t.elapsed().ok())
+                    .is_some_and(|age| age > OTHER_HOST_AGE)
+            };
+            if stale && std::fs::remove_file(&path).is_ok() {
+                removed.push(path);
+            }
+        }
+    }
+    removed
+}
+
+/// The host and process id in a name made by [`temp_path`]
+/// (`.{name}.{host}.{pid}.{n}.{nanos}.tmp`), if it is one.
+fn temp_owner(file_name: &str) -> Option<(&str, u32)> {
+    let rest = file_name.strip_prefix('.')?.strip_suffix(".tmp")?;
+    let mut parts = rest.rsplitn(5, '.');
+    let (nanos, n, pid, host) = (parts.next()?, parts.next()?, parts.next()?, parts.next()?);
+    parts.next()?; // the target's own name
+    let numeric = |s: &str| !s.is_empty() && s.bytes().all(|b| b.is_ascii_digit());
+    if !(numeric(nanos) && numeric(n)) {
+        return None;
+    }
+    Some((host, pid.parse().ok()?))
+}
+
 /// Flushes the folder holding `path`, so that a completed rename survives a
 /// crash. File systems that cannot sync a folder (they answer "invalid
 /// input" or "unsupported") give no stronger guarantee to ask for, so those
@@ -128,6 +183,33 @@ mod tests {
             .map(|e| e.expect("entry").file_name())
             .collect();
         assert_eq!(names, vec![std::ffi::OsString::from("a.txt")]);
+        std::fs::remove_dir_all(&dir).expect("clean up");
+    }
+
+    #[test]
+    fn stale_temporary_files_are_removed_and_live_ones_kept() {
+        let dir = std::env::temp_dir().join(format!("elast-io-stale-{}", std::process::id()));
+        let sub = dir.join("runs/seed0");
+        std::fs::create_dir_all(&sub).expect("temp dir");
+        let target = sub.join("model.safetensors");
+        // Ours (this process is alive), and one of a process that is gone.
+        let live = temp_path(&target);
+        let dead = sub.join(format!(
+            ".model.safetensors.{}.{}.0.1.tmp",
+            hostname(),
+            u32::MAX - 7
+        ));
+        let unrelated = sub.join(".hidden.tmp");
+        for p in [&live, &dead, &unrelated, &target] {
+            std::fs::write(p, b"x").expect("write");
+        }
+        let removed = remove_stale_temps(&dir);
+        if cfg!(target_os = "linux") {
+            assert_eq!(removed, vec![dead.clone()]);
+            assert!(!dead.exists());
+        }
+        assert!(live.exists() && unrelated.exists() && target.exists());
+        assert_eq!(temp_owner("a.b"), None);
         std::fs::remove_dir_all(&dir).expect("clean up");
     }
 

@@ -30,8 +30,10 @@ pub struct SearchConfig {
     pub weight: f32,
     /// Node expansions before giving up.
     pub max_expansions: usize,
-    /// Wall-clock budget of one search.
-    pub time_budget: Duration,
+    /// Wall-clock budget of one search, if any. `None` by default: test
+    /// cases and oracle results must not depend on how loaded the machine
+    /// is, so searches stop on `max_expansions` alone.
+    pub time_budget: Option<Duration>,
     /// Candidate action magnitudes per axis (a grid over these values).
     pub action_levels: Vec<f32>,
 }
@@ -42,7 +44,7 @@ impl Default for SearchConfig {
             cell_fraction: 0.25,
             weight: 1.5,
             max_expansions: 200_000,
-            time_budget: Duration::from_secs(20),
+            time_budget: None,
             action_levels: vec![-1.0, -0.5, 0.0, 0.5, 1.0],
         }
     }
@@ -55,7 +57,7 @@ impl SearchConfig {
             cell_fraction: 0.5,
             weight: 3.0,
             max_expansions: 3_000,
-            time_budget: Duration::from_secs(10),
+            time_budget: None,
             action_levels: vec![-1.0, 0.0, 1.0],
         }
     }
@@ -185,7 +187,8 @@ pub fn search(
     });
     let mut expansions = 0;
     while let Some(Open { node, g, .. }) = open.pop() {
-        if expansions >= cfg.max_expansions || began.elapsed() > cfg.time_budget {
+        if expansions >= cfg.max_expansions || cfg.time_budget.is_some_and(|t| began.elapsed() > t)
+        {
             break;
         }
         expansions += 1;

@@ -46,10 +46,37 @@ pub fn save_mlps(
         path: path.display().to_string(),
         source,
     };
+    write_durably(path, &bytes).map_err(io)
+}
+
+/// Temp file (unique per process and write), fsync, rename, fsync the
+/// folder: a crash leaves the old file or the new one, never a torn one.
+/// (`elast_sim::io::write_atomic` does the same for the rest of the
+/// workspace; the planner depends on no workspace crate.)
+fn write_durably(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    use std::io::Write;
+    static WRITES: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+    let n = WRITES.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
     let mut tmp = path.as_os_str().to_owned();
-    tmp.push(".tmp");
-    std::fs::write(&tmp, &bytes).map_err(io)?;
-    std::fs::rename(&tmp, path).map_err(io)
+    tmp.push(format!(".{}.{n}.tmp", std::process::id()));
+    let tmp = std::path::PathBuf::from(tmp);
+    let result = (|| {
+        let mut f = std::fs::File::create(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_all()?;
+        std::fs::rename(&tmp, path)
+    })();
+    if result.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    result?;
+    // Best effort: some file systems (and non-Unix systems) cannot sync a
+    // folder, and the rename is then all there is.
+    if cfg!(unix) {
+        let dir = path.parent().filter(|d| !d.as_os_str().is_empty());
+        let _ = std::fs::File::open(dir.unwrap_or(Path::new("."))).and_then(|d| d.sync_all());
+    }
+    Ok(())
 }
 
 /// A safetensors file held in memory, from which networks are read by prefix.

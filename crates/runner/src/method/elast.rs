@@ -9,10 +9,10 @@ use elast_control::{AgentError, Encoder, TargetPolicy};
 use elast_learn::{LearnedModel, TrainConfig, train_to_dir};
 use elast_plan::{PlannerConfig, delegate_latent_model};
 
-use super::{Method, TrainPlan};
+use super::{Method, Stage, TrainPlan};
 use crate::Result;
-use crate::io::write_timing;
 use crate::layout::timing_file;
+use crate::provenance::Status;
 
 /// The paper's Table 1 row (BlockS medium, hard, BlockAsym, BlockParam,
 /// PlanarRobot, CableEnv).
@@ -53,16 +53,16 @@ pub fn planner_config(env: &str) -> PlannerConfig {
 }
 
 /// Stage: the run's ELAST checkpoint (quick or full preset, the run seed).
-pub fn ensure_model(plan: &TrainPlan) -> Result<(std::path::PathBuf, bool)> {
+pub fn ensure_model(plan: &TrainPlan) -> Result<(std::path::PathBuf, Status)> {
     let path = plan.run.elast_model();
-    if path.exists() {
-        return Ok((path, true));
-    }
-    let (ds, cfg, began) = plan.start::<TrainConfig>()?;
     let dir = plan.run.elast_dir();
-    train_to_dir(&ds, &cfg, &dir, plan.progress)?;
-    write_timing(&timing_file(&dir), began)?;
-    Ok((path, false))
+    let cfg = plan.config::<TrainConfig>();
+    let record = plan.record(Stage::Elast, &cfg)?;
+    let status = plan.ensure(&path, &timing_file(&dir), &record, |ds| {
+        train_to_dir(&ds, &cfg, &dir, plan.progress)?;
+        Ok(())
+    })?;
+    Ok((path, status))
 }
 
 /// One trained model shared by an agent's encoder, latent model and policy

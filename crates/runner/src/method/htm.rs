@@ -27,10 +27,11 @@ use elast_sim::SimError;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
-use super::{Method, TrainPlan};
+use super::{Method, Stage, TrainPlan};
 use crate::Result;
-use crate::io::{write_json, write_timing};
+use crate::io::write_json;
 use crate::layout::timing_file;
+use crate::provenance::Status;
 
 /// The paper's Table 1 row.
 pub const PAPER: [(f64, f64); 6] = [
@@ -45,19 +46,20 @@ pub const PAPER: [(f64, f64); 6] = [
 /// Stage: the run's HTM model (quick or full preset, the run seed). The
 /// checkpoint is written last, so that its presence means the stage is
 /// complete.
-pub fn ensure_model(plan: &TrainPlan) -> Result<(PathBuf, bool)> {
+pub fn ensure_model(plan: &TrainPlan) -> Result<(PathBuf, Status)> {
     let path = plan.run.htm_model();
-    if path.exists() {
-        return Ok((path, true));
-    }
     let out = plan.run.htm_dir();
-    std::fs::create_dir_all(&out).map_err(|e| SimError::io(&out, e))?;
-    let (ds, cfg, began) = plan.start::<HtmConfig>()?;
-    let trained = train_htm(&ds, &cfg, plan.progress)?;
-    write_json(&plan.run.htm_metrics(), &trained.report)?;
-    write_timing(&timing_file(&out), began)?;
-    trained.model.save(&path)?;
-    Ok((path, false))
+    let cfg = plan.config::<HtmConfig>();
+    let record = plan.record(Stage::Htm, &cfg)?;
+    let status = plan.ensure(&path, &timing_file(&out), &record, |ds| {
+        std::fs::create_dir_all(&out).map_err(|e| SimError::io(&out, e))?;
+        let trained = train_htm(&ds, &cfg, plan.progress)?;
+        write_json(&plan.run.htm_metrics(), &trained.report)?;
+        // The checkpoint last: it is what marks the stage done.
+        trained.model.save(&path)?;
+        Ok(())
+    })?;
+    Ok((path, status))
 }
 
 /// The agent on its model's bytes.

@@ -23,6 +23,7 @@ use elast_learn::Progress;
 pub use id::{Method, UnknownMethod};
 
 use crate::layout::RunLayout;
+use crate::provenance::{self, Record, Status};
 use crate::{Result, RunError};
 
 impl Method {
@@ -85,6 +86,8 @@ impl Method {
 pub struct TrainPlan<'a> {
     pub run: &'a RunLayout,
     pub data: &'a Path,
+    /// The id of the dataset's record ([`crate::provenance`]).
+    pub data_id: &'a str,
     pub seed: u64,
     pub quick: bool,
     pub progress: Progress,
@@ -119,13 +122,41 @@ presets!(
 );
 
 impl TrainPlan<'_> {
-    /// What a training stage starts from: the run's dataset, the plan's
-    /// preset seeded with the run seed, and the clock.
-    pub(crate) fn start<C: Presets>(&self) -> Result<(elast_sim::dataset::Dataset, C, Instant)> {
-        let ds = elast_sim::dataset::Dataset::load(self.data)?;
+    /// The plan's preset of a method's config, seeded with the run seed.
+    pub(crate) fn config<C: Presets>(&self) -> C {
         let mut cfg = if self.quick { C::quick() } else { C::full() };
         *cfg.seed() = self.seed;
-        Ok((ds, cfg, Instant::now()))
+        cfg
+    }
+
+    /// What a training stage with `cfg` on the plan's dataset records.
+    pub(crate) fn record<C: serde::Serialize>(&self, stage: Stage, cfg: &C) -> Result<Record> {
+        let config = serde_json::to_value(cfg)
+            .map_err(|e| RunError::Invalid(format!("{} config: {e}", stage.label())))?;
+        let preset = if self.quick { "quick" } else { "full" };
+        Ok(Record::new(
+            stage.label(),
+            serde_json::json!({ "preset": preset, "config": config }),
+        )
+        .input("data", self.data_id))
+    }
+
+    /// Trains a stage unless `artifact` is there from the same settings:
+    /// `train` gets the run's dataset and writes the artifact; the time it
+    /// took goes to `timing` (a file of the stage's folder).
+    pub(crate) fn ensure(
+        &self,
+        artifact: &Path,
+        timing: &Path,
+        record: &Record,
+        train: impl FnOnce(elast_sim::dataset::Dataset) -> Result<()>,
+    ) -> Result<Status> {
+        provenance::ensure(artifact, record, || {
+            let ds = elast_sim::dataset::Dataset::load(self.data)?;
+            let began = Instant::now();
+            train(ds)?;
+            crate::io::write_timing(timing, began)
+        })
     }
 }
 
@@ -168,9 +199,9 @@ impl Stage {
         }
     }
 
-    /// Trains the stage unless its artifact is there; returns the artifact
-    /// and whether it was already there.
-    pub fn ensure(self, plan: &TrainPlan) -> Result<(PathBuf, bool)> {
+    /// Trains the stage unless its artifact is there from the same settings
+    /// and data; returns the artifact and how it stood.
+    pub fn ensure(self, plan: &TrainPlan) -> Result<(PathBuf, Status)> {
         match self {
             Stage::Elast => elast::ensure_model(plan),
             Stage::VisualBc => visual_bc::ensure_model(plan),

@@ -9,10 +9,10 @@ use std::path::PathBuf;
 use elast_control::{Agent, AgentError, Decision, EpisodeSetup, Observation};
 use elast_learn::{LearnedModel, VisualBcConfig, VisualBcModel};
 
-use super::{Method, TrainPlan};
+use super::{Method, Stage, TrainPlan};
 use crate::Result;
-use crate::io::write_timing;
 use crate::layout::timing_file;
+use crate::provenance::{self, Status};
 
 /// The paper's Table 1 row.
 pub const PAPER: [(f64, f64); 6] = [
@@ -82,21 +82,24 @@ pub fn agent(bytes: &[u8]) -> Result<Box<dyn Agent>> {
 }
 
 /// Stage: the run's Visual-BC model (quick or full preset, the run seed).
-pub fn ensure_model(plan: &TrainPlan) -> Result<(PathBuf, bool)> {
+pub fn ensure_model(plan: &TrainPlan) -> Result<(PathBuf, Status)> {
     let path = plan.run.visual_bc_model();
-    if path.exists() {
-        return Ok((path, true));
-    }
-    let (ds, cfg, _) = plan.start::<VisualBcConfig>()?;
-    // The grid trains ELAST before Visual-BC (`Stage::needed_by`).
-    let lender = if ds.meta.context_dim > 0 {
-        Some(LearnedModel::load(plan.run.elast_model())?)
-    } else {
-        None
-    };
-    let began = std::time::Instant::now();
     let out = plan.run.visual_bc_dir();
-    elast_learn::train_visual_bc_to_dir(&ds, &cfg, lender.as_ref(), &out, plan.progress)?;
-    write_timing(&timing_file(&out), began)?;
-    Ok((path, false))
+    let cfg = plan.config::<VisualBcConfig>();
+    // The grid trains ELAST before Visual-BC (`Stage::needed_by`); on
+    // context envs Visual-BC borrows its context autoencoder.
+    let elast = plan.run.elast_model();
+    let record = plan
+        .record(Stage::VisualBc, &cfg)?
+        .input("elast model", &provenance::id_of(&elast)?);
+    let status = plan.ensure(&path, &timing_file(&out), &record, |ds| {
+        let lender = if ds.meta.context_dim > 0 {
+            Some(LearnedModel::load(&elast)?)
+        } else {
+            None
+        };
+        elast_learn::train_visual_bc_to_dir(&ds, &cfg, lender.as_ref(), &out, plan.progress)?;
+        Ok(())
+    })?;
+    Ok((path, status))
 }

@@ -1,0 +1,195 @@
+//! What produced each artifact of a run, so that a resumed run reuses only
+//! what the same settings made.
+//!
+//! Beside every artifact a stage writes (dataset, checkpoint, health report,
+//! evaluated cell) lies `<artifact>.record.json`: the stage, the elast
+//! version, the settings that shaped it (preset and config, sizes, seeds,
+//! cases) and the ids of its inputs' records (the suite's by its bytes). A
+//! record's id is a hash of all that, so a change anywhere upstream changes
+//! every id below it. A stage whose artifact is there with a matching record
+//! is reused; one without a record, or with a record that differs, is done
+//! again, and the run says why. The record is written after its artifact: a
+//! run killed between the two redoes the stage.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::Result;
+use crate::io::{read_json, write_json};
+
+/// What produced an artifact.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Record {
+    pub stage: String,
+    pub elast_version: String,
+    /// The stage's own settings.
+    pub settings: serde_json::Value,
+    /// Input name -> the id of its record (or of its bytes).
+    pub inputs: BTreeMap<String, String>,
+}
+
+impl Record {
+    pub fn new(stage: &str, settings: serde_json::Value) -> Record {
+        Record {
+            stage: stage.to_string(),
+            elast_version: elast_sim::VERSION.to_string(),
+            settings,
+            inputs: BTreeMap::new(),
+        }
+    }
+
+    /// Adds an input by its id.
+    pub fn input(mut self, name: &str, id: &str) -> Record {
+        self.inputs.insert(name.to_string(), id.to_string());
+        self
+    }
+
+    /// The record's id: a hash of everything in it.
+    pub fn id(&self) -> String {
+        // serde_json writes maps in key order, so equal records give equal text.
+        hash_bytes(serde_json::to_string(self).unwrap_or_default().as_bytes())
+    }
+
+    /// The first difference from `other`, for people.
+    fn difference(&self, other: &Record) -> String {
+        if self.stage != other.stage {
+            return format!("stage {} != {}", other.stage, self.stage);
+        }
+        if self.elast_version != other.elast_version {
+            return format!(
+                "made by elast {}, this is {}",
+                other.elast_version, self.elast_version
+            );
+        }
+        if self.settings != other.settings {
+            return format!("settings {} != {}", other.settings, self.settings);
+        }
+        for (name, id) in &self.inputs {
+            match other.inputs.get(name) {
+                Some(o) if o == id => {}
+                Some(_) => return format!("its input {name} has changed"),
+                None => return format!("it was made without input {name}"),
+            }
+        }
+        "its inputs differ".into()
+    }
+}
+
+/// FNV-1a, 64 bits, as 16 hex digits: an identity for records and small
+/// files, not a defence against forgery.
+pub fn hash_bytes(bytes: &[u8]) -> String {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for &b in bytes {
+        h ^= b as u64;
+        h = h.wrapping_mul(0x0000_0100_0000_01b3);
+    }
+    format!("{h:016x}")
+}
+
+/// Where the record of `artifact` lives.
+pub fn record_file(artifact: &Path) -> PathBuf {
+    let mut name = artifact.as_os_str().to_owned();
+    name.push(".record.json");
+    PathBuf::from(name)
+}
+
+/// How a stage's artifact stood when the run reached it.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Status {
+    /// Made now; there was none.
+    Made,
+    /// There, made with the same settings and inputs: reused.
+    Reused,
+    /// There, but not from these settings or inputs (the reason): made again.
+    Redone(String),
+}
+
+impl Status {
+    pub fn reused(&self) -> bool {
+        *self == Status::Reused
+    }
+}
+
+/// Whether `artifact` exists and was made as `expected` says.
+pub fn check(artifact: &Path, expected: &Record) -> Status {
+    if !artifact.exists() {
+        return Status::Made;
+    }
+    match read_json::<Record>(&record_file(artifact)) {
+        Ok(r) if r == *expected => Status::Reused,
+        Ok(r) => Status::Redone(expected.difference(&r)),
+        Err(_) => Status::Redone("it has no readable record of what made it".into()),
+    }
+}
+
+/// Runs a stage: reuses `artifact` if its record matches `expected`, else
+/// `make`s it (which writes the artifact) and then writes the record.
+pub fn ensure(
+    artifact: &Path,
+    expected: &Record,
+    make: impl FnOnce() -> Result<()>,
+) -> Result<Status> {
+    let status = check(artifact, expected);
+    if status.reused() {
+        return Ok(status);
+    }
+    make()?;
+    write_json(&record_file(artifact), expected)?;
+    Ok(status)
+}
+
+/// The id of an artifact's record, as the input of a later stage.
+pub fn id_of(artifact: &Path) -> Result<String> {
+    Ok(read_json::<Record>(&record_file(artifact))?.id())
+}
+
+/// The id of a small file by its bytes (a test suite).
+pub fn file_id(path: &Path) -> Result<String> {
+    let bytes = std::fs::read(path).map_err(|e| elast_sim::SimError::io(path, e))?;
+    Ok(hash_bytes(&bytes))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn records_are_reused_only_when_they_match() {
+        let dir = std::env::temp_dir().join(format!("elast-prov-{}", std::process::id()));
+        let artifact = dir.join("a.txt");
+        let quick = Record::new("collect", serde_json::json!({"quick": true}));
+        let full = Record::new("collect", serde_json::json!({"quick": false}));
+        let make = |text: &'static str| {
+            let a = artifact.clone();
+            move || crate::io::write_file(&a, text.as_bytes())
+        };
+        assert_eq!(ensure(&artifact, &quick, make("q")).unwrap(), Status::Made);
+        assert_eq!(
+            ensure(&artifact, &quick, make("x")).unwrap(),
+            Status::Reused
+        );
+        assert_eq!(std::fs::read(&artifact).unwrap(), b"q");
+        let Status::Redone(why) = ensure(&artifact, &full, make("f")).unwrap() else {
+            panic!("a full run reused the quick artifact");
+        };
+        assert!(why.contains("settings"), "{why}");
+        assert_eq!(std::fs::read(&artifact).unwrap(), b"f");
+        // An artifact without a record is not trusted.
+        std::fs::remove_file(record_file(&artifact)).unwrap();
+        assert!(matches!(check(&artifact, &full), Status::Redone(_)));
+        // Inputs are part of the identity.
+        let a = full.clone().input("data", "1");
+        let b = full.clone().input("data", "2");
+        assert_ne!(a.id(), b.id());
+        assert!(a.difference(&b).contains("data"));
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn hashes_are_stable() {
+        // FNV-1a's published test vector.
+        assert_eq!(hash_bytes(b"a"), "af63dc4c8601ec8c");
+    }
+}
