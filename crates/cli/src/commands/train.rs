@@ -34,10 +34,11 @@ pub struct Args {
     /// Encoder convolutions: fp32 or bf16.
     #[arg(long)]
     precision: Option<Precision>,
-    /// Draw every InfoNCE batch from one context (context envs): negatives
-    /// then share the positive's scene. Not in the paper; off by default.
+    /// Draw InfoNCE batches from all contexts, as the paper does, instead of
+    /// each batch from one context (the default, on context envs; README,
+    /// "Design choices").
     #[arg(long)]
-    context_batches: bool,
+    paper_batches: bool,
     /// libtorch threads (default: the cores).
     #[arg(long)]
     threads: Option<usize>,
@@ -76,8 +77,8 @@ pub fn run(a: &Args) -> Result<()> {
     if let Some(p) = a.precision {
         cfg.encoder.precision = p;
     }
-    if a.context_batches {
-        cfg.encoder.context_batches = true;
+    if a.paper_batches {
+        cfg.encoder.context_batches = false;
     }
     if a.threads.is_some() {
         cfg.threads = a.threads;

@@ -34,7 +34,10 @@ pub struct EncoderConfig {
     pub precision: Precision,
     /// Draw every InfoNCE batch from one context (context envs), so that no
     /// negative can be told from the positive by the scene alone. Not in the
-    /// paper (whose batches are drawn from all the data); off by default.
+    /// paper, whose batches are drawn from all the data (`false`); on in
+    /// both presets (README, "Design choices": planar-robot 0.00 -> 0.44,
+    /// block-param 0.59 -> 0.91). Configs written before it existed read as
+    /// `false`, which is how they were trained.
     #[serde(default)]
     pub context_batches: bool,
 }
@@ -157,7 +160,7 @@ impl TrainConfig {
                 stage: StageConfig::adam(30, 4, 128).capped(3000),
                 mse_weight: 1.0,
                 precision: Precision::Fp32,
-                context_batches: false,
+                context_batches: true,
             },
             // Still improving at 100 epochs on block-s (validation MSE
             // 0.075 -> 0.065 by 400); an epoch costs about 0.1 s.
