@@ -282,10 +282,18 @@ fn every_bad_input_is_a_clear_error_that_changes_nothing() {
             String::from_utf8_lossy(&out.stderr)
         );
         let after = snapshot(&dir);
+        // Nothing changed, removed, or added (no partial output, no
+        // temporary file left behind).
         let changed: Vec<_> = before
             .iter()
             .filter(|(p, bytes)| after.get(*p) != Some(bytes))
             .map(|(p, _)| p.display().to_string())
+            .chain(
+                after
+                    .keys()
+                    .filter(|p| !before.contains_key(*p))
+                    .map(|p| format!("new {}", p.display())),
+            )
             .collect();
         if out.status.code() != Some(1) || text.contains("panicked") || !text.contains(needle) {
             failures.push(format!(

@@ -218,6 +218,7 @@ pub fn load_cells(out: &Results) -> (Vec<CellResult>, Vec<Skipped>) {
                 for path in list(&suite)
                     .into_iter()
                     .filter(|p| p.extension().is_some_and(|e| e == "json"))
+                    .filter(|p| !provenance::is_record_file(p))
                 {
                     match read_json::<CellResult>(&path) {
                         Err(e) => skip(&path, e.to_string()),

@@ -88,11 +88,19 @@ pub fn hash_bytes(bytes: &[u8]) -> String {
     format!("{h:016x}")
 }
 
+/// What a record file's name adds to its artifact's.
+const RECORD_SUFFIX: &str = ".record.json";
+
 /// Where the record of `artifact` lives.
 pub fn record_file(artifact: &Path) -> PathBuf {
     let mut name = artifact.as_os_str().to_owned();
-    name.push(".record.json");
+    name.push(RECORD_SUFFIX);
     PathBuf::from(name)
+}
+
+/// Is `path` a record file (and not an artifact of its own)?
+pub fn is_record_file(path: &Path) -> bool {
+    path.to_string_lossy().ends_with(RECORD_SUFFIX)
 }
 
 /// How a stage's artifact stood when the run reached it.
@@ -117,8 +125,14 @@ pub fn check(artifact: &Path, expected: &Record) -> Status {
     if !artifact.exists() {
         return Status::Made;
     }
+    // Compared as written and read back, so that a number that JSON does
+    // not round-trip bit for bit cannot make a record never match.
+    let expected = serde_json::to_string(expected)
+        .ok()
+        .and_then(|t| serde_json::from_str::<Record>(&t).ok())
+        .unwrap_or_else(|| expected.clone());
     match read_json::<Record>(&record_file(artifact)) {
-        Ok(r) if r == *expected => Status::Reused,
+        Ok(r) if r == expected => Status::Reused,
         Ok(r) => Status::Redone(expected.difference(&r)),
         Err(_) => Status::Redone("it has no readable record of what made it".into()),
     }
@@ -134,6 +148,12 @@ pub fn ensure(
     let status = check(artifact, expected);
     if status.reused() {
         return Ok(status);
+    }
+    // The old record goes first: a run killed while `make` rewrites the
+    // artifact must not leave the new artifact under the old record.
+    let record = record_file(artifact);
+    if record.exists() {
+        std::fs::remove_file(&record).map_err(|e| elast_sim::SimError::io(&record, e))?;
     }
     make()?;
     write_json(&record_file(artifact), expected)?;

@@ -28,6 +28,13 @@ fn bad_and_misplaced_results_are_skipped_and_named() {
             .join("eval/block-asym")
     };
     write_json(&eval("seed0").join("random.json"), &cell("block-asym", 0)).unwrap();
+    // The cell's record of what made it is not a cell.
+    let record = elast_runner::provenance::record_file(&eval("seed0").join("random.json"));
+    write_json(
+        &record,
+        &elast_runner::provenance::Record::new("eval", serde_json::Value::Null),
+    )
+    .unwrap();
     // A backup copy of the run folder, a corrupt record, a misfiled one.
     write_json(
         &eval("seed0.bak").join("random.json"),

@@ -131,7 +131,10 @@ fn temp_owner(file_name: &str) -> Option<(&str, u32)> {
     let (nanos, n, pid, host) = (parts.next()?, parts.next()?, parts.next()?, parts.next()?);
     parts.next()?; // the target's own name
     let numeric = |s: &str| !s.is_empty() && s.bytes().all(|b| b.is_ascii_digit());
-    if !(numeric(nanos) && numeric(n)) {
+    // `hostname()` keeps letters, digits and '-' only.
+    let host_like =
+        !host.is_empty() && host.bytes().all(|b| b.is_ascii_alphanumeric() || b == b'-');
+    if !(numeric(nanos) && numeric(n) && host_like) {
         return None;
     }
     Some((host, pid.parse().ok()?))

@@ -265,7 +265,7 @@ impl BlockLayout {
 /// The param wall's `(height, centre_x, centre_y)` at the ends of its
 /// ranges: the largest walls and their extreme places.
 fn corners(p: &ParamWall) -> impl Iterator<Item = (f32, f32, f32)> + '_ {
-    (0..8).map(move |i| (p.height[1], p.center_x[i & 1], p.center_y[(i >> 1) & 1]))
+    (0..4).map(move |i| (p.height[1], p.center_x[i & 1], p.center_y[(i >> 1) & 1]))
 }
 
 #[cfg(test)]

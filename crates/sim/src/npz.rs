@@ -280,7 +280,8 @@ pub fn read_npz_arrays(
     wanted: Option<&[&str]>,
 ) -> Result<BTreeMap<String, NpyArray>, SimError> {
     let file = std::fs::File::open(path).map_err(|e| SimError::io(path, e))?;
-    read_npz_from(std::io::BufReader::new(file), path, wanted)
+    let len = file.metadata().map_err(|e| SimError::io(path, e))?.len();
+    read_npz_from(std::io::BufReader::new(file), len, path, wanted)
 }
 
 /// Deflate expands at most about 1032:1; an entry claiming more than this
@@ -289,6 +290,7 @@ const MAX_DEFLATE_RATIO: u64 = 1100;
 
 fn read_npz_from<R: Read + Seek>(
     reader: R,
+    file_len: u64,
     path: &Path,
     wanted: Option<&[&str]>,
 ) -> Result<BTreeMap<String, NpyArray>, SimError> {
@@ -310,6 +312,14 @@ fn read_npz_from<R: Read + Seek>(
             continue;
         }
         let (size, packed) = (entry.size(), entry.compressed_size());
+        if packed > file_len {
+            return Err(SimError::file(
+                path,
+                format!(
+                    "entry '{name}' declares {packed} compressed bytes in a file of {file_len}: not a real archive"
+                ),
+            ));
+        }
         let most = packed
             .saturating_mul(MAX_DEFLATE_RATIO)
             .saturating_add(1024);

@@ -88,11 +88,27 @@ fn first_contact(p: [f32; 2], d: [f32; 2], half: f32, obstacles: &[Aabb]) -> Opt
         if outside || t >= 1.0 || exit[0].min(exit[1]) <= t {
             continue;
         }
-        let stopped = |k: usize| (enter[k] == first).then_some(rest[k]);
-        let contact = Contact {
-            t,
-            rest: [stopped(0), stopped(1)],
+        let stopped = if first >= 0.0 {
+            [0, 1].map(|k| (enter[k] == first).then_some(rest[k]))
+        } else {
+            // Already inside the detection band (rounding, or a start drawn
+            // closer than SKIN / 2): only the face it is that close to can
+            // stop it, and only if it moves into that face. Anything else
+            // (moving away, sliding along) passes this box.
+            [0, 1].map(|k| {
+                let (lo, hi) = (b.min[k] - reach, b.max[k] + reach);
+                let near = if d[k] > 0.0 {
+                    p[k] - lo <= SKIN
+                } else {
+                    d[k] < 0.0 && hi - p[k] <= SKIN
+                };
+                near.then_some(rest[k])
+            })
         };
+        if stopped == [None, None] {
+            continue;
+        }
+        let contact = Contact { t, rest: stopped };
         best = match best {
             Some(c) if c.t < t => Some(c),
             // Two faces met at once (an inner corner): stop on both.
@@ -128,6 +144,26 @@ mod tests {
         // Resting on the wall, tangential motion is free.
         let q = slide(p, [0.0, 0.1], 0.08, &[WALL]);
         assert_eq!(q, [p[0], p[1] + 0.1]);
+    }
+
+    #[test]
+    fn a_square_closer_than_the_skin_neither_jumps_nor_passes_through() {
+        let wall = Aabb {
+            min: [0.5, -0.5],
+            max: [0.6, 0.5],
+        };
+        // 0.0002 off the wall's left face, inside the detection band.
+        let p = [0.5 - 0.08 - 0.0002, 0.0];
+        // Sliding along: free, no jump to the wall's end.
+        assert_eq!(slide(p, [0.0, 0.1], 0.08, &[wall]), [p[0], 0.1]);
+        // Away: free, not through the wall.
+        assert_eq!(slide(p, [-0.1, 0.0], 0.08, &[wall]), [p[0] - 0.1, 0.0]);
+        // Into it: held at the skin.
+        let q = slide(p, [0.1, 0.0], 0.08, &[wall]);
+        assert!(
+            (q[0] - (0.5 - 0.08 - SKIN)).abs() < 1e-6 && q[1] == 0.0,
+            "{q:?}"
+        );
     }
 
     #[test]
