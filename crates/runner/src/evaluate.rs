@@ -35,6 +35,24 @@ pub struct CellSpec<'a> {
     pub layout: Option<&'a Path>,
 }
 
+/// The error unless `bytes`, the checkpoint of `method` read from `path`,
+/// is an elast checkpoint trained on `env`: a model trained on another world
+/// would run, and mean nothing.
+pub fn check_trained_on(method: Method, path: &Path, bytes: &[u8], env: &str) -> Result<()> {
+    let trained = elast_learn::trained_env(bytes).map_err(|e| RunError::Load {
+        method,
+        path: path.to_path_buf(),
+        source: Box::new(e.into()),
+    })?;
+    if trained != env {
+        return Err(RunError::Invalid(format!(
+            "{}: the {method} model was trained on {trained}, not on {env} (the suite's env)",
+            path.display()
+        )));
+    }
+    Ok(())
+}
+
 /// Evaluates a cell, episodes in parallel. Results do not depend on the
 /// thread count: every episode's randomness comes from its case and the
 /// run seed.
@@ -52,20 +70,8 @@ pub fn evaluate(cell: &CellSpec, done: &(dyn Fn(usize) + Sync)) -> Result<CellRe
         (true, None) => return Err(RunError::MissingModel { method }),
         (false, _) => None,
     };
-    // A model trained on another world would run, and mean nothing.
     if let (Some(b), Some(path)) = (bytes.as_deref(), model) {
-        let load_error = |e: elast_learn::LearnError| RunError::Load {
-            method,
-            path: path.to_path_buf(),
-            source: Box::new(e.into()),
-        };
-        let trained = elast_learn::trained_env(b).map_err(load_error)?;
-        if trained != env {
-            return Err(RunError::Invalid(format!(
-                "{}: the {method} model was trained on {trained}, not on {env} (the suite's env)",
-                path.display()
-            )));
-        }
+        check_trained_on(method, path, b, env)?;
     }
     // Fail here, with the typed error, if the agent or the env cannot be
     // built at all; the workers then build their own.

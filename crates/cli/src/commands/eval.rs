@@ -3,8 +3,9 @@
 
 use std::path::PathBuf;
 
-use anyhow::{Result, bail};
+use anyhow::{Context, Result, bail};
 
+use elast_runner::evaluate::check_trained_on;
 use elast_runner::io::write_json;
 use elast_runner::layout::suite_file;
 use elast_runner::suites::{Generate, SuiteId, load_or_generate, suites_of};
@@ -64,6 +65,11 @@ pub fn run(a: &Args) -> Result<()> {
             m.display(),
             a.method
         );
+    }
+    // Refuse a bad or foreign checkpoint before any suite is generated.
+    if let Some(m) = model.as_ref() {
+        let bytes = std::fs::read(m).with_context(|| m.display().to_string())?;
+        check_trained_on(a.method, m, &bytes, &a.env)?;
     }
     for id in ids {
         // A suite file that is there needs only the cases asked for; a new
