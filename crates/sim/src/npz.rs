@@ -298,8 +298,9 @@ fn read_npz_from<R: Read + Seek>(
         .map_err(|e| SimError::file(path, format!("not a readable .npz archive ({e})")))?;
     let key_of = |name: &str| name.strip_suffix(".npy").unwrap_or(name).to_string();
     let is_wanted = |key: &str| wanted.is_none_or(|w| w.contains(&key));
-    // First pass: the declared sizes of the entries to decode, checked.
+    // First pass: the entries to decode, their declared sizes checked.
     let mut total = 0u64;
+    let mut chosen = Vec::new();
     for i in 0..zip.len() {
         let entry = zip
             .by_index_raw(i)
@@ -332,22 +333,16 @@ fn read_npz_from<R: Read + Seek>(
             ));
         }
         total = total.saturating_add(size);
+        chosen.push((i, name));
     }
     crate::limits::check_fits(&format!("reading {}", path.display()), Some(total))
         .map_err(|e| SimError::file(path, e.to_string()))?;
     let mut out = BTreeMap::new();
-    for i in 0..zip.len() {
+    for (i, name) in chosen {
         let entry = zip
             .by_index(i)
             .map_err(|e| SimError::file(path, format!("entry {i}: {e}")))?;
-        let name = entry
-            .name()
-            .map_err(|e| SimError::file(path, format!("entry {i}: {e}")))?
-            .to_string();
         let key = key_of(&name);
-        if !is_wanted(&key) {
-            continue;
-        }
         let size = entry.size();
         let mut bytes = Vec::with_capacity(usize::try_from(size).unwrap_or(0));
         // One byte past the declared size tells a lying header.
