@@ -37,6 +37,14 @@ pub struct ElastAgent<E, M, P> {
     /// `None`: `n_iter`, like every query. Not in the paper; far goals need
     /// deeper trees than 5000 iterations grow on learned latents (README).
     pub unsolved_iterations: Option<usize>,
+    /// Stretch the policy's action to the action bound (its largest
+    /// component at +-1, direction kept) while the subgoal is farther than
+    /// the reach radius. Off by default, as in the paper: the policy
+    /// regresses on a random walk's actions and moves at about half the
+    /// speed the env allows; stretched, planar-robot successes take 41.6
+    /// steps instead of 57.7, at the same success rate (README, "Design
+    /// choices").
+    pub full_speed: bool,
     name: String,
     /// The planners of this episode, set up once in `begin` (OMPL style)
     /// and reseeded per query: the regular one, and the deeper one used
@@ -64,6 +72,7 @@ impl<E: Encoder, M: LatentModel, P: TargetPolicy> ElastAgent<E, M, P> {
             reach_radius: None,
             keep_exact_plan: true,
             unsolved_iterations: None,
+            full_speed: false,
             name: "elast".into(),
             planners: None,
             goal: Vec::new(),
@@ -80,8 +89,18 @@ impl<E: Encoder, M: LatentModel, P: TargetPolicy> ElastAgent<E, M, P> {
         self
     }
 
+    /// Whether the plan being followed reached the goal region (false
+    /// before the first query and while only approximate plans are held).
+    pub fn holds_exact_plan(&self) -> bool {
+        self.path_exact
+    }
+
+    fn reach(&self) -> f32 {
+        self.reach_radius.unwrap_or(self.model.thresholds().r_neigh)
+    }
+
     fn subgoal(&mut self, z: &[f32]) -> Vec<f32> {
-        let reach = self.reach_radius.unwrap_or(self.model.thresholds().r_neigh);
+        let reach = self.reach();
         subgoal(&self.path, &mut self.cursor, z, reach, &self.goal)
     }
 }
@@ -131,13 +150,27 @@ impl<E: Encoder, M: LatentModel, P: TargetPolicy> Agent for ElastAgent<E, M, P> 
         }
         self.since_plan += 1;
         let target = self.subgoal(&z);
-        let action = self.policy.act(&z, &target)?;
+        let mut action = self.policy.act(&z, &target)?;
+        if self.full_speed && elast_plan::dist(&z, &target) > self.reach() {
+            stretch_to_bound(&mut action);
+        }
         Ok(Decision {
             action,
             planning_seconds,
             plan: Some(self.path.clone()),
             latent: Some(z),
         })
+    }
+}
+
+/// Scales `action` so that its largest component is at the bound 1 (a zero
+/// action stays zero).
+pub fn stretch_to_bound(action: &mut [f32]) {
+    let peak = action.iter().fold(0.0f32, |m, a| m.max(a.abs()));
+    if peak > 1e-6 {
+        for a in action.iter_mut() {
+            *a = (*a / peak).clamp(-1.0, 1.0);
+        }
     }
 }
 
@@ -173,5 +206,25 @@ impl Planners {
             termination,
             deep,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::stretch_to_bound;
+
+    #[test]
+    fn stretching_keeps_the_direction_and_reaches_the_bound() {
+        let mut a = vec![0.2, -0.5];
+        stretch_to_bound(&mut a);
+        assert_eq!(a, vec![0.4, -1.0]);
+        // Already at the bound: unchanged.
+        let mut b = vec![1.0, 0.3];
+        stretch_to_bound(&mut b);
+        assert_eq!(b, vec![1.0, 0.3]);
+        // No direction: no motion.
+        let mut z = vec![0.0, 0.0];
+        stretch_to_bound(&mut z);
+        assert_eq!(z, vec![0.0, 0.0]);
     }
 }

@@ -37,6 +37,9 @@ pub struct PathFollowerAgent<E, P> {
     pub path: Vec<Vec<f32>>,
     /// A node closer than this to the current latent counts as reached.
     pub reach: f32,
+    /// Stretch actions to the action bound, as ELAST-MPC does with
+    /// `ElastAgent::full_speed`.
+    pub full_speed: bool,
     goal: Vec<f32>,
     cursor: usize,
 }
@@ -48,6 +51,7 @@ impl<E: Encoder, P: TargetPolicy> PathFollowerAgent<E, P> {
             policy,
             path: Vec::new(),
             reach,
+            full_speed: false,
             goal: Vec::new(),
             cursor: 0,
         }
@@ -67,7 +71,10 @@ impl<E: Encoder, P: TargetPolicy> Agent for PathFollowerAgent<E, P> {
     fn act(&mut self, obs: &Observation) -> Result<Decision, AgentError> {
         let z = self.encoder.encode(obs.image, 1)?;
         let target = subgoal(&self.path, &mut self.cursor, &z, self.reach, &self.goal);
-        let action = self.policy.act(&z, &target)?;
+        let mut action = self.policy.act(&z, &target)?;
+        if self.full_speed && dist(&z, &target) > self.reach {
+            super::elast::stretch_to_bound(&mut action);
+        }
         Ok(Decision {
             action,
             plan: Some(self.path.clone()),

@@ -1,0 +1,353 @@
+//! Where ELAST-MPC episodes fail, case by case: the planner (no exact plan),
+//! the local policy (slow or blocked actions) or the route (the wrong way
+//! round). For each case it runs ELAST on the learned model and the true-state
+//! oracle, and prints per episode: success, steps (ELAST / oracle / witness),
+//! the share of decisions holding an exact plan, mean |a| and the share of
+//! saturated action components (ELAST / oracle), the share of blocked steps,
+//! whether the net base motion had the witness's sign (planar-robot), and the
+//! closest approach to the goal.
+//!
+//! `cargo run --release -p elast-runner --example episode_anatomy -- ENV
+//! MODEL SUITE [N] [--train-contexts DATA] [--full-speed] [--no-keep] [--deep K]`
+//! (`--full-speed`: actions stretched to the bound, `ElastAgent::full_speed`;
+//! `--no-keep`: follow every replan; `--deep K`: K x `n_iter` iterations
+//! while no exact plan is held). Also a per-case witness-following
+//! column (the policy on the encoded witness route, no planner), and
+//! `... ENV MODEL --limit-probe [N]`: the elbow's joint limit in the latent
+//! space (planar-robot).
+//!
+//! With `--train-contexts DATA`, each case's context is replaced by one of
+//! the dataset's training contexts (start and goal kept; cases whose start
+//! or goal collide there are skipped): success there and not on new contexts
+//! is a generalisation failure.
+
+use std::path::PathBuf;
+
+use rayon::prelude::*;
+
+use elast_control::{Agent, EpisodeStart, Observation};
+use elast_runner::evaluate::episode_seed;
+use elast_runner::method::{Method, elast};
+use elast_sim::testcases::{TestCase, TestSuite};
+use elast_sim::{DEFAULT_RESOLUTION, Env, make_env};
+
+#[derive(Default, Clone)]
+struct Anatomy {
+    success: bool,
+    steps: usize,
+    exact_share: f32,
+    mean_abs_a: f32,
+    saturated: f32,
+    blocked: f32,
+    base_sum: f32,
+    closest: f32,
+    /// Share of steps with the elbow at its joint limit (planar-robot).
+    at_limit: f32,
+}
+
+fn run<A: Agent + ?Sized>(
+    env: &mut dyn Env,
+    agent: &mut A,
+    case: &TestCase,
+    seed: u64,
+    exact: impl Fn(&A) -> Option<bool>,
+) -> Anatomy {
+    let d = &case.draft;
+    let start = EpisodeStart::prepare(env, case).expect("prepare");
+    let name = env.name().to_string();
+    agent
+        .begin(&start.setup(&name, env, case, seed))
+        .expect("begin");
+    let res = env.resolution();
+    let mut image = vec![0u8; res * res * 3];
+    let mut state = env.state();
+    let mut a = Anatomy {
+        closest: env.distance(&state, &d.goal),
+        ..Anatomy::default()
+    };
+    let (mut n_exact, mut n_comp) = (0usize, 0usize);
+    let (mut abs, mut sat, mut blocked) = (0.0f32, 0usize, 0usize);
+    let verbose: Option<usize> = std::env::var("VERBOSE").ok().and_then(|v| v.parse().ok());
+    let mut goal_latent: Option<Vec<f32>> = None;
+    while a.steps < env.max_steps() && !env.is_success(&state, &d.goal) {
+        env.render(&mut image).expect("render");
+        let dec = agent
+            .act(&Observation {
+                image: &image,
+                state: &state,
+                step: a.steps,
+            })
+            .expect("act");
+        if exact(agent) == Some(true) {
+            n_exact += 1;
+        }
+        for x in &dec.action {
+            let c = x.clamp(-1.0, 1.0);
+            abs += c.abs();
+            sat += usize::from(c.abs() > 0.95);
+            n_comp += 1;
+        }
+        a.base_sum += dec.action[0].clamp(-1.0, 1.0);
+        if verbose == Some(case.id) {
+            let zg = goal_latent.get_or_insert_with(|| {
+                dec.plan
+                    .as_ref()
+                    .and_then(|p| p.last().cloned())
+                    .unwrap_or_default()
+            });
+            let z = dec.latent.clone().unwrap_or_default();
+            let plan = dec.plan.as_ref().map_or(0, Vec::len);
+            eprintln!(
+                "step {:2} q [{:+.2} {:+.2}] goal [{:+.2} {:+.2}] a [{:+.2} {:+.2}] exact {:?} plan {plan:3} |z-plan_end| {:.2} end->now {:.2}",
+                a.steps,
+                state[0],
+                state[1],
+                d.goal[0],
+                d.goal[1],
+                dec.action[0],
+                dec.action[1],
+                exact(agent),
+                dec.plan
+                    .as_ref()
+                    .and_then(|p| p.last())
+                    .map_or(-1.0, |e| elast_plan::dist(e, &z)),
+                elast_plan::dist(zg, &z),
+            );
+        }
+        let info = env.step(&dec.action).expect("step");
+        blocked += usize::from(info.blocked);
+        state = env.state();
+        a.closest = a.closest.min(env.distance(&state, &d.goal));
+        if env.name() == "planar-robot" && state[1].abs() > 2.59 {
+            a.at_limit += 1.0;
+        }
+        a.steps += 1;
+    }
+    let steps = a.steps.max(1) as f32;
+    a.success = env.is_success(&state, &d.goal);
+    a.exact_share = n_exact as f32 / steps;
+    a.mean_abs_a = abs / n_comp.max(1) as f32;
+    a.saturated = sat as f32 / n_comp.max(1) as f32;
+    a.blocked = blocked as f32 / steps;
+    a.at_limit /= steps;
+    a
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    if args.len() < 4 {
+        eprintln!(
+            "usage: episode_anatomy ENV MODEL SUITE [N] [--train-contexts DATA] [--full-speed] [--no-keep] [--deep K]"
+        );
+        std::process::exit(2);
+    }
+    let env_name = args[1].clone();
+    let bytes = std::fs::read(&args[2]).expect("read model");
+    if args[3] == "--limit-probe" {
+        limit_probe(
+            &bytes,
+            args.get(4).and_then(|s| s.parse().ok()).unwrap_or(50),
+        );
+        return;
+    }
+    let mut suite = TestSuite::load(&PathBuf::from(&args[3])).expect("load suite");
+    let n = args
+        .get(4)
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(suite.cases.len());
+    suite.cases.truncate(n);
+    if let Some(i) = args.iter().position(|a| a == "--train-contexts") {
+        let data = elast_sim::dataset::Dataset::load(&PathBuf::from(&args[i + 1])).expect("data");
+        let ctx_dim = data.meta.context_dim;
+        let contexts: Vec<Vec<f32>> = data.contexts.chunks(ctx_dim).map(<[f32]>::to_vec).collect();
+        let mut env = make_env(&env_name, None, DEFAULT_RESOLUTION).expect("env");
+        let mut kept = Vec::new();
+        for (k, mut case) in suite.cases.into_iter().enumerate() {
+            let c = &contexts[k % contexts.len()];
+            assert_eq!(c.len(), ctx_dim);
+            env.set_context(c).expect("context");
+            let free = |env: &mut Box<dyn Env>, s: &[f32]| {
+                env.set_state(s).is_ok() && env.reachable(s, s, 1e-3)
+            };
+            if free(&mut env, &case.draft.start) && free(&mut env, &case.draft.goal) {
+                case.draft.context = c.clone();
+                kept.push(case);
+            }
+        }
+        eprintln!("{} cases on training contexts", kept.len());
+        suite.cases = kept;
+    }
+    let full_speed = args.iter().any(|a| a == "--full-speed");
+    let no_keep = args.iter().any(|a| a == "--no-keep");
+    let deep: Option<usize> = args
+        .iter()
+        .position(|a| a == "--deep")
+        .and_then(|i| args.get(i + 1))
+        .and_then(|s| s.parse().ok());
+    tch::set_num_threads(1);
+    let rows: Vec<(usize, usize, Anatomy, Anatomy, bool)> = suite
+        .cases
+        .par_iter()
+        .map(|case| {
+            let mut world = make_env(&env_name, None, DEFAULT_RESOLUTION).expect("env");
+            let seed = episode_seed(0, case.id);
+            let mut agent = elast::agent(elast::shared(&bytes).expect("model"), &env_name);
+            agent.full_speed = full_speed;
+            agent.keep_exact_plan = !no_keep;
+            if let Some(k) = deep {
+                agent.unsolved_iterations = Some(k * agent.planner.n_iter);
+            }
+            let e = run(world.as_mut(), &mut agent, case, seed, |a| {
+                Some(a.holds_exact_plan())
+            });
+            let w = follow_witness(world.as_mut(), &bytes, case, seed, full_speed);
+            let mut oracle = Method::Oracle.agent(&env_name, None, None).expect("oracle");
+            let o = run(world.as_mut(), oracle.as_mut(), case, seed, |_| None);
+            (case.id, case.witness_steps, e, o, w)
+        })
+        .collect();
+    println!(
+        "case ok follow steps(e/o/w) exact  |a|(e/o)  sat(e/o)  blocked(e/o) base(e/w) closest at-limit"
+    );
+    let mut sum = [0.0f32; 8];
+    let mut split = [[0usize; 2]; 2];
+    for (id, w, e, o, followed) in &rows {
+        split[usize::from(e.success)][usize::from(*followed)] += 1;
+        let case = suite.cases.iter().find(|c| c.id == *id).expect("case");
+        let wbase: f32 = case.draft.witness.iter().map(|a| a[0]).sum();
+        println!(
+            "{id:4} {} {} {:3}/{:3}/{w:3}  {:.2}  {:.2}/{:.2}  {:.2}/{:.2}  {:.2}/{:.2}  {:+6.1}/{:+6.1} {:.2} {:.2}",
+            u8::from(e.success),
+            u8::from(*followed),
+            e.steps,
+            o.steps,
+            e.exact_share,
+            e.mean_abs_a,
+            o.mean_abs_a,
+            e.saturated,
+            o.saturated,
+            e.blocked,
+            o.blocked,
+            e.base_sum,
+            wbase,
+            e.closest,
+            e.at_limit
+        );
+        for (s, v) in sum.iter_mut().zip([
+            f32::from(u8::from(e.success)),
+            e.exact_share,
+            e.mean_abs_a,
+            o.mean_abs_a,
+            e.saturated,
+            o.saturated,
+            e.blocked,
+            f32::from(u8::from(e.base_sum.signum() == wbase.signum())),
+        ]) {
+            *s += v;
+        }
+    }
+    let k = rows.len().max(1) as f32;
+    println!(
+        "ELAST x witness following: both {} / ELAST only {} / following only {} / neither {}",
+        split[1][1], split[1][0], split[0][1], split[0][0]
+    );
+    println!(
+        "mean: success {:.2} exact {:.2} |a| {:.2}/{:.2} saturated {:.2}/{:.2} blocked {:.2} base-sign-as-witness {:.2}",
+        sum[0] / k,
+        sum[1] / k,
+        sum[2] / k,
+        sum[3] / k,
+        sum[4] / k,
+        sum[5] / k,
+        sum[6] / k,
+        sum[7] / k
+    );
+}
+
+/// Whether the local policy, handed the encoded states of the case's
+/// witness route as its path, reaches the goal (the planner left out).
+fn follow_witness(
+    env: &mut dyn Env,
+    bytes: &[u8],
+    case: &TestCase,
+    seed: u64,
+    full_speed: bool,
+) -> bool {
+    use elast_control::Encoder;
+    use elast_plan::LatentModel;
+    let shared = elast::shared(bytes).expect("model");
+    let start = EpisodeStart::prepare(env, case).expect("prepare");
+    let mut encoder = shared.clone();
+    encoder.set_scene(&start.scene).expect("scene");
+    let res = env.resolution();
+    let mut image = vec![0u8; res * res * 3];
+    let mut path = Vec::new();
+    let d = &case.draft;
+    env.render(&mut image).expect("render");
+    path.push(encoder.encode(&image, 1).expect("encode"));
+    for a in d.witness.iter().take(case.witness_steps) {
+        env.step(a).expect("step");
+        env.render(&mut image).expect("render");
+        path.push(encoder.encode(&image, 1).expect("encode"));
+    }
+    let reach = shared.thresholds().r_neigh;
+    let mut agent = elast_control::agents::PathFollowerAgent::new(shared.clone(), shared, reach);
+    agent.full_speed = full_speed;
+    agent.path = path;
+    let _ = run(env, &mut agent, case, seed, |_| None);
+    env.is_success(&env.state(), &d.goal)
+}
+
+/// The elbow's joint limit in the learned latent space: for `n` random
+/// contexts and base angles, the latent distance between the arm folded to
+/// -2.55 and to +2.55 (a pair the arm can only join by unfolding through 0,
+/// about 43 steps), in units of `r_neigh`, and the density's verdict on that
+/// pair against `tau_t`; beside them one real 0.12 rad elbow step.
+#[allow(dead_code)]
+pub fn limit_probe(model_bytes: &[u8], n: usize) {
+    use elast_plan::LatentModel;
+    use rand::SeedableRng;
+    let mut m = elast_learn::LearnedModel::from_bytes(model_bytes).expect("model");
+    let th = m.thresholds();
+    let mut env = make_env("planar-robot", None, DEFAULT_RESOLUTION).expect("env");
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+    let res = env.resolution();
+    let mut scene = vec![0u8; res * res * 3];
+    let mut img = vec![0u8; res * res * 3];
+    let (mut far_pass, mut step_pass, mut tried) = (0, 0, 0);
+    let (mut far_d, mut step_d) = (0.0f32, 0.0f32);
+    while tried < n {
+        env.sample_context(&mut rng);
+        env.reset(&mut rng);
+        let q1: f32 = env.state()[0];
+        let states = [[q1, -2.55], [q1, 2.55], [q1, -2.43]];
+        let mut zs = Vec::new();
+        for s in &states {
+            if env.set_state(s).is_err() || !env.reachable(s, s, 1e-3) {
+                break;
+            }
+            env.render(&mut img).expect("render");
+            zs.push(img.clone());
+        }
+        if zs.len() < 3 {
+            continue;
+        }
+        tried += 1;
+        env.render_scene(&mut scene).expect("scene");
+        m.set_scene(&scene).expect("scene");
+        let z: Vec<Vec<f32>> = zs.iter().map(|i| m.encode(i).expect("encode")).collect();
+        let mut psi = [0.0f32; 1];
+        m.log_density(&z[0], &z[1], &mut psi).expect("density");
+        far_pass += usize::from(psi[0] >= th.tau_t);
+        far_d += elast_plan::dist(&z[0], &z[1]) / th.r_neigh;
+        m.log_density(&z[0], &z[2], &mut psi).expect("density");
+        step_pass += usize::from(psi[0] >= th.tau_t);
+        step_d += elast_plan::dist(&z[0], &z[2]) / th.r_neigh;
+    }
+    let k = n as f32;
+    println!(
+        "limit probe over {n} contexts: folded -2.55 vs +2.55: {:.2} r_neigh apart, density passes {far_pass}/{n}; one real step (-2.55 -> -2.43): {:.2} r_neigh, passes {step_pass}/{n}",
+        far_d / k,
+        step_d / k
+    );
+}
