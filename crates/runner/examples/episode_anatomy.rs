@@ -14,7 +14,8 @@
 //! while no exact plan is held). Also a per-case witness-following
 //! column (the policy on the encoded witness route, no planner), and
 //! `... ENV MODEL --limit-probe [N]`: the elbow's joint limit in the latent
-//! space (planar-robot).
+//! space (planar-robot); `... ENV MODEL --blocked-probe [N]`: the ensemble
+//! on N steps the world blocks, beside free ones.
 //!
 //! With `--train-contexts DATA`, each case's context is replaced by one of
 //! the dataset's training contexts (start and goal kept; cases whose start
@@ -143,6 +144,14 @@ fn main() {
     }
     let env_name = args[1].clone();
     let bytes = std::fs::read(&args[2]).expect("read model");
+    if args[3] == "--blocked-probe" {
+        blocked_probe(
+            &env_name,
+            &bytes,
+            args.get(4).and_then(|s| s.parse().ok()).unwrap_or(300),
+        );
+        return;
+    }
     if args[3] == "--limit-probe" {
         limit_probe(
             &bytes,
@@ -350,4 +359,67 @@ pub fn limit_probe(model_bytes: &[u8], n: usize) {
         far_d / k,
         step_d / k
     );
+}
+
+/// Does the learned model know what blocks a move? On random contexts,
+/// walks of saturated random actions; for steps the simulator blocks (a
+/// wall, the obstacle, the joint limit cut the motion) and for free steps:
+/// the true latent step, the ensemble's predicted step and its error (in
+/// `r_neigh`), and the share of predictions the planner would admit
+/// (density >= `tau_t` and uncertainty <= `tau_e`). A model that predicts a
+/// full step where the world blocks it lets the tree through the obstacle.
+#[allow(dead_code)]
+pub fn blocked_probe(env_name: &str, model_bytes: &[u8], n: usize) {
+    use elast_plan::LatentModel;
+    use rand::{RngExt, SeedableRng};
+    let mut m = elast_learn::LearnedModel::from_bytes(model_bytes).expect("model");
+    let th = m.thresholds();
+    let mut env = make_env(env_name, None, DEFAULT_RESOLUTION).expect("env");
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+    let res = env.resolution();
+    let (mut scene, mut img) = (vec![0u8; res * res * 3], vec![0u8; res * res * 3]);
+    // [count, true step, predicted step, error, admitted] for blocked, free.
+    let mut acc = [[0.0f64; 5]; 2];
+    let dim = env.action_dim();
+    while acc[0][0] < n as f64 {
+        env.sample_context(&mut rng);
+        env.reset(&mut rng);
+        env.render_scene(&mut scene).expect("scene");
+        m.set_scene(&scene).expect("scene");
+        for _ in 0..40 {
+            let a: Vec<f32> = (0..dim)
+                .map(|_| if rng.random::<bool>() { 1.0 } else { -1.0 })
+                .collect();
+            env.render(&mut img).expect("render");
+            let z = m.encode(&img).expect("encode");
+            let info = env.step(&a).expect("step");
+            env.render(&mut img).expect("render");
+            let z_next = m.encode(&img).expect("encode");
+            let k = usize::from(!info.blocked);
+            if k == 1 && acc[1][0] >= acc[0][0].max(1.0) {
+                continue;
+            }
+            let (mut pred, mut unc, mut psi) = (vec![0.0; z.len()], [0.0f32], [0.0f32]);
+            m.expand(&z, &a, &mut pred, &mut unc).expect("expand");
+            m.log_density(&z, &pred, &mut psi).expect("density");
+            let r = f64::from(th.r_neigh);
+            let row = &mut acc[k];
+            row[0] += 1.0;
+            row[1] += f64::from(elast_plan::dist(&z, &z_next)) / r;
+            row[2] += f64::from(elast_plan::dist(&z, &pred)) / r;
+            row[3] += f64::from(elast_plan::dist(&z_next, &pred)) / r;
+            row[4] += f64::from(u8::from(psi[0] >= th.tau_t && unc[0] <= th.tau_e));
+        }
+    }
+    for (name, row) in ["blocked", "free"].iter().zip(acc) {
+        let c = row[0].max(1.0);
+        println!(
+            "{name:8} steps {:5}: true step {:.2} r_neigh, predicted {:.2}, error {:.2}, admitted {:.2}",
+            row[0],
+            row[1] / c,
+            row[2] / c,
+            row[3] / c,
+            row[4] / c
+        );
+    }
 }
