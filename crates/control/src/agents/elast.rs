@@ -4,7 +4,7 @@ use std::time::Instant;
 
 use elast_plan::{LatentModel, Planner, PlannerConfig, Termination};
 
-use super::path_follower::subgoal;
+use super::path_follower::{act_toward, subgoal};
 
 use crate::agent::{
     Agent, AgentError, Decision, Encoder, EpisodeSetup, Observation, TargetPolicy, encode_goal,
@@ -150,27 +150,14 @@ impl<E: Encoder, M: LatentModel, P: TargetPolicy> Agent for ElastAgent<E, M, P> 
         }
         self.since_plan += 1;
         let target = self.subgoal(&z);
-        let mut action = self.policy.act(&z, &target)?;
-        if self.full_speed && elast_plan::dist(&z, &target) > self.reach() {
-            stretch_to_bound(&mut action);
-        }
+        let reach = self.reach();
+        let action = act_toward(&mut self.policy, &z, &target, reach, self.full_speed)?;
         Ok(Decision {
             action,
             planning_seconds,
             plan: Some(self.path.clone()),
             latent: Some(z),
         })
-    }
-}
-
-/// Scales `action` so that its largest component is at the bound 1 (a zero
-/// action stays zero).
-pub fn stretch_to_bound(action: &mut [f32]) {
-    let peak = action.iter().fold(0.0f32, |m, a| m.max(a.abs()));
-    if peak > 1e-6 {
-        for a in action.iter_mut() {
-            *a = (*a / peak).clamp(-1.0, 1.0);
-        }
     }
 }
 
@@ -206,25 +193,5 @@ impl Planners {
             termination,
             deep,
         })
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::stretch_to_bound;
-
-    #[test]
-    fn stretching_keeps_the_direction_and_reaches_the_bound() {
-        let mut a = vec![0.2, -0.5];
-        stretch_to_bound(&mut a);
-        assert_eq!(a, vec![0.4, -1.0]);
-        // Already at the bound: unchanged.
-        let mut b = vec![1.0, 0.3];
-        stretch_to_bound(&mut b);
-        assert_eq!(b, vec![1.0, 0.3]);
-        // No direction: no motion.
-        let mut z = vec![0.0, 0.0];
-        stretch_to_bound(&mut z);
-        assert_eq!(z, vec![0.0, 0.0]);
     }
 }

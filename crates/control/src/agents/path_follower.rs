@@ -28,6 +28,33 @@ pub fn subgoal(
     path.get(*cursor).cloned().unwrap_or_else(|| goal.to_vec())
 }
 
+/// The policy's action from `z` toward `target`; with `full_speed`, stretched
+/// to the action bound while the target is beyond `reach`.
+pub fn act_toward<P: TargetPolicy>(
+    policy: &mut P,
+    z: &[f32],
+    target: &[f32],
+    reach: f32,
+    full_speed: bool,
+) -> Result<Vec<f32>, AgentError> {
+    let mut action = policy.act(z, target)?;
+    if full_speed && dist(z, target) > reach {
+        stretch_to_bound(&mut action);
+    }
+    Ok(action)
+}
+
+/// Scales `action` so that its largest component is at the bound 1 (a zero
+/// action stays zero).
+pub fn stretch_to_bound(action: &mut [f32]) {
+    let peak = action.iter().fold(0.0f32, |m, a| m.max(a.abs()));
+    if peak > 1e-6 {
+        for a in action.iter_mut() {
+            *a = (*a / peak).clamp(-1.0, 1.0);
+        }
+    }
+}
+
 /// Follows [`PathFollowerAgent::path`] (set before each episode; its first
 /// node is the start) with the policy.
 pub struct PathFollowerAgent<E, P> {
@@ -71,10 +98,7 @@ impl<E: Encoder, P: TargetPolicy> Agent for PathFollowerAgent<E, P> {
     fn act(&mut self, obs: &Observation) -> Result<Decision, AgentError> {
         let z = self.encoder.encode(obs.image, 1)?;
         let target = subgoal(&self.path, &mut self.cursor, &z, self.reach, &self.goal);
-        let mut action = self.policy.act(&z, &target)?;
-        if self.full_speed && dist(&z, &target) > self.reach {
-            super::elast::stretch_to_bound(&mut action);
-        }
+        let action = act_toward(&mut self.policy, &z, &target, self.reach, self.full_speed)?;
         Ok(Decision {
             action,
             plan: Some(self.path.clone()),
@@ -86,7 +110,7 @@ impl<E: Encoder, P: TargetPolicy> Agent for PathFollowerAgent<E, P> {
 
 #[cfg(test)]
 mod tests {
-    use super::subgoal;
+    use super::{stretch_to_bound, subgoal};
 
     #[test]
     fn subgoals_advance_along_the_path_and_end_at_the_goal() {
@@ -110,5 +134,20 @@ mod tests {
             subgoal(std::slice::from_ref(&z), &mut cursor, &z, 0.5, &[1.3]),
             vec![1.3]
         );
+    }
+
+    #[test]
+    fn stretching_keeps_the_direction_and_reaches_the_bound() {
+        let mut a = vec![0.2, -0.5];
+        stretch_to_bound(&mut a);
+        assert_eq!(a, vec![0.4, -1.0]);
+        // Already at the bound: unchanged.
+        let mut b = vec![1.0, 0.3];
+        stretch_to_bound(&mut b);
+        assert_eq!(b, vec![1.0, 0.3]);
+        // No direction: no motion.
+        let mut z = vec![0.0, 0.0];
+        stretch_to_bound(&mut z);
+        assert_eq!(z, vec![0.0, 0.0]);
     }
 }
