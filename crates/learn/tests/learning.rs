@@ -722,4 +722,12 @@ fn retraining_the_heads_keeps_the_encoder_and_refits_the_rest() {
     let err = elast_learn::retrain_heads(base, &other, &cfg, Progress::Lines)
         .expect_err("block-asym data on a block-s model");
     assert!(err.to_string().contains("block"), "{err}");
+    // Nor does a network shape other than the kept forward model's: the
+    // checkpoint written would not load.
+    let base = LearnedModel::from_bytes(&bytes).expect("base");
+    let mut wide = cfg.clone();
+    wide.mlp_width *= 2;
+    let err = elast_learn::retrain_heads(base, &ds, &wide, Progress::Lines)
+        .expect_err("wider networks on a kept forward model");
+    assert!(err.to_string().contains("mlp_width"), "{err}");
 }

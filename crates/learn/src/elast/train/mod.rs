@@ -115,6 +115,21 @@ pub fn retrain_heads(
     base.check_fits(&ds.meta)?;
     let t0 = Instant::now();
     let (meta, encoder, context_ae, nets, context_codes) = base.into_parts();
+    // Every network of a checkpoint is read back with one width and depth
+    // (the config's): a retraining that changed them would write a
+    // checkpoint whose kept forward model no longer loads.
+    let kept = &meta.config;
+    for (field, was, asked) in [
+        ("mlp_width", kept.mlp_width, cfg.mlp_width),
+        ("mlp_layers", kept.mlp_layers, cfg.mlp_layers),
+    ] {
+        if was != asked {
+            return Err(LearnError::Config(format!(
+                "{field} = {asked}, but the reused checkpoint's networks have {field} = {was}: \
+                 retraining on a kept encoder keeps its network shape (set {field} = {was})"
+            )));
+        }
+    }
     let codes = if meta.context_dim > 0 {
         let n_ctx = context_codes
             .len()
