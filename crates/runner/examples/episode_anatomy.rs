@@ -14,8 +14,9 @@
 //! while no exact plan is held). Also a per-case witness-following
 //! column (the policy on the encoded witness route, no planner), and
 //! `... ENV MODEL --limit-probe [N]`: the elbow's joint limit in the latent
-//! space (planar-robot); `... ENV MODEL --blocked-probe [N]`: the ensemble
-//! on N steps the world blocks, beside free ones.
+//! space (planar-robot); `... ENV MODEL --blocked-probe [N] [--train-contexts
+//! DATA]`: the ensemble on N steps the world blocks, beside free ones (on new
+//! contexts, or on the dataset's).
 //!
 //! With `--train-contexts DATA`, each case's context is replaced by one of
 //! the dataset's training contexts (start and goal kept; cases whose start
@@ -145,10 +146,20 @@ fn main() {
     let env_name = args[1].clone();
     let bytes = std::fs::read(&args[2]).expect("read model");
     if args[3] == "--blocked-probe" {
+        let train_contexts = args
+            .iter()
+            .position(|a| a == "--train-contexts")
+            .and_then(|i| args.get(i + 1))
+            .map(|path| {
+                let data = elast_sim::dataset::Dataset::load(&PathBuf::from(path)).expect("data");
+                let d = data.meta.context_dim.max(1);
+                data.contexts.chunks(d).map(<[f32]>::to_vec).collect()
+            });
         blocked_probe(
             &env_name,
             &bytes,
             args.get(4).and_then(|s| s.parse().ok()).unwrap_or(300),
+            train_contexts,
         );
         return;
     }
@@ -369,7 +380,12 @@ pub fn limit_probe(model_bytes: &[u8], n: usize) {
 /// (density >= `tau_t` and uncertainty <= `tau_e`). A model that predicts a
 /// full step where the world blocks it lets the tree through the obstacle.
 #[allow(dead_code)]
-pub fn blocked_probe(env_name: &str, model_bytes: &[u8], n: usize) {
+pub fn blocked_probe(
+    env_name: &str,
+    model_bytes: &[u8],
+    n: usize,
+    train_contexts: Option<Vec<Vec<f32>>>,
+) {
     use elast_plan::LatentModel;
     use rand::{RngExt, SeedableRng};
     let mut m = elast_learn::LearnedModel::from_bytes(model_bytes).expect("model");
@@ -381,8 +397,15 @@ pub fn blocked_probe(env_name: &str, model_bytes: &[u8], n: usize) {
     // [count, true step, predicted step, error, admitted] for blocked, free.
     let mut acc = [[0.0f64; 5]; 2];
     let dim = env.action_dim();
+    let mut episode = 0;
     while acc[0][0] < n as f64 {
-        env.sample_context(&mut rng);
+        match &train_contexts {
+            Some(c) if !c.is_empty() => {
+                env.set_context(&c[episode % c.len()]).expect("context");
+            }
+            _ => env.sample_context(&mut rng),
+        }
+        episode += 1;
         env.reset(&mut rng);
         env.render_scene(&mut scene).expect("scene");
         m.set_scene(&scene).expect("scene");
