@@ -85,6 +85,12 @@ pub trait Env: Send {
     /// A scalar distance between true states consistent with [`Env::is_success`]
     /// (used for heuristics and plots).
     fn distance(&self, a: &[f32], b: &[f32]) -> f32;
+    /// The distance the oracle's search steers by (its heuristic): by default
+    /// [`Env::distance`]; an env whose obstacles make straight-line distance
+    /// misleading may measure around them instead (the cable: around the pole).
+    fn search_distance(&self, a: &[f32], b: &[f32]) -> f32 {
+        self.distance(a, b)
+    }
     /// One-step reachability on true states: is there an action that takes
     /// `from` to within `tol` of `to` in one step? Used by the oracle model of the
     /// planner as its transition test.

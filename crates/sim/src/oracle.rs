@@ -8,11 +8,16 @@
 //! expansion budget, and runs on the simulator itself, so whatever it returns
 //! replays exactly from the state it planned from.
 //!
-//! [`run_closed_loop`] executes a plan in a second simulator instance and
-//! replans whenever the realised state leaves the planned one or the plan runs
-//! out. Every env here is Markov in its true state (the cable rebuilds its
-//! quasi-static chain from the node positions each step), so in practice a
-//! plan found is a plan executed; the check guards user envs that are not.
+//! When the expansion budget runs out before the goal is met, the search can
+//! still return the route to the node it found closest to the goal, marked
+//! approximate (OMPL's approximate solutions). [`Replanner`] is the closed
+//! loop: it follows a plan and searches again whenever the realised state
+//! leaves the planned one or the plan runs out, so an approximate plan is a
+//! receding-horizon leg towards the goal. Every env here is Markov in its true
+//! state (the cable rebuilds its quasi-static chain from the node positions
+//! each step), so in practice a plan found is a plan executed; the check
+//! guards user envs that are not. [`run_closed_loop`] runs a whole episode
+//! with it; the oracle agent of Table 1 wraps the same [`Replanner`].
 
 use std::cmp::Ordering;
 use std::collections::{BinaryHeap, HashMap};
@@ -55,7 +60,7 @@ impl SearchConfig {
     pub fn coarse() -> Self {
         SearchConfig {
             cell_fraction: 0.5,
-            weight: 3.0,
+            weight: 1.5,
             max_expansions: 3_000,
             time_budget: None,
             action_levels: vec![-1.0, 0.0, 1.0],
@@ -89,6 +94,9 @@ pub struct Plan {
     pub actions: Vec<Vec<f32>>,
     pub states: Vec<Vec<f32>>,
     pub expansions: usize,
+    /// Whether the last state meets the goal; `false` for the route to the
+    /// node closest to the goal that a search out of budget returns.
+    pub exact: bool,
 }
 
 #[derive(PartialEq)]
@@ -121,14 +129,18 @@ struct Node {
     action: usize,
 }
 
-/// Grid key over at most three of the state's 2-D points (all of a 2-D state;
-/// first, middle and last node of a cable).
+/// Grid key over at most three of the state's 2-D points, evenly spaced (all
+/// of a 2-D state; first, middle and last node of a cable). Five cable nodes
+/// (a finer lattice) solved no more cable cases (0.90 against 0.92).
 fn lattice_key(state: &[f32], cell: f32) -> Vec<i32> {
+    const MAX_POINTS: usize = 3;
     let points = state.len() / 2;
-    let picks: Vec<usize> = if points <= 3 {
+    let picks: Vec<usize> = if points <= MAX_POINTS {
         (0..points).collect()
     } else {
-        vec![0, points / 2, points - 1]
+        (0..MAX_POINTS)
+            .map(|i| i * (points - 1) / (MAX_POINTS - 1))
+            .collect()
     };
     let mut key: Vec<i32> = picks
         .iter()
@@ -150,6 +162,19 @@ pub fn search(
     max_steps: usize,
     cfg: &SearchConfig,
 ) -> Result<Option<Plan>, SimError> {
+    Ok(search_best(env, start, goal, max_steps, cfg)?.filter(|p| p.exact))
+}
+
+/// [`search`], but when no exact plan is found within the budget, the route
+/// to the node closest to the goal (by [`Env::search_distance`]), marked
+/// approximate; `None` only when no step makes progress at all.
+pub fn search_best(
+    env: &mut dyn Env,
+    start: &[f32],
+    goal: &[f32],
+    max_steps: usize,
+    cfg: &SearchConfig,
+) -> Result<Option<Plan>, SimError> {
     let began = Instant::now();
     let actions = action_set(env.action_dim(), &cfg.action_levels);
     env.set_state(start)?;
@@ -159,6 +184,7 @@ pub fn search(
             actions: Vec::new(),
             states: vec![start_state],
             expansions: 0,
+            exact: true,
         }));
     }
     // The largest progress of one step from the start sets the heuristic scale.
@@ -180,11 +206,14 @@ pub fn search(
     let mut seen: HashMap<Vec<i32>, u32> = HashMap::new();
     seen.insert(lattice_key(&start_state, cell), 0);
     let mut open = BinaryHeap::new();
+    let start_h = env.search_distance(&start_state, goal) / step_len;
     open.push(Open {
-        f: cfg.weight * env.distance(&start_state, goal) / step_len,
+        f: cfg.weight * start_h,
         g: 0,
         node: 0,
     });
+    // The node closest to the goal so far (ties: the one found first).
+    let mut best = (start_h, 0usize);
     let mut expansions = 0;
     while let Some(Open { node, g, .. }) = open.pop() {
         if expansions >= cfg.max_expansions || cfg.time_budget.is_some_and(|t| began.elapsed() > t)
@@ -212,6 +241,7 @@ pub fn search(
                     nodes.len() - 1,
                     &actions,
                     expansions,
+                    true,
                 )));
             }
             let key = lattice_key(&next, cell);
@@ -219,12 +249,15 @@ pub fn search(
                 continue;
             }
             seen.insert(key, ng);
-            let h = env.distance(&next, goal) / step_len;
+            let h = env.search_distance(&next, goal) / step_len;
             nodes.push(Node {
                 state: next,
                 parent: node,
                 action: ai,
             });
+            if h < best.0 {
+                best = (h, nodes.len() - 1);
+            }
             open.push(Open {
                 f: ng as f32 + cfg.weight * h,
                 g: ng,
@@ -232,10 +265,19 @@ pub fn search(
             });
         }
     }
-    Ok(None)
+    if best.1 == 0 {
+        return Ok(None);
+    }
+    Ok(Some(backtrack(&nodes, best.1, &actions, expansions, false)))
 }
 
-fn backtrack(nodes: &[Node], mut i: usize, actions: &[Vec<f32>], expansions: usize) -> Plan {
+fn backtrack(
+    nodes: &[Node],
+    mut i: usize,
+    actions: &[Vec<f32>],
+    expansions: usize,
+    exact: bool,
+) -> Plan {
     let mut acts = Vec::new();
     let mut states = Vec::new();
     while nodes[i].parent != usize::MAX {
@@ -250,6 +292,7 @@ fn backtrack(nodes: &[Node], mut i: usize, actions: &[Vec<f32>], expansions: usi
         actions: acts,
         states,
         expansions,
+        exact,
     }
 }
 
@@ -283,10 +326,85 @@ pub struct OracleEpisode {
     pub planning_seconds: f64,
 }
 
-/// Plan on the true model and execute in the simulator, replanning when the
-/// realised state departs from the plan or the plan runs out. `world` is the
-/// simulator the episode runs in (never reset mid-episode); `model` is a
-/// second instance of the same env that the search may reset at will.
+/// The oracle's closed loop, one decision at a time: follow the current plan
+/// while the realised state is the planned one; otherwise (or when the plan
+/// ran out) search again from the realised state with the steps left. An
+/// approximate plan is followed to its end and searched on from there. When a
+/// search makes no progress at all it stands still for the rest of the
+/// episode: the state no longer changes, so searching again could only fail
+/// again (and on the cable a failed search costs seconds).
+#[derive(Debug, Clone)]
+pub struct Replanner {
+    cfg: SearchConfig,
+    goal: Vec<f32>,
+    plan: Option<(Plan, usize)>,
+    gave_up: bool,
+}
+
+/// One decision of a [`Replanner`].
+#[derive(Debug, Clone)]
+pub struct Decision {
+    /// `None`: no route; stand still.
+    pub action: Option<Vec<f32>>,
+    /// Time spent searching for this decision, if it searched.
+    pub planning: Option<Duration>,
+}
+
+impl Replanner {
+    pub fn new(cfg: SearchConfig, goal: &[f32]) -> Self {
+        Replanner {
+            cfg,
+            goal: goal.to_vec(),
+            plan: None,
+            gave_up: false,
+        }
+    }
+
+    /// The states the current plan still passes through, from the current one.
+    pub fn remaining_states(&self) -> Option<&[Vec<f32>]> {
+        self.plan
+            .as_ref()
+            .map(|(p, k)| &p.states[k.saturating_sub(1).min(p.states.len())..])
+    }
+
+    /// The action for `state` with `steps_left` steps to go; `model` is an env
+    /// instance the search may reset at will (its context already set).
+    pub fn act(
+        &mut self,
+        model: &mut dyn Env,
+        state: &[f32],
+        steps_left: usize,
+    ) -> Result<Decision, SimError> {
+        let on_plan = self.plan.as_ref().is_some_and(|(p, k)| {
+            *k < p.actions.len()
+                && p.states[*k]
+                    .iter()
+                    .zip(state)
+                    .all(|(a, b)| (a - b).abs() <= 1e-5)
+        });
+        let mut planning = None;
+        if !on_plan && !self.gave_up {
+            let began = Instant::now();
+            let found = search_best(model, state, &self.goal, steps_left.max(1), &self.cfg)?;
+            planning = Some(began.elapsed());
+            self.plan = found.filter(|p| !p.actions.is_empty()).map(|p| (p, 0));
+            self.gave_up = self.plan.is_none();
+        }
+        let action = match self.plan.as_mut() {
+            Some((p, k)) if *k < p.actions.len() => {
+                *k += 1;
+                Some(p.actions[*k - 1].clone())
+            }
+            _ => None,
+        };
+        Ok(Decision { action, planning })
+    }
+}
+
+/// Plan on the true model and execute in the simulator with a [`Replanner`].
+/// `world` is the simulator the episode runs in (never reset mid-episode);
+/// `model` is a second instance of the same env that the search may reset at
+/// will.
 pub fn run_closed_loop(
     world: &mut dyn Env,
     model: &mut dyn Env,
@@ -299,40 +417,26 @@ pub fn run_closed_loop(
     model.set_context(context)?;
     let max_steps = world.max_steps();
     world.set_state(start)?;
-    let mut state = world.state();
-    let mut plan: Option<(Plan, usize)> = None;
-    let mut replans = 0;
-    let mut planning = Duration::ZERO;
+    let mut replanner = Replanner::new(cfg.clone(), goal);
+    let (mut replans, mut planning) = (0, Duration::ZERO);
     let episode = |success, steps, replans, planning: Duration| OracleEpisode {
         success,
         steps,
         replans,
         planning_seconds: planning.as_secs_f64(),
     };
-    if world.is_success(&state, goal) {
+    if world.is_success(&world.state(), goal) {
         return Ok(episode(true, 0, 0, planning));
     }
     for t in 0..max_steps {
-        let on_plan = plan.as_ref().is_some_and(|(p, k)| {
-            *k < p.actions.len()
-                && p.states[*k]
-                    .iter()
-                    .zip(&state)
-                    .all(|(a, b)| (a - b).abs() <= 1e-5)
-        });
-        if !on_plan {
-            let began = Instant::now();
-            let found = search(model, &state, goal, max_steps - t, cfg)?;
-            planning += began.elapsed();
+        let decision = replanner.act(model, &world.state(), max_steps - t)?;
+        if let Some(p) = decision.planning {
             replans += 1;
-            plan = found.map(|p| (p, 0));
+            planning += p;
         }
-        let Some((p, k)) = plan.as_mut() else { break };
-        let action = p.actions[*k].clone();
-        *k += 1;
+        let Some(action) = decision.action else { break };
         world.step(&action)?;
-        state = world.state();
-        if world.is_success(&state, goal) {
+        if world.is_success(&world.state(), goal) {
             return Ok(episode(true, t + 1, replans, planning));
         }
     }

@@ -2,7 +2,7 @@
 //! success, and the oracle solves them in closed loop.
 
 use elast_sim::make_env;
-use elast_sim::oracle::{SearchConfig, replay, run_closed_loop};
+use elast_sim::oracle::{SearchConfig, replay, run_closed_loop, search, search_best};
 use elast_sim::testcases::{TestSuite, generate};
 
 fn suite(env: &str, level: Option<&str>, n: usize) -> TestSuite {
@@ -150,4 +150,39 @@ fn bad_levels_and_files_are_errors() {
     let e = TestSuite::load(&p).unwrap_err().to_string();
     assert!(e.contains("not a test-case file"), "{e}");
     let _ = std::fs::remove_file(p);
+}
+
+#[test]
+fn a_search_out_of_budget_returns_an_approximate_route_the_closed_loop_finishes() {
+    // Along the bottom lane of block-s: no wall between, about 30 steps.
+    let (start, goal) = ([-0.8f32, -0.8f32], [0.8f32, -0.8f32]);
+    let mut env = make_env("block-s", None, 32).unwrap();
+    let mut model = make_env("block-s", None, 32).unwrap();
+    // Five expansions reach five steps deep at most.
+    let cfg = SearchConfig {
+        max_expansions: 5,
+        ..SearchConfig::default()
+    };
+    let max_steps = env.max_steps();
+    assert!(
+        search(env.as_mut(), &start, &goal, max_steps, &cfg)
+            .unwrap()
+            .is_none()
+    );
+    let p = search_best(env.as_mut(), &start, &goal, max_steps, &cfg)
+        .unwrap()
+        .expect("some progress");
+    assert!(!p.exact);
+    assert_eq!(p.states.len(), p.actions.len() + 1);
+    let end = p.states.last().unwrap().clone();
+    assert!(env.distance(&end, &goal) < env.distance(&start, &goal) - 0.1);
+    // The replay of an approximate plan ends where it says.
+    env.set_state(&start).unwrap();
+    for a in &p.actions {
+        env.step(a).unwrap();
+    }
+    assert_eq!(env.state(), end);
+    // Leg after leg, the closed loop gets there with the same tiny budget.
+    let ep = run_closed_loop(env.as_mut(), model.as_mut(), &[], &start, &goal, &cfg).unwrap();
+    assert!(ep.success && ep.replans > 1, "{ep:?}");
 }
