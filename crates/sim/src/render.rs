@@ -13,7 +13,8 @@ pub const WALL: [u8; 3] = [70, 70, 70];
 pub const OBSTACLE: [u8; 3] = [210, 30, 30];
 pub const AGENT: [u8; 3] = [0, 160, 0];
 pub const ARM: [u8; 3] = [30, 60, 210];
-pub const GRIPPER: [u8; 3] = [0, 90, 0];
+/// The cable's gripper: orange, unlike every other colour of the scenes.
+pub const GRIPPER: [u8; 3] = [240, 140, 0];
 
 /// A pixmap with the world-to-pixel transform of the `[-1, 1]^2` workspace
 /// (`y` up, top row first).

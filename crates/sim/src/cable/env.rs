@@ -6,7 +6,8 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 
 use super::physics::{
-    advance, fallback_cable, mean_node_distance, nodes_from_slice, straight_cable,
+    advance, fallback_cable, mean_node_distance, mean_node_distance_around_pole, nodes_from_slice,
+    straight_cable,
 };
 use super::*;
 use crate::render::{AGENT, GRIPPER, OBSTACLE, WHITE};
@@ -135,7 +136,7 @@ impl Env for CableEnv {
         let nodes = &self.nodes;
         self.canvas.render(out, |frame| {
             for k in 0..SEGMENTS {
-                frame.capsule(nodes[k], nodes[k + 1], CABLE_RADIUS, AGENT);
+                frame.capsule(nodes[k], nodes[k + 1], CABLE_DRAW_RADIUS, AGENT);
             }
             frame.fill_circle(nodes[0], GRIPPER_DRAW_RADIUS, GRIPPER);
         })
@@ -151,6 +152,10 @@ impl Env for CableEnv {
 
     fn distance(&self, a: &[f32], b: &[f32]) -> f32 {
         mean_node_distance(a, b)
+    }
+
+    fn search_distance(&self, a: &[f32], b: &[f32]) -> f32 {
+        mean_node_distance_around_pole(a, b)
     }
 
     fn reachable(&mut self, from: &[f32], to: &[f32], tol: f32) -> bool {

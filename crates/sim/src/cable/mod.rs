@@ -41,9 +41,13 @@ pub const NODES: usize = SEGMENTS + 1;
 pub const CABLE_LENGTH: f32 = 1.0;
 /// Length of one segment.
 pub const SEGMENT_LENGTH: f32 = CABLE_LENGTH / SEGMENTS as f32;
-/// Capsule radius of the segments (physics and drawing). A little above the
-/// spec's "about 0.02" so that the cable is 1.6 px wide at 64x64.
+/// Capsule radius of the segments in the physics (a little above the spec's
+/// "about 0.02").
 pub const CABLE_RADIUS: f32 = 0.025;
+/// Radius the segments are drawn with: 2.2 px wide at 64x64, so that every
+/// segment covers whole pixels (with the physics radius the cable was 1.6 px
+/// wide and faded to anti-aliased grey where it ran diagonally).
+pub const CABLE_DRAW_RADIUS: f32 = 0.035;
 /// Radius of the fixed pole at the origin.
 pub const POLE_RADIUS: f32 = 0.2;
 /// Gripper displacement per unit action per env step.
@@ -65,8 +69,10 @@ pub const ANGULAR_DAMPING: f32 = 20.0;
 /// Solver iterations per physics sub-step: with them the worst joint error seen
 /// in random walks at full speed is about 0.004 (6 % of a segment).
 pub const SOLVER_ITERATIONS: usize = 4;
-/// Radius of the disk drawn at the gripper.
-pub const GRIPPER_DRAW_RADIUS: f32 = 0.035;
+/// Radius of the disk drawn at the gripper, in its own colour
+/// ([`crate::render::GRIPPER`]): 4.5 px across at 64x64, twice the cable's
+/// width, so that one frame tells which end is held.
+pub const GRIPPER_DRAW_RADIUS: f32 = 0.07;
 
 /// The gripper (a point) is kept this far from the pole centre, so that the
 /// first segment's capsule can touch the pole but never be forced into it.

@@ -115,6 +115,40 @@ pub(super) fn mean_node_distance(a: &[f32], b: &[f32]) -> f32 {
     sum / NODES as f32
 }
 
+/// Mean over corresponding nodes of the shortest distance that goes around
+/// the pole (a disk of the pole's radius plus the cable's, which node centres
+/// cannot enter): the oracle's heuristic, which the straight-line
+/// [`mean_node_distance`] misleads by measuring through the pole.
+pub(super) fn mean_node_distance_around_pole(a: &[f32], b: &[f32]) -> f32 {
+    if a.len() != 2 * NODES || b.len() != 2 * NODES {
+        return f32::INFINITY;
+    }
+    let sum: f32 = a
+        .chunks_exact(2)
+        .zip(b.chunks_exact(2))
+        .map(|(p, q)| distance_around_disk([p[0], p[1]], [q[0], q[1]], POLE_RADIUS + CABLE_RADIUS))
+        .sum();
+    sum / NODES as f32
+}
+
+/// Shortest path length from `p` to `q` that avoids the open disk of radius
+/// `r` at the origin: straight when the segment misses the disk, else along
+/// the tangents and the shorter arc between them. Points inside the disk are
+/// taken from its rim.
+pub(super) fn distance_around_disk(p: [f32; 2], q: [f32; 2], r: f32) -> f32 {
+    if segment_origin_distance(p, q) >= r {
+        return norm(sub(q, p));
+    }
+    let (dp, dq) = (norm(p).max(r), norm(q).max(r));
+    let tangent = |d: f32| (d * d - r * r).max(0.0).sqrt();
+    // The angle between p and q as seen from the centre: atan2(cross, dot).
+    let angle = (p[0] * q[1] - p[1] * q[0])
+        .atan2(p[0] * q[0] + p[1] * q[1])
+        .abs();
+    let arc = (angle - (r / dp).acos() - (r / dq).acos()).max(0.0);
+    tangent(dp) + tangent(dq) + r * arc
+}
+
 /// The physics world of one env step.
 struct World {
     world: PhysicsWorld,

@@ -10,45 +10,73 @@ use super::*;
 use crate::Env;
 use crate::draft::TestCaseDraft;
 
-/// Actions of a witness route, at most this many before the settling steps
-/// (max steps is 50; the rest is slack for the planner).
-const WITNESS_MOVES: usize = 40;
+/// The most actions a witness may take, settling included: half of the
+/// 50-step budget (the rest is the planner's slack, as on the block envs).
+pub const WITNESS_BUDGET: usize = 25;
 /// At most this many random moves at the end of a witness route.
-const WANDER_MOVES: usize = 5;
+const WANDER_MOVES: usize = 3;
 
-/// A test case: the whole cable on one side of the pole at the start, on the
-/// other side at the goal, both settled. The goal is the end of a witness
-/// route over or under the pole; `None` when that route did not bring every
-/// node across (the caller draws again).
+/// Whether a cable lies on the `s` side of the pole (`s = 1`: right): its
+/// gripper and its centre of mass beyond the pole's edge. Asking every node
+/// to be across costs a witness 18 to 35 moves (mean 24 over 24 starts on the
+/// best route found, `short_route_sweep`), more than half of the budget; the
+/// centre of mass crosses in 13 to 27 (mean 17).
+pub fn on_side(nodes: &[[f32; 2]], s: f32) -> bool {
+    let Some(gripper) = nodes.first() else {
+        return false;
+    };
+    let centroid = nodes.iter().map(|p| p[0]).sum::<f32>() / nodes.len() as f32;
+    s * gripper[0] > POLE_RADIUS && s * centroid > POLE_RADIUS
+}
+
+/// A test case (paper A.1: "start and goal on opposite sides of the
+/// obstacle"): the whole cable on one side of the pole at the start; at the
+/// goal its gripper and centre of mass on the other side (see [`on_side`]),
+/// both settled. The goal is the end of a witness route over or under the
+/// pole of at most [`WITNESS_BUDGET`] actions; `None` when the route did not
+/// get there in time (the caller draws again).
 pub fn sample_test_case(env: &mut CableEnv, rng: &mut ChaCha8Rng) -> Option<TestCaseDraft> {
     // `s = 1`: start left of the pole (x < -0.2), goal right of it; `s = -1`: the mirror.
     let s: f32 = if rng.random_bool(0.5) { 1.0 } else { -1.0 };
     let start = side_start(env, rng, s)?;
     env.nodes = start;
 
-    let v: f32 = if rng.random_bool(0.5) { 1.0 } else { -1.0 };
-    // Rise (or sink) near the pole, then head for the far lower (upper)
-    // corner, sliding round the pole if the line passes it. The cable is
-    // dragged over (under) the pole; it drapes over it until the gripper is
-    // about 0.6 below (above) the centre line on the far side, then slides off
-    // and hangs from the gripper entirely on the far side (see the ignored
-    // `route_sweep` test for how the ranges were found).
+    // Over the pole when the gripper starts above its centre line, else
+    // under it (the short way round).
+    let v: f32 = if start[0][1] >= 0.0 { 1.0 } else { -1.0 };
+    // Rise (or sink) to just above (below) the pole, then head for the far
+    // side at about the pole's height, dragging the cable over (under) it;
+    // stop as soon as the cable is across. The ranges are those of the
+    // shortest routes of `short_route_sweep`.
     let waypoints = [
         [
-            s * rng.random_range(-0.35..=0.0),
-            v * rng.random_range(0.4..=0.65),
+            s * rng.random_range(-0.1..=0.05),
+            v * rng.random_range(0.33..=0.45),
         ],
         [
-            s * rng.random_range(0.8..=0.95),
-            -v * rng.random_range(0.65..=0.85),
+            s * rng.random_range(0.6..=0.85),
+            v * rng.random_range(-0.3..=0.15),
         ],
     ];
     let mut witness: Vec<[f32; 2]> = Vec::new();
-    drive(env, &waypoints, WITNESS_MOVES, &mut witness);
+    let moves_budget = WITNESS_BUDGET - SETTLE_STEPS;
+    'route: for &w in &waypoints {
+        while witness.len() < moves_budget && norm(sub(w, env.nodes[0])) > 1e-4 {
+            let a = action_toward(env.nodes[0], w);
+            env.step_clipped(a);
+            witness.push(a);
+            if on_side(&env.nodes, s) {
+                break 'route;
+            }
+        }
+    }
+    if !on_side(&env.nodes, s) {
+        return None;
+    }
     // A short wander on the goal side, so that goals are not all alike.
     let wander = rng
         .random_range(0..=WANDER_MOVES)
-        .min(WITNESS_MOVES - witness.len());
+        .min(moves_budget - witness.len());
     let mut a = random_action(rng);
     for _ in 0..wander {
         if s * (env.nodes[0][0] + STEP_SCALE * a[0]) < 0.45 {
@@ -62,7 +90,7 @@ pub fn sample_test_case(env: &mut CableEnv, rng: &mut ChaCha8Rng) -> Option<Test
         env.step_clipped([0.0, 0.0]);
         witness.push([0.0, 0.0]);
     }
-    if !env.nodes.iter().all(|p| s * p[0] > POLE_RADIUS) {
+    if !on_side(&env.nodes, s) {
         return None;
     }
     Some(TestCaseDraft {
@@ -73,35 +101,22 @@ pub fn sample_test_case(env: &mut CableEnv, rng: &mut ChaCha8Rng) -> Option<Test
     })
 }
 
-/// Move the gripper straight from waypoint to waypoint, appending the actions
-/// to `actions` while it holds fewer than `budget`.
-pub(super) fn drive(
-    env: &mut CableEnv,
-    waypoints: &[[f32; 2]],
-    budget: usize,
-    actions: &mut Vec<[f32; 2]>,
-) {
-    for &w in waypoints {
-        while actions.len() < budget && norm(sub(w, env.nodes[0])) > 1e-4 {
-            let a = action_toward(env.nodes[0], w);
-            env.step_clipped(a);
-            actions.push(a);
-        }
-    }
-}
-
 /// A settled configuration with every node at `s * x < -0.2`: a straight cable
-/// there, a short random walk whose gripper is turned back before it nears the
-/// pole, and settling. `None` after repeated failures.
+/// there, a short random walk whose gripper is kept at `0.4 <= -s * x <= 0.75`,
+/// and settling. `None` after repeated failures.
 pub(super) fn side_start(env: &mut CableEnv, rng: &mut ChaCha8Rng, s: f32) -> Option<Nodes> {
-    let x_range = if s > 0.0 { [-0.95, -0.3] } else { [0.3, 0.95] };
+    let x_range = if s > 0.0 { [-0.8, -0.3] } else { [0.3, 0.8] };
     for _ in 0..50 {
         env.nodes = CableEnv::random_straight(rng, x_range);
         let steps = rng.random_range(10..=25);
         let mut a = random_action(rng);
         for _ in 0..steps {
-            if s * (env.nodes[0][0] + STEP_SCALE * a[0]) > -0.4 {
+            // Turned back before it nears the pole or wanders far from it.
+            let x = s * (env.nodes[0][0] + STEP_SCALE * a[0]);
+            if x > -0.4 {
                 a[0] = -s * a[0].abs();
+            } else if x < -0.75 {
+                a[0] = s * a[0].abs();
             }
             env.step_clipped(a);
             a = walk_action(rng, a);

@@ -7,9 +7,9 @@ use rand_chacha::ChaCha8Rng;
 
 use super::env::*;
 use super::physics::*;
-use super::testcase::{drive, side_start};
+use super::testcase::{WITNESS_BUDGET, on_side};
 use super::*;
-use crate::render::{OBSTACLE, WHITE, world_to_pixel};
+use crate::render::{AGENT, GRIPPER, OBSTACLE, WHITE, world_to_pixel};
 use crate::{DEFAULT_RESOLUTION as RES, Env, SimError, StepInfo};
 
 fn env() -> CableEnv {
@@ -267,14 +267,12 @@ fn test_cases_cross_the_pole_and_their_witnesses_replay() {
             "start {:?}",
             tc.start
         );
-        assert!(
-            tc.goal.chunks(2).all(|p| s * p[0] > POLE_RADIUS),
-            "goal {:?}",
-            tc.goal
-        );
+        let goal = nodes_from_slice(&tc.goal).unwrap_or_else(|e| panic!("{e}"));
+        assert!(on_side(&goal, s), "goal {:?}", tc.goal);
+        assert!(!on_side(&goal, -s), "goal {:?}", tc.goal);
         assert!(tc.context.is_empty());
         assert!(
-            tc.witness.len() <= e.max_steps(),
+            tc.witness.len() <= WITNESS_BUDGET && 2 * WITNESS_BUDGET <= e.max_steps(),
             "witness of {}",
             tc.witness.len()
         );
@@ -298,6 +296,74 @@ fn test_cases_cross_the_pole_and_their_witnesses_replay() {
     );
 }
 
+/// A pixel of the gripper's colour (and of no other colour in the scene).
+fn is_gripper(px: &[u8]) -> bool {
+    px.iter()
+        .zip(GRIPPER)
+        .all(|(&a, b)| (i32::from(a) - i32::from(b)).abs() <= 30)
+}
+
+/// A pixel of the cable's colour, fully covered (not an anti-aliased rim).
+fn is_cable(px: &[u8]) -> bool {
+    px.iter()
+        .zip(AGENT)
+        .all(|(&a, b)| (i32::from(a) - i32::from(b)).abs() <= 30)
+}
+
+/// The state is visible in one 64x64 frame: the gripped end is a disk of its
+/// own colour centred on node 0, and the cable is at least 2 px wide in every
+/// direction it runs (horizontal, vertical, diagonal).
+#[test]
+fn gripper_and_cable_are_visible_at_64_px() {
+    use std::f32::consts::{FRAC_PI_2, FRAC_PI_4};
+    for (start, angle) in [
+        ([-0.5f32, 0.6f32], 0.0f32),
+        ([-0.6, -0.5], FRAC_PI_2),
+        ([-0.9, -0.1], FRAC_PI_4),
+        ([0.9, -0.9], 2.5),
+    ] {
+        let mut e = env();
+        let Some(nodes) = straight_cable(start, angle) else {
+            panic!("no straight cable from {start:?} at angle {angle}");
+        };
+        e.nodes = nodes;
+        let img = image(&mut e);
+        let grip = world_to_pixel(e.nodes[0], 64);
+        let (mut sum, mut count) = ([0.0f32; 2], 0.0f32);
+        for (i, px) in img.chunks_exact(3).enumerate() {
+            if is_gripper(px) {
+                let c = [(i % 64) as f32 + 0.5, (i / 64) as f32 + 0.5];
+                sum = [sum[0] + c[0], sum[1] + c[1]];
+                count += 1.0;
+            }
+        }
+        // A disk of radius 2.24 px covers about 16 pixels.
+        assert!(count >= 12.0, "angle {angle}: {count} gripper pixels");
+        let centre = [sum[0] / count, sum[1] / count];
+        assert!(
+            norm(sub(centre, grip)) < 0.75,
+            "angle {angle}: gripper drawn at {centre:?}, node 0 at {grip:?}"
+        );
+        // Cross-sections away from both ends: along rows for a mostly
+        // vertical cable, along columns otherwise.
+        let vertical = angle.sin().abs() > angle.cos().abs();
+        for k in 4..SEGMENTS - 2 {
+            let p = world_to_pixel(e.nodes[k], 64);
+            let (x, y) = (p[0] as usize, p[1] as usize);
+            let covered = (0..64)
+                .filter(|&j| {
+                    let (cx, cy) = if vertical { (j, y) } else { (x, j) };
+                    is_cable(&img[3 * (64 * cy + cx)..][..3])
+                })
+                .count();
+            assert!(
+                covered >= 2,
+                "angle {angle}, node {k}: {covered} cable pixels across"
+            );
+        }
+    }
+}
+
 #[test]
 fn green_pixels_centre_on_the_cable() {
     for seed in 0..12 {
@@ -316,9 +382,10 @@ fn green_pixels_centre_on_the_cable() {
             }
         }
         assert!(count > 20.0, "only {count} green pixels");
-        // Every node is drawn where the state says: a cable-coloured pixel
-        // lies within one pixel of it. (A centroid against the node mean
-        // is biased where the cable folds onto itself.)
+        // Every node is drawn where the state says: a cable-coloured (or,
+        // under the gripper disk, gripper-coloured) pixel lies within one
+        // pixel of it. (A centroid against the node mean is biased where the
+        // cable folds onto itself.)
         for (k, node) in e.nodes.iter().enumerate() {
             let p = world_to_pixel(*node, 64);
             let near = (-1i32..=1).any(|dy| {
@@ -327,7 +394,7 @@ fn green_pixels_centre_on_the_cable() {
                     (0..64).contains(&x) && (0..64).contains(&y) && {
                         let px = &img[3 * (64 * y as usize + x as usize)..][..3];
                         let (r, g, b) = (i32::from(px[0]), i32::from(px[1]), i32::from(px[2]));
-                        g > r + 40 && g > b + 40
+                        (g > r + 40 && g > b + 40) || is_gripper(px)
                     }
                 })
             });
@@ -442,6 +509,53 @@ fn distance_success_reachability_and_agent_position() {
 }
 
 #[test]
+fn distance_around_the_pole_goes_round_it() {
+    let r = 0.5;
+    // Opposite sides: two tangents of sqrt(1 - r^2) and an arc of pi/3.
+    let round = distance_around_disk([-1.0, 0.0], [1.0, 0.0], r);
+    let want = 2.0 * (1.0f32 - r * r).sqrt() + r * std::f32::consts::FRAC_PI_3;
+    assert!((round - want).abs() < 1e-5, "{round} vs {want}");
+    // A segment that misses the disk is straight.
+    assert!((distance_around_disk([-1.0, 0.8], [1.0, 0.8], r) - 2.0).abs() < 1e-6);
+    // For cables: zero to itself, the straight distance where the pole is
+    // not between, more where it is.
+    let (mut e, _) = seeded(3);
+    let s = e.state();
+    assert_eq!(e.search_distance(&s, &s), 0.0);
+    let left = straight_cable([-0.3, -0.5], std::f32::consts::FRAC_PI_2)
+        .unwrap_or_else(|| panic!("left cable"));
+    let right = straight_cable([0.3, -0.5], std::f32::consts::FRAC_PI_2)
+        .unwrap_or_else(|| panic!("right cable"));
+    e.nodes = left;
+    let a = e.state();
+    e.nodes = right;
+    let b = e.state();
+    assert!(e.search_distance(&a, &b) > e.distance(&a, &b) + 0.02);
+    let shifted: Vec<f32> = a
+        .iter()
+        .enumerate()
+        .map(|(i, v)| if i % 2 == 0 { v - 0.1 } else { *v })
+        .collect();
+    assert!((e.search_distance(&a, &shifted) - e.distance(&a, &shifted)).abs() < 1e-5);
+}
+
+proptest! {
+    /// Going round never beats the straight line, and it is symmetric
+    /// (for points outside the disk, where cable nodes are).
+    #[test]
+    fn distance_around_the_pole_is_at_least_straight(
+        p in prop::array::uniform2(-1.0f32..1.0),
+        q in prop::array::uniform2(-1.0f32..1.0),
+    ) {
+        let r = POLE_RADIUS + CABLE_RADIUS;
+        prop_assume!(norm(p) >= r && norm(q) >= r);
+        let d = distance_around_disk(p, q, r);
+        prop_assert!(d >= norm(sub(q, p)) - 1e-5);
+        prop_assert!((d - distance_around_disk(q, p, r)).abs() < 1e-4);
+    }
+}
+
+#[test]
 fn resets_are_valid_and_varied() {
     let mut e = env();
     let mut rng = ChaCha8Rng::seed_from_u64(11);
@@ -456,32 +570,66 @@ fn resets_are_valid_and_varied() {
     }
 }
 
-/// Sweep of the last witness waypoint (run by hand after changing the
-/// physics constants): how often the route brings the whole cable across.
+/// Sweep of witness routes for short test cases (run by hand): the first
+/// step at which every node is right of the pole, per route.
 #[test]
 #[ignore]
-fn route_sweep() {
+fn short_route_sweep() {
     let mut e = env();
-    let starts: Vec<Nodes> = (0..24u64)
-        .filter_map(|seed| side_start(&mut e, &mut ChaCha8Rng::seed_from_u64(500 + seed), 1.0))
-        .collect();
-    for x in [0.7f32, 0.8, 0.9, 0.95] {
-        for y in [-0.4f32, -0.5, -0.6, -0.7, -0.8] {
-            let mut lens = Vec::new();
+    for xr in [[-0.95f32, -0.3f32], [-0.7, -0.25], [-0.5, -0.25]] {
+        let starts: Vec<Nodes> = (0..24u64)
+            .filter_map(|seed| {
+                let mut r = ChaCha8Rng::seed_from_u64(500 + seed);
+                for _ in 0..50 {
+                    e.nodes = CableEnv::random_straight(&mut r, xr);
+                    e.settle();
+                    if e.nodes.iter().all(|p| p[0] < -POLE_RADIUS) {
+                        return Some(e.nodes);
+                    }
+                }
+                None
+            })
+            .collect();
+        let routes: Vec<Vec<[f32; 2]>> = vec![
+            vec![[-0.1, 0.4], [0.7, 0.35]],
+            vec![[0.0, 0.35], [0.7, 0.0]],
+            vec![[-0.1, 0.4], [0.7, 0.1], [0.7, -0.5]],
+            vec![[-0.1, 0.45], [0.45, 0.2], [0.5, -0.9]],
+            vec![[0.0, 0.45], [0.6, 0.0], [0.6, -0.9]],
+            vec![[-0.2, 0.5], [0.9, -0.75]],
+            vec![[-0.1, 0.4], [0.5, 0.35], [0.35, -0.9]],
+            vec![[0.05, 0.35], [0.4, -0.9]],
+        ];
+        for route in &routes {
+            let (mut lens, mut cen) = (Vec::new(), Vec::new());
             for (i, st) in starts.iter().enumerate() {
                 let v = if i % 2 == 0 { 1.0 } else { -1.0 };
                 e.nodes = *st;
-                let mut acts = Vec::new();
-                drive(&mut e, &[[-0.2, v * 0.5], [x, v * y]], 200, &mut acts);
-                e.settle();
-                if e.nodes.iter().all(|p| p[0] > POLE_RADIUS) {
-                    lens.push(acts.len());
+                let (mut t, mut hit, mut hit_c) = (0, None, None);
+                for w in route {
+                    let w = [w[0], v * w[1]];
+                    while t < 60 && norm(sub(w, e.nodes[0])) > 1e-4 {
+                        e.step_clipped(action_toward(e.nodes[0], w));
+                        t += 1;
+                        if hit.is_none() && e.nodes.iter().all(|p| p[0] > POLE_RADIUS) {
+                            hit = Some(t);
+                        }
+                        let cx = e.nodes.iter().map(|p| p[0]).sum::<f32>() / NODES as f32;
+                        if hit_c.is_none() && cx > POLE_RADIUS && e.nodes[0][0] > POLE_RADIUS {
+                            hit_c = Some(t);
+                        }
+                    }
                 }
+                lens.push(hit.unwrap_or(99));
+                cen.push(hit_c.unwrap_or(99));
             }
+            lens.sort();
+            cen.sort();
+            let mean = |v: &[usize]| v.iter().sum::<usize>() as f32 / v.len() as f32;
             println!(
-                "last waypoint ({x}, {y}): {}/{} across, moves {lens:?}",
-                lens.len(),
-                starts.len()
+                "x {xr:?} route {route:?}\n  strict mean {:.1} {lens:?}\n  centroid mean {:.1} {cen:?}",
+                mean(&lens),
+                mean(&cen)
             );
         }
     }
