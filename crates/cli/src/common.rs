@@ -45,14 +45,25 @@ pub struct SuiteArgs {
 }
 
 impl SuiteArgs {
+    /// The suites addressed, keyed by the custom layout's hash if any.
     pub fn suites(&self) -> Result<Vec<elast_runner::suites::SuiteId>> {
         self.env.check()?;
-        Ok(elast_runner::suites::select(
-            &self.env.env,
-            self.level.as_deref(),
-            self.all,
-        )?)
+        let hash = layout_hash(self.env.layout())?;
+        Ok(
+            elast_runner::suites::select(&self.env.env, self.level.as_deref(), self.all)?
+                .into_iter()
+                .map(|id| id.in_layout(hash.clone()))
+                .collect(),
+        )
     }
+}
+
+/// The hash of a custom layout file (`BlockLayout::hash`), read and checked.
+pub fn layout_hash(layout: Option<&Path>) -> Result<Option<String>> {
+    Ok(match layout {
+        Some(path) => Some(elast_sim::layout::BlockLayout::from_file(path)?.hash()),
+        None => None,
+    })
 }
 
 /// A built-in env's name (or, with a layout, any name).

@@ -140,5 +140,58 @@ fn collect_testcases_and_oracle_on_a_custom_layout() {
     ]);
     let text = succeeds(&["oracle", "--env", "room", "--layout", l, "--cases", c]);
     assert!(text.contains("room") && text.contains("1.00"), "{text}");
+    // The cases are filed under the layout's hash, never a bare name.
+    let files: Vec<String> = std::fs::read_dir(&cases)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    assert!(
+        files
+            .iter()
+            .any(|f| f.starts_with("room-layout-") && f.ends_with(".json")),
+        "{files:?}"
+    );
+    assert!(!files.iter().any(|f| f == "room.json"), "{files:?}");
+    // A built-in env's layout file, edited, is a custom world too: its cases
+    // never land under the built-in suite's name, and a file renamed to it is
+    // refused.
+    let edited = write_layout(
+        &dir,
+        "longer-s.toml",
+        &include_str!("../../sim/layouts/block-s.toml")
+            .replacen("max_steps = 100", "max_steps = 120", 1)
+            .replacen("name = \"block-s\"", "name = \"longer-s\"", 1),
+    );
+    let e = edited.to_str().unwrap();
+    let text = succeeds(&[
+        "testcases",
+        "--env",
+        "block-s",
+        "--layout",
+        e,
+        "--level",
+        "medium",
+        "--n",
+        "2",
+        "--out",
+        c,
+    ]);
+    assert!(text.contains("block-s-medium-layout-"), "{text}");
+    assert!(!cases.join("block-s-medium.json").exists());
+    let keyed = std::fs::read_dir(&cases)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .find(|p| {
+            let n = p.file_name().unwrap().to_string_lossy().into_owned();
+            n.starts_with("block-s-medium-layout-") && n.ends_with(".json")
+        })
+        .unwrap();
+    std::fs::copy(&keyed, cases.join("block-s-medium.json")).unwrap();
+    fails_with(
+        &[
+            "oracle", "--env", "block-s", "--level", "medium", "--cases", c,
+        ],
+        &["block-s-medium.json", "layout"],
+    );
     let _ = std::fs::remove_dir_all(dir);
 }

@@ -7,7 +7,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use rayon::prelude::*;
 
 use elast_control::{EpisodeRecord, run_episode};
-use elast_sim::testcases::{TestSuite, suite_name};
+use elast_sim::testcases::TestSuite;
 use elast_sim::{DEFAULT_RESOLUTION, SimError, make_env};
 
 use crate::io::{train_seconds, write_json};
@@ -126,7 +126,7 @@ pub fn evaluate(cell: &CellSpec, done: &(dyn Fn(usize) + Sync)) -> Result<CellRe
         .collect::<Result<Vec<_>>>();
     tch::set_num_threads(threads);
     Ok(CellResult {
-        suite: suite_name(&suite.env, suite.level.as_deref()),
+        suite: suite.name(),
         method,
         seed,
         episodes: episodes?,
@@ -147,7 +147,7 @@ pub fn ensure_cell(
     seed: u64,
 ) -> Result<(PathBuf, Status)> {
     let (suite, suite_file) = suite;
-    let name = suite_name(&suite.env, suite.level.as_deref());
+    let name = suite.name();
     let path = run.cell(&name, method);
     let mut record = Record::new(
         "eval",

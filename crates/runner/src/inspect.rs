@@ -42,7 +42,7 @@ use elast_learn::LearnedModel;
 use elast_plan::LatentModel;
 use elast_sim::dataset::{CollectSize, CollectSpec, Dataset, collect};
 use elast_sim::make_env;
-use elast_sim::testcases::{TestSuite, suite_name};
+use elast_sim::testcases::TestSuite;
 
 use crate::io::write_json;
 use crate::method::Method;
@@ -215,7 +215,7 @@ pub fn follow_witnesses(
         distance += f64::from(rec.final_distance);
     }
     Ok(WitnessFollowing {
-        suite: suite_name(&suite.env, suite.level.as_deref()),
+        suite: suite.name(),
         cases: cases.len(),
         successes,
         mean_final_distance: distance / cases.len().max(1) as f64,

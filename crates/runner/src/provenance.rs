@@ -77,16 +77,8 @@ impl Record {
     }
 }
 
-/// FNV-1a, 64 bits, as 16 hex digits: an identity for records and small
-/// files, not a defence against forgery.
-pub fn hash_bytes(bytes: &[u8]) -> String {
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for &b in bytes {
-        h ^= b as u64;
-        h = h.wrapping_mul(0x0000_0100_0000_01b3);
-    }
-    format!("{h:016x}")
-}
+/// The project's one content hash (`elast_sim::hash`).
+pub use elast_sim::hash::hash_bytes;
 
 /// What a record file's name adds to its artifact's.
 const RECORD_SUFFIX: &str = ".record.json";
@@ -205,11 +197,5 @@ mod tests {
         assert_ne!(a.id(), b.id());
         assert!(a.difference(&b).contains("data"));
         let _ = std::fs::remove_dir_all(&dir);
-    }
-
-    #[test]
-    fn hashes_are_stable() {
-        // FNV-1a's published test vector.
-        assert_eq!(hash_bytes(b"a"), "af63dc4c8601ec8c");
     }
 }

@@ -5,32 +5,50 @@
 use std::path::Path;
 
 use elast_sim::testcases::{
-    SUITES, TEST_SEED, TestSuite, check_level, generate, levels, suite_name,
+    SUITES, TEST_SEED, TestSuite, check_level, generate, keyed_suite_name, levels,
 };
 
 use crate::layout::suite_file;
 use crate::{Result, RunError};
 
-/// A suite: an env and, for block-s, a level.
+/// A suite: an env, for block-s a level, and the hash of the custom layout
+/// it is drawn in, if any (`BlockLayout::hash`): part of its name, so that a
+/// custom world's cases never pass for a built-in env's.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct SuiteId {
     pub env: String,
     pub level: Option<String>,
+    pub layout_hash: Option<String>,
 }
 
 impl SuiteId {
+    pub fn new(env: &str, level: Option<&str>) -> Self {
+        SuiteId {
+            env: env.to_string(),
+            level: level.map(str::to_string),
+            layout_hash: None,
+        }
+    }
+    /// The same suite drawn in the layout of `layout_hash`.
+    pub fn in_layout(self, layout_hash: Option<String>) -> Self {
+        SuiteId {
+            layout_hash,
+            ..self
+        }
+    }
     pub fn name(&self) -> String {
-        suite_name(&self.env, self.level.as_deref())
+        keyed_suite_name(
+            &self.env,
+            self.level.as_deref(),
+            self.layout_hash.as_deref(),
+        )
     }
 }
 
 /// The suites of one env: one per level, or its only one.
 pub fn suites_of(env: &str) -> Vec<SuiteId> {
     let l = levels(env);
-    let id = |level: Option<&str>| SuiteId {
-        env: env.to_string(),
-        level: level.map(str::to_string),
-    };
+    let id = |level: Option<&str>| SuiteId::new(env, level);
     if l.is_empty() {
         vec![id(None)]
     } else {
@@ -42,22 +60,13 @@ pub fn suites_of(env: &str) -> Vec<SuiteId> {
 /// `env`, or every level of it.
 pub fn select(env: &str, level: Option<&str>, all: bool) -> Result<Vec<SuiteId>> {
     if all {
-        return Ok(SUITES
-            .iter()
-            .map(|(e, l)| SuiteId {
-                env: e.to_string(),
-                level: l.map(str::to_string),
-            })
-            .collect());
+        return Ok(SUITES.iter().map(|(e, l)| SuiteId::new(e, *l)).collect());
     }
     match level {
         None => Ok(suites_of(env)),
         Some(l) => {
             check_level(env, Some(l))?;
-            Ok(vec![SuiteId {
-                env: env.to_string(),
-                level: Some(l.to_string()),
-            }])
+            Ok(vec![SuiteId::new(env, Some(l))])
         }
     }
 }
@@ -124,11 +133,20 @@ pub fn load_or_generate(
 pub fn load(dir: &Path, id: &SuiteId) -> Result<TestSuite> {
     let path = suite_file(dir, &id.name());
     let s = TestSuite::load(&path)?;
-    if s.env != id.env || s.level != id.level {
+    if s.env != id.env || s.level != id.level || s.layout_hash != id.layout_hash {
+        let layout = |h: &Option<String>| {
+            h.as_ref()
+                .map_or(String::new(), |h| format!(" in layout {h}"))
+        };
         return Err(RunError::SuiteMismatch {
             path,
-            found: format!("test cases of {} {:?}", s.env, s.level),
-            expected: format!("{} {:?}", id.env, id.level),
+            found: format!(
+                "test cases of {} {:?}{}",
+                s.env,
+                s.level,
+                layout(&s.layout_hash)
+            ),
+            expected: format!("{} {:?}{}", id.env, id.level, layout(&id.layout_hash)),
         });
     }
     Ok(s)

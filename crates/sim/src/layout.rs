@@ -108,6 +108,12 @@ impl BlockLayout {
     /// A user's layout file. It may not take a built-in env's name unless
     /// it is that env's layout: test cases and results are filed by name,
     /// and a built-in run would pick up the custom world's.
+    /// The layout's identity: a hash of its parsed content (so comments and
+    /// formatting do not count), the key of its test cases and results.
+    pub fn hash(&self) -> String {
+        crate::hash::hash_bytes(serde_json::to_string(self).unwrap_or_default().as_bytes())
+    }
+
     pub fn from_file(path: &Path) -> Result<BlockLayout, SimError> {
         let text = std::fs::read_to_string(path).map_err(|e| SimError::io(path, e))?;
         let layout = BlockLayout::parse(&text, &path.display().to_string())?;
@@ -278,6 +284,19 @@ mod tests {
             let l = BlockLayout::builtin(name).expect(name);
             assert_eq!(l.name, name);
         }
+    }
+
+    #[test]
+    fn the_hash_is_the_content_not_the_formatting() {
+        let text = BlockLayout::builtin_text("block-s").expect("block-s");
+        let a = BlockLayout::parse(text, "a.toml").expect("parse");
+        let commented = format!("# my copy\n\n{text}\n# end\n");
+        let b = BlockLayout::parse(&commented, "b.toml").expect("parse");
+        assert_eq!(a.hash(), b.hash());
+        let longer = text.replacen("max_steps = 100", "max_steps = 101", 1);
+        let c = BlockLayout::parse(&longer, "c.toml").expect("parse");
+        assert_ne!(a.hash(), c.hash());
+        assert_eq!(a.hash().len(), 16);
     }
 
     #[test]

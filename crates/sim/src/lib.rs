@@ -15,6 +15,7 @@ pub mod dataset;
 mod draft;
 pub mod env;
 mod error;
+pub mod hash;
 pub mod io;
 pub mod layout;
 pub mod limits;

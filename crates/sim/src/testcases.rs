@@ -53,6 +53,17 @@ pub fn suite_name(env: &str, level: Option<&str>) -> String {
     }
 }
 
+/// A suite's name with the custom layout it was drawn in, if any: the
+/// layout's hash (its first 8 digits) is part of the name, so that its test
+/// cases and results never pass for a built-in env's.
+pub fn keyed_suite_name(env: &str, level: Option<&str>, layout_hash: Option<&str>) -> String {
+    let name = suite_name(env, level);
+    match layout_hash {
+        Some(h) => format!("{name}-layout-{}", &h[..h.len().min(8)]),
+        None => name,
+    }
+}
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TestCase {
     pub id: usize,
@@ -70,6 +81,10 @@ pub struct TestSuite {
     pub seed: u64,
     pub max_steps: usize,
     pub elast_version: String,
+    /// Hash of the custom block layout the cases were drawn in
+    /// ([`crate::layout::BlockLayout::hash`]); `None` for a built-in env.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub layout_hash: Option<String>,
     pub cases: Vec<TestCase>,
 }
 
@@ -237,6 +252,10 @@ pub fn generate(
         )));
     }
     let mut env = make_env(env_name, layout, crate::DEFAULT_RESOLUTION)?;
+    let layout_hash = match layout {
+        Some(path) => Some(crate::layout::BlockLayout::from_file(path)?.hash()),
+        None => None,
+    };
     let max_steps = env.max_steps();
     let mut cases = Vec::with_capacity(n);
     let mut attempt = 0u64;
@@ -272,6 +291,7 @@ pub fn generate(
         seed,
         max_steps,
         elast_version: crate::VERSION.to_string(),
+        layout_hash,
         cases,
     })
 }
@@ -330,6 +350,16 @@ impl TestSuite {
             ));
         }
         Ok(suite)
+    }
+
+    /// The suite's name, keyed by its custom layout if it has one
+    /// ([`keyed_suite_name`]).
+    pub fn name(&self) -> String {
+        keyed_suite_name(
+            &self.env,
+            self.level.as_deref(),
+            self.layout_hash.as_deref(),
+        )
     }
 
     pub fn mean_witness_steps(&self) -> f64 {

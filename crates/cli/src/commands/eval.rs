@@ -45,10 +45,7 @@ const SUITE_SIZE: usize = 100;
 pub fn run(a: &Args) -> Result<()> {
     check_env(&a.env, None)?;
     let ids = match &a.level {
-        Some(l) => vec![SuiteId {
-            env: a.env.clone(),
-            level: Some(l.clone()),
-        }],
+        Some(l) => vec![SuiteId::new(&a.env, Some(l))],
         None => suites_of(&a.env),
     };
     let run = RunLayout::new(&a.run_dir);

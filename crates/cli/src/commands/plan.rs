@@ -100,10 +100,8 @@ pub fn run(a: &Args) -> Result<()> {
     let layout = a.env.layout();
     let (context, start, goal) = match a.case {
         Some(k) => {
-            let id = SuiteId {
-                env: env_name.clone(),
-                level: a.level.clone(),
-            };
+            let id = SuiteId::new(env_name, a.level.as_deref())
+                .in_layout(crate::common::layout_hash(layout)?);
             let suite = load_or_build(&id, layout, &a.cases, 100)?;
             let case = suite.cases.get(k).with_context(|| {
                 format!("--case {k}: the suite has {} cases", suite.cases.len())

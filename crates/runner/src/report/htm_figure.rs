@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 use elast_control::{Agent, AgentError, EpisodeStart, Observation};
 use elast_learn::htm::HtmModel;
 use elast_sim::render::{Canvas, save_png, tile_images};
-use elast_sim::testcases::{TestCase, TestSuite, suite_name};
+use elast_sim::testcases::{TestCase, TestSuite};
 use elast_sim::{Env, SimError};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -254,7 +254,7 @@ pub fn run_htm_figure(
     let model = HtmModel::load(&model_path)?;
     let figs = results.figures();
     std::fs::create_dir_all(&figs).map_err(|e| SimError::io(&figs, e))?;
-    let name = suite_name(env, suite.level.as_deref());
+    let name = suite.name();
     let to = figs.join(format!(
         "{env}-seed{seed}-{name}-case{}-htm-graph.png",
         case.id

@@ -9,7 +9,7 @@ use elast_control::{EpisodeTrace, run_episode};
 use elast_learn::LearnedModel;
 use elast_plan::Planner;
 use elast_sim::dataset::{Dataset, sample_frame_indices};
-use elast_sim::testcases::{TestSuite, suite_name};
+use elast_sim::testcases::TestSuite;
 use elast_sim::{SimError, make_env};
 
 use super::curves::training_curves;
@@ -100,7 +100,7 @@ pub fn run_figures(
         positions.push(probe.agent_position(data.state(t)));
     }
     let dz = model.borrow().meta().latent_dim;
-    let name = suite_name(env, suite.level.as_deref());
+    let name = suite.name();
     // Trees and paths of a few test cases, planned on the learned model.
     let mut env_r = make_env(env, None, data.meta.image_size)?;
     let mut plans = Vec::new();
