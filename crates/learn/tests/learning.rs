@@ -465,6 +465,72 @@ fn bad_checkpoints_are_errors_not_panics() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
+/// A seeded fuzz generator over the checkpoint reader: 300 mutants of a real
+/// checkpoint (bytes flipped in the header or anywhere, the header length
+/// rewritten, the file cut, metadata values replaced by random numbers and
+/// words) must each load or be refused with an error; a panic or an abort
+/// (an allocation asked for by a lying header) fails the test.
+#[test]
+fn fuzzed_checkpoints_load_or_are_refused_never_panic() {
+    let bytes = lock(&BLOCK_S).model.to_bytes().expect("bytes");
+    let header_len = u64::from_le_bytes(bytes[..8].try_into().expect("8 bytes")) as usize;
+    let (_, h) = safetensors::SafeTensors::read_metadata(&bytes).expect("h");
+    let meta = h.metadata().clone().unwrap_or_default();
+    let keys: Vec<String> = meta.keys().cloned().collect();
+    let mut rng = ChaCha8Rng::seed_from_u64(0xF022);
+    let (mut loaded, mut refused) = (0, 0);
+    for i in 0..300 {
+        let mut m = bytes.clone();
+        match i % 5 {
+            0 => {
+                for _ in 0..rng.random_range(1..=8) {
+                    let at = rng.random_range(8..8 + header_len);
+                    m[at] = rng.random();
+                }
+            }
+            1 => {
+                for _ in 0..rng.random_range(1..=64) {
+                    let at = rng.random_range(0..m.len());
+                    m[at] = rng.random();
+                }
+            }
+            2 => {
+                let lie: u64 = match rng.random_range(0..3) {
+                    0 => rng.random(),
+                    1 => rng.random_range(0..(header_len as u64 * 2)),
+                    _ => u64::MAX - rng.random_range(0..16),
+                };
+                m[..8].copy_from_slice(&lie.to_le_bytes());
+            }
+            3 => m.truncate(rng.random_range(0..m.len())),
+            _ => {
+                let st = safetensors::SafeTensors::deserialize(&bytes).expect("st");
+                let mut meta = meta.clone();
+                let key = &keys[rng.random_range(0..keys.len())];
+                let value = match rng.random_range(0..4) {
+                    0 => rng.random::<u64>().to_string(),
+                    1 => format!("{}", rng.random_range(-1e9f64..1e9)),
+                    2 => "-1".to_string(),
+                    _ => "garbage".to_string(),
+                };
+                meta.insert(key.clone(), value);
+                let views: Vec<(String, safetensors::tensor::TensorView)> =
+                    st.tensors().into_iter().collect();
+                m = safetensors::serialize(views, Some(meta)).expect("serialize");
+            }
+        }
+        match LearnedModel::from_bytes(&m) {
+            Ok(_) => loaded += 1,
+            Err(e) => {
+                assert!(!e.to_string().is_empty());
+                refused += 1;
+            }
+        }
+    }
+    // Most mutants must be caught; flips inside tensor data can load.
+    assert!(refused >= 150, "{refused} refused, {loaded} loaded");
+}
+
 #[test]
 fn the_dataset_must_fit_the_encoder() {
     let mut ds = dataset(

@@ -203,6 +203,7 @@ fn env_named(env: &str, layout: Option<&str>, size: usize) -> Result<Box<dyn Env
 /// its default).
 pub(crate) fn prepare(ds: &Dataset, threads: Option<usize>) -> Result<()> {
     check_dataset(ds)?;
+    crate::common::memory::check_training_fits(ds.frames.len())?;
     if let Some(n) = threads {
         tch::set_num_threads(n as i32);
     }
