@@ -5,11 +5,13 @@
 #
 #   scripts/kill-resume-check.sh [KILLS] [WORK_DIR]
 #
-# KILLS (default 10) kills, each at a random moment of a resumed run; a
-# small quick grid (block-s, ELAST and Random, 2 cases) keeps it short.
+# KILLS (default 10) kills, each at a random moment of a resumed run (half
+# of them in its first 15 s, where collection and training run); a small
+# quick grid (block-s, ELAST and Random, 2 cases) keeps it short.
 set -euo pipefail
 kills="${1:-10}"
 work="${2:-$(mktemp -d)}"
+mkdir -p "$work"
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 elast="$root/target/release/elast"
 [ -x "$elast" ] || (cd "$root" && cargo build --release -p elast-cli)
@@ -22,8 +24,15 @@ took=$(( $(date +%s) - began ))
 echo "took ${took} s"
 
 rm -rf "$work/killed"
+# The first half of the kills fall in the first 15 s of a run (collection
+# and training, which a resumed run redoes or skips first); the rest anywhere.
+early=$(( took < 15 ? (took > 1 ? took : 2) : 15 ))
 for i in $(seq 1 "$kills"); do
-  delay=$(( RANDOM % (took > 1 ? took : 2) ))
+  if [ "$i" -le $(( (kills + 1) / 2 )) ]; then
+    delay=$(( RANDOM % early ))
+  else
+    delay=$(( RANDOM % (took > 1 ? took : 2) ))
+  fi
   "$elast" "${args[@]}" --out "$work/killed" >> "$work/killed.log" 2>&1 &
   pid=$!
   sleep "$delay"

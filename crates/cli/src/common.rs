@@ -36,7 +36,9 @@ impl EnvArgs {
 pub struct SuiteArgs {
     #[command(flatten)]
     pub env: EnvArgs,
-    /// Level (block-s: medium or hard). Without it, every level of the env.
+    /// Suite level: block-s medium, hard or medium-strict; `strict` for the
+    /// strict suites of block-asym, block-param and planar-robot (none: the
+    /// paper's). Without it, every suite of the env.
     #[arg(long)]
     pub level: Option<String>,
     /// Every env's suites.

@@ -4,7 +4,9 @@
 //! Each iteration samples action sequences from a diagonal Gaussian (clipped
 //! to `[-1, 1]`), rolls all of them out at once through
 //! [`LatentModel::expand`] (one batched call per time step), scores them, and
-//! refits the Gaussian to the elites. The cost is the Euclidean latent
+//! refits the Gaussian to the elites; MPC executes the first action of the
+//! final Gaussian's mean, as A.4.1 says ([`CemExecute::BestSample`]
+//! executes the best sample instead). The cost is the Euclidean latent
 //! distance of the *final* predicted state to the goal by default, which is
 //! what "reach the goal after the horizon" means to MPC; [`CemCost::MinOverRollout`]
 //! scores the closest state of the rollout instead, for goals nearer than the
@@ -29,6 +31,17 @@ pub enum CemCost {
     MinOverRollout,
 }
 
+/// Which action sequence MPC executes (its first action).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CemExecute {
+    /// The final Gaussian's mean (paper A.4.1).
+    Mean,
+    /// The lowest-cost sample of any iteration (before 2026-12: what
+    /// elast executed).
+    BestSample,
+}
+
 /// CEM parameters; defaults are the paper's Table 5.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -48,6 +61,8 @@ pub struct CemConfig {
     pub min_std: f32,
     /// Rollout score.
     pub cost: CemCost,
+    /// The sequence returned and executed.
+    pub execute: CemExecute,
     /// Seed of the random stream.
     pub seed: u64,
 }
@@ -62,6 +77,7 @@ impl Default for CemConfig {
             init_std: 1.0,
             min_std: 0.0,
             cost: CemCost::Final,
+            execute: CemExecute::Mean,
             seed: 0,
         }
     }
@@ -137,12 +153,12 @@ impl CemConfig {
     }
 }
 
-/// The best action sequence found.
+/// The action sequence to execute ([`CemExecute`]).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct CemResult {
     /// `horizon x action_dim` actions, row-major; MPC executes the first.
     pub actions: Vec<f32>,
-    /// Its cost.
+    /// Its cost (the same score as the samples', of its own rollout).
     pub cost: f32,
     /// Its predicted latents, `(horizon + 1) x latent_dim` (the start first).
     pub predicted: Vec<f32>,
@@ -305,20 +321,32 @@ impl Cem {
                 std[j] = v.sqrt().max(self.config.min_std);
             }
         }
-        let (cost, actions) = best.unwrap_or((f32::INFINITY, vec![0.0; h * da]));
-        // Roll the winner out once more for its predicted latents.
+        let actions = match (self.config.execute, best) {
+            (CemExecute::BestSample, Some((_, seq))) => seq,
+            // The mean lies in the box: every sample was clipped to it.
+            (CemExecute::Mean, _) | (_, None) => mean.clone(),
+        };
+        // Roll the executed sequence out once more for its predicted
+        // latents and its cost.
         let mut predicted = Vec::with_capacity((h + 1) * d);
         predicted.extend_from_slice(start);
         let mut z = start.to_vec();
         let mut zn = vec![0.0; d];
         let mut u = [0.0f32];
+        let mut closest = dist(start, goal);
         for t in 0..h {
             model
                 .expand(&z, &actions[t * da..(t + 1) * da], &mut zn, &mut u)
                 .map_err(PlanError::Model)?;
             predicted.extend_from_slice(&zn);
+            closest = closest.min(dist(&zn, goal));
             std::mem::swap(&mut z, &mut zn);
         }
+        let cost = match self.config.cost {
+            CemCost::Final => dist(&z, goal),
+            CemCost::MinOverRollout => closest,
+        };
+        let cost = if cost.is_nan() { f32::INFINITY } else { cost };
         Ok(CemResult {
             actions,
             cost,

@@ -118,7 +118,7 @@ pub mod __private {
     pub use rand_chacha::ChaCha8Rng;
 }
 
-pub use cem::{Cem, CemConfig, CemConfigError, CemCost, CemResult};
+pub use cem::{Cem, CemConfig, CemConfigError, CemCost, CemExecute, CemResult};
 pub use config::{ConfigError, EffectiveThresholds, PlannerConfig, Termination};
 pub use mlp_model::{
     ForwardOutput, MlpLatentModel, MlpModelError, calibrate_thresholds, percentile,

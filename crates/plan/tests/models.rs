@@ -5,9 +5,9 @@ use std::collections::HashMap;
 use elast_plan::mlp::Mlp;
 use elast_plan::toy::ToyModel;
 use elast_plan::{
-    Cem, CemConfig, CemConfigError, CemCost, ForwardOutput, LatentModel, MlpLatentModel,
-    MlpModelError, ModelThresholds, PlanError, Planner, PlannerConfig, calibrate_thresholds, dist,
-    percentile,
+    Cem, CemConfig, CemConfigError, CemCost, CemExecute, ForwardOutput, LatentModel,
+    MlpLatentModel, MlpModelError, ModelThresholds, PlanError, Planner, PlannerConfig,
+    calibrate_thresholds, dist, percentile,
 };
 
 const TH: ModelThresholds = ModelThresholds {
@@ -198,17 +198,27 @@ fn cem_reaches_a_goal_within_its_horizon() {
     let mut model = ToyModel::open();
     let start = [-0.5, -0.4];
     let goal = [0.6, 0.5];
-    for cost in [CemCost::Final, CemCost::MinOverRollout] {
+    let runs = [CemCost::Final, CemCost::MinOverRollout]
+        .into_iter()
+        .flat_map(|c| [(c, CemExecute::Mean), (c, CemExecute::BestSample)]);
+    for (cost, execute) in runs {
         let mut cem = Cem::new(CemConfig {
             cost,
+            execute,
             ..CemConfig::default()
         })
         .expect("valid");
         let r = cem.plan(&mut model, &start, &goal, None).expect("plans");
+        if execute == CemExecute::Mean {
+            // The paper's CEM executes the final distribution's mean.
+            assert_eq!(r.actions, r.mean);
+        } else {
+            assert_ne!(r.actions, r.mean);
+        }
         assert_eq!(r.actions.len(), 25 * 2);
         assert_eq!(r.predicted.len(), 26 * 2);
         assert!(r.actions.iter().all(|a| (-1.0..=1.0).contains(a)));
-        assert!(r.cost < 0.1, "{cost:?}: cost {}", r.cost);
+        assert!(r.cost < 0.1, "{cost:?} {execute:?}: cost {}", r.cost);
         // The reported cost is the predicted rollout's.
         let fin = &r.predicted[50..];
         match cost {

@@ -127,6 +127,7 @@ pub fn evaluate(cell: &CellSpec, done: &(dyn Fn(usize) + Sync)) -> Result<CellRe
     tch::set_num_threads(threads);
     Ok(CellResult {
         suite: suite.name(),
+        suite_hash: Some(suite.hash.clone()),
         method,
         seed,
         episodes: episodes?,

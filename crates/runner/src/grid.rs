@@ -173,6 +173,32 @@ pub fn reproduce(grid: &Grid, on: &dyn Fn(Event)) -> Result<()> {
     Ok(())
 }
 
+/// The hash each suite's cells must carry: the one of its file in
+/// `testcases/` when that reads, else the first cell's, so that cells of
+/// two different suites under one name are never averaged together.
+#[derive(Default)]
+struct SuiteHashes(std::collections::BTreeMap<String, Option<String>>);
+
+impl SuiteHashes {
+    fn check(&mut self, out: &Results, cell: &CellResult) -> std::result::Result<(), String> {
+        let want = self.0.entry(cell.suite.clone()).or_insert_with(|| {
+            TestSuite::load(&suite_file(&out.testcases(), &cell.suite))
+                .map(|s| Some(s.hash))
+                .unwrap_or_else(|_| cell.suite_hash.clone())
+        });
+        if *want == cell.suite_hash {
+            return Ok(());
+        }
+        let show = |h: &Option<String>| h.clone().unwrap_or_else(|| "none".into());
+        Err(format!(
+            "made on another suite {} (suite hash {}, the suite's is {}): evaluate it again",
+            cell.suite,
+            show(&cell.suite_hash),
+            show(want)
+        ))
+    }
+}
+
 /// A results file the report left out, and why.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Skipped {
@@ -203,6 +229,7 @@ pub fn load_cells(out: &Results) -> (Vec<CellResult>, Vec<Skipped>) {
             reason,
         })
     };
+    let mut suite_hashes = SuiteHashes::default();
     for env in list(&out.runs()) {
         for seed_dir in list(&env) {
             let name = seed_dir.file_name().and_then(|n| n.to_str()).unwrap_or("");
@@ -229,7 +256,10 @@ pub fn load_cells(out: &Results) -> (Vec<CellResult>, Vec<Skipped>) {
                             &path,
                             format!("holds suite {}, in folder {suite_name}", c.suite),
                         ),
-                        Ok(c) => cells.push(c),
+                        Ok(c) => match suite_hashes.check(out, &c) {
+                            Err(why) => skip(&path, why),
+                            Ok(()) => cells.push(c),
+                        },
                     }
                 }
             }

@@ -5,7 +5,7 @@
 use std::path::Path;
 
 use elast_sim::testcases::{
-    SUITES, TEST_SEED, TestSuite, check_level, generate, keyed_suite_name, levels,
+    SUITES, TEST_SEED, TestSuite, check_level, generate, keyed_suite_name, suites_of_env,
 };
 
 use crate::layout::suite_file;
@@ -45,22 +45,24 @@ impl SuiteId {
     }
 }
 
-/// The suites of one env: one per level, or its only one.
+/// The suites of one env: the paper-literal ones first (the first is the
+/// one a single-suite summary uses), then the strict ones.
 pub fn suites_of(env: &str) -> Vec<SuiteId> {
-    let l = levels(env);
-    let id = |level: Option<&str>| SuiteId::new(env, level);
-    if l.is_empty() {
-        vec![id(None)]
-    } else {
-        l.iter().map(|x| id(Some(x))).collect()
+    let defs = suites_of_env(env);
+    if defs.is_empty() {
+        return vec![SuiteId::new(env, None)];
     }
+    defs.iter().map(|d| SuiteId::new(env, d.level)).collect()
 }
 
 /// The suites a command addresses: every suite (`all`), one level of
 /// `env`, or every level of it.
 pub fn select(env: &str, level: Option<&str>, all: bool) -> Result<Vec<SuiteId>> {
     if all {
-        return Ok(SUITES.iter().map(|(e, l)| SuiteId::new(e, *l)).collect());
+        return Ok(SUITES
+            .iter()
+            .map(|d| SuiteId::new(d.env, d.level))
+            .collect());
     }
     match level {
         None => Ok(suites_of(env)),

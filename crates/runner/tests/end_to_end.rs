@@ -34,8 +34,9 @@ fn quick_grid_produces_records_table_and_resumes() {
     assert!(run.visual_bc_model().exists());
     let (cells, skipped) = load_cells(&grid.out);
     assert!(skipped.is_empty(), "{skipped:?}");
-    // Two suites (medium, hard) x every method, two episodes each.
-    assert_eq!(cells.len(), 2 * Method::TABLE1.len());
+    // Three suites (medium, hard, medium-strict) x every method, two
+    // episodes each.
+    assert_eq!(cells.len(), 3 * Method::TABLE1.len());
     for c in &cells {
         assert_eq!(c.episodes.len(), 2, "{} {}", c.suite, c.method);
         for e in &c.episodes {
@@ -82,6 +83,16 @@ fn quick_grid_produces_records_table_and_resumes() {
     assert!(
         table.contains("[0.97 ± 0.01]"),
         "paper numbers missing:\n{table}"
+    );
+    // The strict suite has a table of its own, without the paper's numbers.
+    let (paper, strict) = table
+        .split_once("## Strict suites")
+        .expect("a second table");
+    assert!(!paper.contains("block-s-medium-strict"), "{table}");
+    let strict = strict.split("## Per cell").next().unwrap();
+    assert!(
+        strict.contains("block-s-medium-strict") && !strict.contains(" ["),
+        "{table}"
     );
     assert!(report.join("index.html").exists() && report.join("table1.csv").exists());
     let html = std::fs::read_to_string(report.join("index.html")).unwrap();

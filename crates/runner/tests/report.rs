@@ -10,6 +10,7 @@ use elast_runner::{Method, Results, load_cells};
 fn cell(suite: &str, seed: u64) -> CellResult {
     CellResult {
         suite: suite.into(),
+        suite_hash: None,
         method: Method::Random,
         seed,
         episodes: Vec::new(),
@@ -67,6 +68,40 @@ fn bad_and_misplaced_results_are_skipped_and_named() {
     assert_eq!(written.skipped, skipped);
     let html = std::fs::read_to_string(written.dir.join("index.html")).unwrap();
     assert!(html.contains("Left out") && html.contains("oracle.json"));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn cells_of_another_suite_under_the_same_name_are_left_out() {
+    let dir = std::env::temp_dir().join(format!("elast-report-hash-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let out = Results::new(&dir);
+    let suite = elast_sim::testcases::generate("block-asym", None, None, 1, 3, &|_| {}).unwrap();
+    suite
+        .save(&out.testcases().join("block-asym.json"))
+        .unwrap();
+    let eval = |seed: u64| {
+        dir.join(format!(
+            "runs/block-asym/seed{seed}/eval/block-asym/random.json"
+        ))
+    };
+    let with_hash = |seed, hash: Option<&str>| CellResult {
+        suite_hash: hash.map(str::to_string),
+        ..cell("block-asym", seed)
+    };
+    write_json(&eval(0), &with_hash(0, Some(&suite.hash))).unwrap();
+    // Made on an earlier suite file of the same name, and on one that
+    // recorded no hash at all.
+    write_json(&eval(1), &with_hash(1, Some("0123456789abcdef"))).unwrap();
+    write_json(&eval(2), &with_hash(2, None)).unwrap();
+    let (cells, skipped) = load_cells(&out);
+    assert_eq!(cells.len(), 1, "{cells:?}");
+    assert_eq!(cells[0].seed, 0);
+    assert_eq!(skipped.len(), 2, "{skipped:?}");
+    assert!(
+        skipped.iter().all(|s| s.reason.contains("another suite")),
+        "{skipped:?}"
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
 

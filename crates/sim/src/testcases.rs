@@ -22,28 +22,136 @@ use crate::{Env, SimError, make_env};
 
 /// The fixed seed every method is evaluated with.
 pub const TEST_SEED: u64 = 0x7E57_CA5E;
-pub const FORMAT_VERSION: u32 = 1;
+/// 2: suites record their family, definition and a hash of their cases
+/// (version 1's `block-s-medium`, `block-asym`, `block-param` and
+/// `planar-robot` were what the strict family draws now).
+pub const FORMAT_VERSION: u32 = 2;
 /// The most test cases one suite may hold (the paper's suites have 100; an
 /// oracle search each, a hundred thousand would take days).
 pub const MAX_CASES: usize = 100_000;
 
-/// A test suite: an env and, for block-s, a level.
-pub const SUITES: [(&str, Option<&str>); 6] = [
-    ("block-s", Some("medium")),
-    ("block-s", Some("hard")),
-    ("block-asym", None),
-    ("block-param", None),
-    ("planar-robot", None),
-    ("cable", None),
+/// Which reading of the paper's A.1 a suite follows (SPEC §2).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Family {
+    /// The paper's text read literally: Table 1's columns, the default.
+    Paper,
+    /// Harder than the paper's text (every greedy route blocked): a second
+    /// table.
+    Strict,
+}
+
+/// A suite: an env, a level (block-s's wall count, `-strict` for the strict
+/// family) and the rule its cases are drawn by, recorded in every suite
+/// file.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct SuiteDef {
+    pub env: &'static str,
+    pub level: Option<&'static str>,
+    pub family: Family,
+    pub definition: &'static str,
+}
+
+const fn def(
+    env: &'static str,
+    level: Option<&'static str>,
+    family: Family,
+    definition: &'static str,
+) -> SuiteDef {
+    SuiteDef {
+        env,
+        level,
+        family,
+        definition,
+    }
+}
+
+/// Start and goal of a paper-literal block-s medium case are at least this
+/// far apart ("far distant", A.1).
+pub const FAR_APART: f32 = 0.8;
+
+/// Every suite: the paper-literal ones first, in Table 1's column order,
+/// then the strict ones.
+pub const SUITES: [SuiteDef; 10] = [
+    def(
+        "block-s",
+        Some("medium"),
+        Family::Paper,
+        "start and goal in adjacent lanes (one wall between), anywhere along them, at least 0.8 apart",
+    ),
+    def(
+        "block-s",
+        Some("hard"),
+        Family::Paper,
+        "start and goal in the bottom and the top lane (two walls between), anywhere along them",
+    ),
+    def(
+        "block-asym",
+        None,
+        Family::Paper,
+        "start in the bottom corridor, goal in the top corridor, anywhere along them: the stream only pushes down, so it cannot be used",
+    ),
+    def(
+        "block-param",
+        None,
+        Family::Paper,
+        "a new wall; start and goal on opposite sides of it (left and right), any height",
+    ),
+    def(
+        "planar-robot",
+        None,
+        Family::Paper,
+        "a new obstacle anywhere; base angles at least pi/2 apart, elbows uniform",
+    ),
+    def(
+        "cable",
+        None,
+        Family::Paper,
+        "start and goal on opposite sides of the pole; the goal is the end of a scripted drag of at most 25 moves",
+    ),
+    def(
+        "block-s",
+        Some("medium-strict"),
+        Family::Strict,
+        "start and goal in adjacent lanes, both on the side away from the gap joining them",
+    ),
+    def(
+        "block-asym",
+        Some("strict"),
+        Family::Strict,
+        "bottom corridor to top corridor, both with x < 0: the short way is up the stream (impossible)",
+    ),
+    def(
+        "block-param",
+        Some("strict"),
+        Family::Strict,
+        "a new wall; start and goal on opposite sides of it, within its vertical extent (the straight line is blocked)",
+    ),
+    def(
+        "planar-robot",
+        Some("strict"),
+        Family::Strict,
+        "a new obstacle; base angles at least pi/2 apart with the obstacle on the short arc between them",
+    ),
 ];
 
-/// Levels an env accepts (`None` for a single suite).
-pub fn levels(env: &str) -> &'static [&'static str] {
-    if EnvKind::from_name(env) == Some(EnvKind::BlockS) {
-        &["medium", "hard"]
-    } else {
-        &[]
-    }
+/// The definition of `env`'s suite at `level`, if there is one.
+pub fn suite_def(env: &str, level: Option<&str>) -> Option<&'static SuiteDef> {
+    SUITES.iter().find(|d| d.env == env && d.level == level)
+}
+
+/// Levels an env accepts (`None`, the paper's suite, is not listed).
+pub fn levels(env: &str) -> Vec<&'static str> {
+    SUITES
+        .iter()
+        .filter(|d| d.env == env)
+        .filter_map(|d| d.level)
+        .collect()
+}
+
+/// The suites of `env`: the paper's first, then the strict ones.
+pub fn suites_of_env(env: &str) -> Vec<&'static SuiteDef> {
+    SUITES.iter().filter(|d| d.env == env).collect()
 }
 
 pub fn suite_name(env: &str, level: Option<&str>) -> String {
@@ -85,6 +193,12 @@ pub struct TestSuite {
     /// ([`crate::layout::BlockLayout::hash`]); `None` for a built-in env.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub layout_hash: Option<String>,
+    /// The family and the rule the cases were drawn by ([`SuiteDef`]).
+    pub family: Family,
+    pub definition: String,
+    /// Hash of the cases ([`TestSuite::cases_hash`]): a result records it,
+    /// so that it is never joined with another suite of the same name.
+    pub hash: String,
     pub cases: Vec<TestCase>,
 }
 
@@ -110,7 +224,7 @@ fn sample_block(
     );
     let (a, b) = match (EnvKind::from_name(&env.layout().name), level) {
         (Some(EnvKind::BlockS), Some("hard")) => (region([lo, hi], bottom), region([lo, hi], top)),
-        (Some(EnvKind::BlockS), _) => {
+        (Some(EnvKind::BlockS), Some("medium-strict")) => {
             // Adjacent lanes, both on the side away from the gap joining them:
             // bottom-middle are joined on the right, middle-top on the left.
             if rng.random_bool(0.5) {
@@ -119,11 +233,51 @@ fn sample_block(
                 (region([0.0, hi], middle), region([0.0, hi], top))
             }
         }
+        (Some(EnvKind::BlockS), _) => {
+            // Adjacent lanes (one wall between), anywhere along them, far apart.
+            let (a, b) = if rng.random_bool(0.5) {
+                (region([lo, hi], bottom), region([lo, hi], middle))
+            } else {
+                (region([lo, hi], middle), region([lo, hi], top))
+            };
+            let (a, b) = if rng.random_bool(0.5) { (a, b) } else { (b, a) };
+            let s = env.sample_free_in(rng, a);
+            let g = env.sample_free_in(rng, b);
+            if let (Some(s), Some(g)) = (s, g)
+                && (s[0] - g[0]).hypot(s[1] - g[1]) < FAR_APART
+            {
+                return Ok(None);
+            }
+            return finish_block(env, s, g, rng);
+        }
+        (Some(EnvKind::BlockAsym), None) => {
+            // Bottom corridor to top corridor, anywhere along them: the
+            // stream only pushes down, so it cannot help.
+            let s = env.sample_free_in(rng, region([lo, hi], [lo, -0.5 - h]));
+            let g = env.sample_free_in(rng, region([lo, hi], [0.5 + h, hi]));
+            return finish_block(env, s, g, rng);
+        }
         (Some(EnvKind::BlockAsym), _) => {
             // Bottom to top with x < 0: straight up is against the stream.
             let s = env.sample_free_in(rng, region([lo, 0.0], [lo, -0.5 - h]));
             let g = env.sample_free_in(rng, region([lo, 0.0], [0.5 + h, hi]));
             return finish_block(env, s, g, rng);
+        }
+        (Some(EnvKind::BlockParam), None) => {
+            env.sample_context(rng);
+            let cx = env.context()[1];
+            let half_w = env
+                .layout()
+                .param_wall
+                .map(|p| p.width / 2.0)
+                .unwrap_or(0.075);
+            // Left and right of the wall, any height.
+            let left = region([lo, cx - half_w - h], [lo, hi]);
+            let right = region([cx + half_w + h, hi], [lo, hi]);
+            if left.min[0] >= left.max[0] || right.min[0] >= right.max[0] {
+                return Ok(None);
+            }
+            (left, right)
         }
         (Some(EnvKind::BlockParam), _) => {
             env.sample_context(rng);
@@ -189,10 +343,24 @@ fn with_search_witness(
 
 fn sample_arm(
     env: &mut PlanarRobotEnv,
+    strict: bool,
     rng: &mut ChaCha8Rng,
 ) -> Result<Option<TestCaseDraft>, SimError> {
     use std::f32::consts::PI;
     env.sample_context(rng);
+    if !strict {
+        // Base angles at least pi/2 apart, the obstacle wherever it fell.
+        let q1s = rng.random_range(-PI..PI);
+        let sep = rng.random_range(PI / 2.0..=PI);
+        let side = if rng.random_bool(0.5) { 1.0 } else { -1.0 };
+        let q1g = wrap_angle(q1s + side * sep);
+        let s = vec![q1s, rng.random_range(-ELBOW_LIMIT..=ELBOW_LIMIT)];
+        let g = vec![q1g, rng.random_range(-ELBOW_LIMIT..=ELBOW_LIMIT)];
+        if env.collides([s[0], s[1]]) || env.collides([g[0], g[1]]) {
+            return Ok(None);
+        }
+        return with_search_witness(env, s, g);
+    }
     let [_, ox, oy] = env.obstacle();
     let obstacle_angle = oy.atan2(ox);
     // Base angles at least pi/2 apart with the obstacle on the short arc
@@ -215,24 +383,21 @@ fn sample_arm(
 }
 
 /// Checks that `level` names a suite of `env`: one of its levels, or none
-/// for an env without levels.
+/// for the paper's suite of an env without wall-count levels.
 pub fn check_level(env: &str, level: Option<&str>) -> Result<(), SimError> {
-    let allowed = levels(env);
-    match level {
-        Some(l) if !allowed.contains(&l) => Err(SimError::Invalid(format!(
-            "level '{l}' is not a level of {env} (levels: {})",
-            if allowed.is_empty() {
-                "none".to_string()
-            } else {
-                allowed.join(", ")
-            }
-        ))),
-        None if !allowed.is_empty() => Err(SimError::Invalid(format!(
-            "{env} needs a level: {}",
-            allowed.join(", ")
-        ))),
-        _ => Ok(()),
+    let defs = suites_of_env(env);
+    if defs.is_empty() || defs.iter().any(|d| d.level == level) {
+        // An unknown env is refused by whoever builds it, by name.
+        return Ok(());
     }
+    let names: Vec<&str> = defs.iter().map(|d| d.level.unwrap_or("(none)")).collect();
+    Err(SimError::Invalid(match level {
+        Some(l) => format!(
+            "level '{l}' is not a level of {env} (levels: {})",
+            names.join(", ")
+        ),
+        None => format!("{env} needs a level: {}", names.join(", ")),
+    }))
 }
 
 /// Generate `n` test cases for a suite. Every case is checked: its witness
@@ -252,10 +417,11 @@ pub fn generate(
         )));
     }
     let mut env = make_env(env_name, layout, crate::DEFAULT_RESOLUTION)?;
-    let layout_hash = match layout {
-        Some(path) => Some(crate::layout::BlockLayout::from_file(path)?.hash()),
+    let custom = match layout {
+        Some(path) => Some(crate::layout::BlockLayout::from_file(path)?),
         None => None,
     };
+    let layout_hash = custom.as_ref().map(|l| l.hash());
     let max_steps = env.max_steps();
     let mut cases = Vec::with_capacity(n);
     let mut attempt = 0u64;
@@ -284,7 +450,10 @@ pub fn generate(
         });
         progress(cases.len());
     }
-    Ok(TestSuite {
+    let def = suite_def(env_name, level).ok_or_else(|| {
+        SimError::Invalid(format!("{env_name} has no test suite at level {level:?}"))
+    })?;
+    let mut suite = TestSuite {
         format_version: FORMAT_VERSION,
         env: env_name.to_string(),
         level: level.map(str::to_string),
@@ -292,8 +461,20 @@ pub fn generate(
         max_steps,
         elast_version: crate::VERSION.to_string(),
         layout_hash,
+        family: def.family,
+        definition: match &custom {
+            // A layout under a name of its own has no lanes: the sampler
+            // draws start and goal anywhere free.
+            Some(l) if EnvKind::from_name(&l.name).is_none() => {
+                "start and goal anywhere in the free space of the custom layout".to_string()
+            }
+            _ => def.definition.to_string(),
+        },
+        hash: String::new(),
         cases,
-    })
+    };
+    suite.hash = suite.cases_hash();
+    Ok(suite)
 }
 
 fn sample_draft(
@@ -307,7 +488,7 @@ fn sample_draft(
     match EnvKind::from_name(env_name) {
         Some(EnvKind::PlanarRobot) => {
             let mut arm = PlanarRobotEnv::new(env.resolution())?;
-            sample_arm(&mut arm, rng)
+            sample_arm(&mut arm, level == Some("strict"), rng)
         }
         Some(EnvKind::Cable) => {
             let mut cable = CableEnv::new(env.resolution())?;
@@ -338,18 +519,63 @@ impl TestSuite {
 
     pub fn load(path: &Path) -> Result<TestSuite, SimError> {
         let text = std::fs::read_to_string(path).map_err(|e| SimError::io(path, e))?;
-        let suite: TestSuite = serde_json::from_str(&text)
-            .map_err(|e| SimError::file(path, format!("not a test-case file: {e}")))?;
-        if suite.format_version != FORMAT_VERSION {
+        // The version first: an older file would fail on a missing field.
+        let version = serde_json::from_str::<serde_json::Value>(&text)
+            .ok()
+            .and_then(|v| v.get("format_version").and_then(|v| v.as_u64()));
+        if let Some(v) = version
+            && v != u64::from(FORMAT_VERSION)
+        {
             return Err(SimError::file(
                 path,
                 format!(
-                    "format_version {} is not {FORMAT_VERSION}",
-                    suite.format_version
+                    "format_version {v} is not {FORMAT_VERSION} (version 1 suites were drawn by the \
+                     rules the strict family uses now); delete the file to draw the suite again"
+                ),
+            ));
+        }
+        let suite: TestSuite = serde_json::from_str(&text)
+            .map_err(|e| SimError::file(path, format!("not a test-case file: {e}")))?;
+        let hash = suite.cases_hash();
+        if suite.hash != hash {
+            return Err(SimError::file(
+                path,
+                format!(
+                    "field hash = {} is not the hash of the suite's cases ({hash}): the file was edited",
+                    suite.hash
+                ),
+            ));
+        }
+        if let Some(d) = suite_def(&suite.env, suite.level.as_deref())
+            && d.family != suite.family
+        {
+            return Err(SimError::file(
+                path,
+                format!(
+                    "field family = {:?}, but {} is a {:?} suite",
+                    suite.family,
+                    suite.name(),
+                    d.family
                 ),
             ));
         }
         Ok(suite)
+    }
+
+    /// The hash of everything a result depends on: env, level, family,
+    /// definition, seed, step budget, layout and every case.
+    pub fn cases_hash(&self) -> String {
+        let key = serde_json::json!({
+            "env": self.env,
+            "level": self.level,
+            "family": self.family,
+            "definition": self.definition,
+            "seed": self.seed,
+            "max_steps": self.max_steps,
+            "layout_hash": self.layout_hash,
+            "cases": self.cases,
+        });
+        crate::hash::hash_bytes(key.to_string().as_bytes())
     }
 
     /// The suite's name, keyed by its custom layout if it has one

@@ -3,7 +3,7 @@
 
 use elast_sim::make_env;
 use elast_sim::oracle::{SearchConfig, replay, run_closed_loop, search, search_best};
-use elast_sim::testcases::{TestSuite, generate};
+use elast_sim::testcases::{FAR_APART, FORMAT_VERSION, Family, TestSuite, generate};
 
 fn suite(env: &str, level: Option<&str>, n: usize) -> TestSuite {
     generate(env, level, None, n, 1234, &|_| {}).unwrap()
@@ -49,29 +49,31 @@ fn check_witnesses_and_oracle(s: &TestSuite) {
     }
 }
 
+fn lane(y: f32) -> i32 {
+    if y < -1.0 / 3.0 {
+        0
+    } else if y < 1.0 / 3.0 {
+        1
+    } else {
+        2
+    }
+}
+
 #[test]
-fn block_s_cases_are_in_the_right_lanes() {
-    let lane = |y: f32| -> i32 {
-        if y < -1.0 / 3.0 {
-            0
-        } else if y < 1.0 / 3.0 {
-            1
-        } else {
-            2
-        }
-    };
+fn block_s_paper_cases_are_one_or_two_walls_apart() {
     let medium = suite("block-s", Some("medium"), 8);
+    assert_eq!(medium.family, Family::Paper);
+    let mut sides = [0usize; 2];
     for c in &medium.cases {
         let (s, g) = (&c.draft.start, &c.draft.goal);
         let (ls, lg) = (lane(s[1]), lane(g[1]));
         assert_eq!((ls - lg).abs(), 1, "medium: lanes {ls} and {lg}");
-        // Away from the gap: bottom-middle gap is on the right, middle-top on the left.
-        if ls.min(lg) == 0 {
-            assert!(s[0] <= 0.0 && g[0] <= 0.0, "{s:?} {g:?}");
-        } else {
-            assert!(s[0] >= 0.0 && g[0] >= 0.0, "{s:?} {g:?}");
-        }
+        let d = (s[0] - g[0]).hypot(s[1] - g[1]);
+        assert!(d >= FAR_APART, "only {d} apart: {s:?} {g:?}");
+        sides[usize::from(s[0] > 0.0)] += 1;
     }
+    // No side constraint: starts on both halves.
+    assert!(sides[0] > 0 && sides[1] > 0, "{sides:?}");
     check_witnesses_and_oracle(&medium);
     let hard = suite("block-s", Some("hard"), 6);
     for c in &hard.cases {
@@ -84,9 +86,35 @@ fn block_s_cases_are_in_the_right_lanes() {
 }
 
 #[test]
-fn block_asym_cases_need_the_long_way_round() {
-    let s = suite("block-asym", None, 6);
-    for c in &s.cases {
+fn block_s_strict_cases_are_away_from_the_gap() {
+    let strict = suite("block-s", Some("medium-strict"), 6);
+    assert_eq!(strict.family, Family::Strict);
+    assert_eq!(strict.name(), "block-s-medium-strict");
+    for c in &strict.cases {
+        let (s, g) = (&c.draft.start, &c.draft.goal);
+        let (ls, lg) = (lane(s[1]), lane(g[1]));
+        assert_eq!((ls - lg).abs(), 1, "lanes {ls} and {lg}");
+        // Away from the gap: bottom-middle gap is on the right, middle-top on the left.
+        if ls.min(lg) == 0 {
+            assert!(s[0] <= 0.0 && g[0] <= 0.0, "{s:?} {g:?}");
+        } else {
+            assert!(s[0] >= 0.0 && g[0] >= 0.0, "{s:?} {g:?}");
+        }
+    }
+    check_witnesses_and_oracle(&strict);
+}
+
+#[test]
+fn block_asym_cases_go_up_where_the_stream_cannot_help() {
+    let paper = suite("block-asym", None, 6);
+    for c in &paper.cases {
+        let (st, g) = (&c.draft.start, &c.draft.goal);
+        assert!(st[1] < -0.5 && g[1] > 0.5, "{st:?} {g:?}");
+    }
+    assert!(paper.cases.iter().any(|c| c.draft.start[0] > 0.0));
+    check_witnesses_and_oracle(&paper);
+    let strict = suite("block-asym", Some("strict"), 6);
+    for c in &strict.cases {
         let (st, g) = (&c.draft.start, &c.draft.goal);
         assert!(
             st[1] < -0.5 && g[1] > 0.5 && st[0] < 0.0 && g[0] < 0.0,
@@ -99,41 +127,70 @@ fn block_asym_cases_need_the_long_way_round() {
             c.witness_steps
         );
     }
-    check_witnesses_and_oracle(&s);
+    check_witnesses_and_oracle(&strict);
 }
 
 #[test]
 fn block_param_cases_are_on_opposite_sides_of_the_wall() {
-    let s = suite("block-param", None, 6);
-    for c in &s.cases {
-        let [h, cx, cy] = [c.draft.context[0], c.draft.context[1], c.draft.context[2]];
-        let (st, g) = (&c.draft.start, &c.draft.goal);
-        assert!(
-            (st[0] - cx) * (g[0] - cx) < 0.0,
-            "same side: {st:?} {g:?} wall x {cx}"
-        );
-        for p in [st, g] {
+    for level in [None, Some("strict")] {
+        let s = suite("block-param", level, 6);
+        let mut outside = 0;
+        for c in &s.cases {
+            let [h, cx, cy] = [c.draft.context[0], c.draft.context[1], c.draft.context[2]];
+            let (st, g) = (&c.draft.start, &c.draft.goal);
             assert!(
-                (p[1] - cy).abs() <= h / 2.0,
-                "outside the wall's extent: {p:?}"
+                (st[0] - cx) * (g[0] - cx) < 0.0,
+                "same side: {st:?} {g:?} wall x {cx}"
             );
+            let within = [st, g].iter().all(|p| (p[1] - cy).abs() <= h / 2.0);
+            assert!(within || level.is_none(), "outside the wall's extent");
+            outside += usize::from(!within);
         }
+        if level.is_none() {
+            // The paper's: any height, so some pass above or below the wall.
+            assert!(outside > 0);
+        }
+        check_witnesses_and_oracle(&s);
+        assert_ne!(s.cases[0].draft.context, s.cases[1].draft.context);
     }
-    check_witnesses_and_oracle(&s);
-    assert_ne!(s.cases[0].draft.context, s.cases[1].draft.context);
 }
 
 #[test]
-fn planar_robot_cases_are_far_apart_with_the_obstacle_between() {
-    let s = suite("planar-robot", None, 6);
-    for c in &s.cases {
-        let d = elast_sim::arm::wrap_angle(c.draft.goal[0] - c.draft.start[0]).abs();
-        assert!(
-            d >= std::f32::consts::FRAC_PI_2 - 1e-4,
-            "base angles only {d} apart"
-        );
+fn planar_robot_cases_are_far_apart() {
+    for level in [None, Some("strict")] {
+        let s = suite("planar-robot", level, 5);
+        for c in &s.cases {
+            let d = elast_sim::arm::wrap_angle(c.draft.goal[0] - c.draft.start[0]).abs();
+            assert!(
+                d >= std::f32::consts::FRAC_PI_2 - 1e-4,
+                "base angles only {d} apart"
+            );
+        }
+        check_witnesses_and_oracle(&s);
     }
-    check_witnesses_and_oracle(&s);
+}
+
+#[test]
+fn every_suite_file_records_its_definition_and_refuses_edits() {
+    let s = suite("block-s", Some("hard"), 2);
+    assert_eq!(s.hash, s.cases_hash());
+    assert!(s.definition.contains("two walls"), "{}", s.definition);
+    let p = std::env::temp_dir().join(format!("elast-tc-hash-{}.json", std::process::id()));
+    s.save(&p).unwrap();
+    assert_eq!(TestSuite::load(&p).unwrap(), s);
+    // One coordinate edited: refused, naming the field.
+    let mut edited = s.clone();
+    edited.cases[0].draft.goal[0] += 0.01;
+    std::fs::write(&p, serde_json::to_string(&edited).unwrap()).unwrap();
+    let e = TestSuite::load(&p).unwrap_err().to_string();
+    assert!(e.contains("field hash"), "{e}");
+    // A file of the old format (drawn by the strict rules) is named as such.
+    let mut old = serde_json::to_value(&s).unwrap();
+    old["format_version"] = 1.into();
+    std::fs::write(&p, old.to_string()).unwrap();
+    let e = TestSuite::load(&p).unwrap_err().to_string();
+    assert!(e.contains("format_version 1"), "{e}");
+    let _ = std::fs::remove_file(p);
 }
 
 #[test]
@@ -145,8 +202,9 @@ fn bad_levels_and_files_are_errors() {
             .contains("medium")
     );
     assert!(generate("block-asym", Some("hard"), None, 1, 0, &|_| {}).is_err());
+    assert!(generate("cable", Some("strict"), None, 1, 0, &|_| {}).is_err());
     let p = std::env::temp_dir().join(format!("elast-tc-{}.json", std::process::id()));
-    std::fs::write(&p, "{\"format_version\": 1}").unwrap();
+    std::fs::write(&p, format!("{{\"format_version\": {FORMAT_VERSION}}}")).unwrap();
     let e = TestSuite::load(&p).unwrap_err().to_string();
     assert!(e.contains("not a test-case file"), "{e}");
     let _ = std::fs::remove_file(p);

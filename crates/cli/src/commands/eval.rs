@@ -17,7 +17,9 @@ use crate::common::{bar, check_env, default_testcases};
 pub struct Args {
     #[arg(long, default_value = "block-s")]
     env: String,
-    /// Level for block-s (medium, hard); without it, every level.
+    /// Suite level: block-s medium, hard or medium-strict; `strict` for the
+    /// strict suites of block-asym, block-param and planar-robot (none: the
+    /// paper's). Without it, every suite of the env.
     #[arg(long)]
     level: Option<String>,
     /// elast, elast-paper, cpc-cem, cpc-bc, htm, visual-bc, random or oracle.

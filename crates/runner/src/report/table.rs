@@ -8,28 +8,44 @@ use std::fmt::Write as _;
 use serde::{Deserialize, Serialize};
 
 use elast_control::EpisodeRecord;
-use elast_sim::testcases::{SUITES, suite_name};
+use elast_sim::testcases::{Family, SUITES, suite_name};
 
 use crate::method::Method;
 
-/// Suites in the paper's column order.
-pub fn suite_order() -> Vec<String> {
-    SUITES.iter().map(|(e, l)| suite_name(e, *l)).collect()
+/// Suites of a family in table order (the paper's column order first).
+pub fn family_order(family: Family) -> Vec<String> {
+    SUITES
+        .iter()
+        .filter(|d| d.family == family)
+        .map(|d| suite_name(d.env, d.level))
+        .collect()
 }
 
-/// The paper's Table 1 (mean, std), by method and suite.
+/// Every suite in table order: the paper-literal ones, then the strict.
+pub fn suite_order() -> Vec<String> {
+    let mut v = family_order(Family::Paper);
+    v.extend(family_order(Family::Strict));
+    v
+}
+
+/// The paper's Table 1 (mean, std), by method and suite: paper-literal
+/// suites only (the strict ones are not the paper's).
 pub fn paper_value(method: Method, suite: &str) -> Option<(f64, f64)> {
     let row = method.paper_row()?;
-    suite_order()
+    family_order(Family::Paper)
         .iter()
         .position(|s| s == suite)
-        .map(|i| row[i])
+        .and_then(|i| row.get(i).copied())
 }
 
 /// One evaluated cell: a suite, a method, a seed.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct CellResult {
     pub suite: String,
+    /// The suite's [`TestSuite::hash`](elast_sim::testcases::TestSuite):
+    /// the report joins only cells of one suite.
+    #[serde(default)]
+    pub suite_hash: Option<String>,
     pub method: Method,
     pub seed: u64,
     pub episodes: Vec<EpisodeRecord>,
@@ -135,29 +151,26 @@ fn fmt_opt(v: Option<f64>, f: impl Fn(f64) -> String) -> String {
     v.map(f).unwrap_or_else(|| "–".into())
 }
 
-/// The Markdown report: Table 1 (ours vs paper), then per-cell details.
-pub fn table1_markdown(summaries: &[Summary]) -> String {
-    let suites: Vec<String> = suite_order()
-        .into_iter()
-        .filter(|s| summaries.iter().any(|x| x.suite == *s))
+/// One success-rate table over `suites` (those with a result), a row per
+/// method.
+fn success_table(out: &mut String, summaries: &[Summary], suites: &[String]) {
+    let suites: Vec<&String> = suites
+        .iter()
+        .filter(|s| summaries.iter().any(|x| x.suite == **s))
         .collect();
     let mut methods: Vec<Method> = Vec::new();
     for s in summaries {
-        if !methods.contains(&s.method) {
+        if !methods.contains(&s.method) && suites.contains(&&s.suite) {
             methods.push(s.method);
         }
     }
-    let mut out = String::new();
-    let _ = writeln!(
-        out,
-        "# Table 1: success rates (mean ± std over seeds); paper's value in brackets\n"
-    );
-    let _ = writeln!(out, "| Method | {} |", suites.join(" | "));
+    let names: Vec<&str> = suites.iter().map(|s| s.as_str()).collect();
+    let _ = writeln!(out, "| Method | {} |", names.join(" | "));
     let _ = writeln!(out, "|---|{}", "---|".repeat(suites.len()));
     for m in &methods {
         let mut row = format!("| {m} |");
         for s in &suites {
-            let cell = summaries.iter().find(|x| x.method == *m && x.suite == *s);
+            let cell = summaries.iter().find(|x| x.method == *m && x.suite == **s);
             let text = match cell {
                 Some(c) => {
                     let paper = c
@@ -174,6 +187,32 @@ pub fn table1_markdown(summaries: &[Summary]) -> String {
             row.push_str(&text);
         }
         let _ = writeln!(out, "{row}");
+    }
+}
+
+/// The Markdown report: Table 1 on the paper-literal suites (ours vs the
+/// paper), the strict suites (and any other) in a second table, then
+/// per-cell details.
+pub fn table1_markdown(summaries: &[Summary]) -> String {
+    let mut out = String::new();
+    let _ = writeln!(
+        out,
+        "# Table 1: success rates (mean ± std over seeds); paper's value in brackets\n"
+    );
+    let paper = family_order(Family::Paper);
+    success_table(&mut out, summaries, &paper);
+    let mut rest = family_order(Family::Strict);
+    for s in summaries {
+        if !paper.contains(&s.suite) && !rest.contains(&s.suite) {
+            rest.push(s.suite.clone());
+        }
+    }
+    if summaries.iter().any(|s| rest.contains(&s.suite)) {
+        let _ = writeln!(
+            out,
+            "\n## Strict suites (harder than the paper's text; SPEC §2) and other suites\n"
+        );
+        success_table(&mut out, summaries, &rest);
     }
     let _ = writeln!(out, "\n## Per cell\n");
     let _ = writeln!(
@@ -248,6 +287,7 @@ mod tests {
     fn summaries_average_over_seeds_and_sit_beside_the_paper() {
         let cell = |seed, eps: Vec<EpisodeRecord>| CellResult {
             suite: "block-s-medium".into(),
+            suite_hash: None,
             method: Method::Elast,
             seed,
             episodes: eps,
