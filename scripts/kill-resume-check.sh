@@ -5,9 +5,12 @@
 #
 #   scripts/kill-resume-check.sh [KILLS] [WORK_DIR]
 #
-# KILLS (default 10) kills, each at a random moment of a resumed run (half
-# of them in its first 15 s, where collection and training run); a small
-# quick grid (block-s, ELAST and Random, 2 cases) keeps it short.
+# KILLS (default 10) SIGKILLs, each at a random moment of a resumed run
+# (half of them in its first 15 s, where collection and training run). A
+# resumed run that finishes before its kill is compared with the
+# uninterrupted one and the killed folder starts over, so every one of the
+# KILLS lands in a running process. A small quick grid (block-s, ELAST and
+# Random, 2 cases) keeps it short.
 set -euo pipefail
 kills="${1:-10}"
 work="${2:-$(mktemp -d)}"
@@ -17,36 +20,9 @@ elast="$root/target/release/elast"
 [ -x "$elast" ] || (cd "$root" && cargo build --release -p elast-cli)
 args=(reproduce --quick --env block-s --seeds 0 --methods elast,random --cases 2 --episodes 40)
 
-echo "uninterrupted run into $work/whole"
-began=$(date +%s)
-"$elast" "${args[@]}" --out "$work/whole" > "$work/whole.log" 2>&1
-took=$(( $(date +%s) - began ))
-echo "took ${took} s"
-
-rm -rf "$work/killed"
-# The first half of the kills fall in the first 15 s of a run (collection
-# and training, which a resumed run redoes or skips first); the rest anywhere.
-early=$(( took < 15 ? (took > 1 ? took : 2) : 15 ))
-for i in $(seq 1 "$kills"); do
-  if [ "$i" -le $(( (kills + 1) / 2 )) ]; then
-    delay=$(( RANDOM % early ))
-  else
-    delay=$(( RANDOM % (took > 1 ? took : 2) ))
-  fi
-  "$elast" "${args[@]}" --out "$work/killed" >> "$work/killed.log" 2>&1 &
-  pid=$!
-  sleep "$delay"
-  if kill -9 "$pid" 2>/dev/null; then
-    echo "kill $i: SIGKILL after ${delay} s"
-  else
-    echo "kill $i: the run had finished before ${delay} s"
-  fi
-  wait "$pid" 2>/dev/null || true
-done
-echo "resuming to the end"
-"$elast" "${args[@]}" --out "$work/killed" >> "$work/killed.log" 2>&1
-
-python3 - "$work/whole" "$work/killed" <<'EOF'
+# Same cells (but the timings) in both folders, and no temporary file left.
+compare() {
+  python3 - "$work/whole" "$work/killed" <<'PY'
 import json, pathlib, sys
 a, b = (pathlib.Path(p) for p in sys.argv[1:3])
 def cells(root):
@@ -67,5 +43,42 @@ bad = [k for k in ca if ca[k] != cb[k]]
 assert not bad, f"records differ: {bad}"
 tmp = [str(p) for p in b.rglob("*.tmp")]
 assert not tmp, f"temporary files left: {tmp}"
-print(f"same {len(ca)} cells after the kills; no temporary files left")
-EOF
+print(f"same {len(ca)} cells as the uninterrupted run; no temporary files left")
+PY
+}
+
+echo "uninterrupted run into $work/whole"
+began=$(date +%s)
+"$elast" "${args[@]}" --out "$work/whole" > "$work/whole.log" 2>&1
+took=$(( $(date +%s) - began ))
+echo "took ${took} s"
+
+rm -rf "$work/killed"
+early=$(( took < 15 ? (took > 1 ? took : 2) : 15 ))
+landed=0
+while [ "$landed" -lt "$kills" ]; do
+  if [ "$landed" -lt $(( (kills + 1) / 2 )) ]; then
+    delay=$(( 1 + RANDOM % early ))
+  else
+    delay=$(( 1 + RANDOM % (took > 1 ? took : 2) ))
+  fi
+  set +e
+  timeout -s KILL "$delay" "$elast" "${args[@]}" --out "$work/killed" >> "$work/killed.log" 2>&1
+  rc=$?
+  set -e
+  if [ "$rc" -eq 137 ]; then
+    landed=$(( landed + 1 ))
+    echo "kill $landed: SIGKILL after ${delay} s"
+  elif [ "$rc" -eq 0 ]; then
+    echo "the resumed run finished within ${delay} s:"
+    compare
+    echo "starting the killed folder over"
+    rm -rf "$work/killed"
+  else
+    echo "a resumed run failed (exit $rc); see $work/killed.log"
+    exit 1
+  fi
+done
+echo "resuming to the end"
+"$elast" "${args[@]}" --out "$work/killed" >> "$work/killed.log" 2>&1
+compare

@@ -2,11 +2,14 @@
 //! do planner settings reach the goal? `cargo run --release -p elast-control
 //! --example true_elast -- block-s medium 5000 1 20`
 //! (env, level or -, n_iter, replan period, cases, and `runner` for the
-//! runner's settings instead of the paper's).
+//! runner's settings instead of the paper's). `cem` or `cem-best` in the
+//! last place runs the CPC-CEM agent on the same true model instead (the
+//! final mean executed, or the best sample): CEM's ceiling, without any
+//! learned piece.
 
-use elast_control::agents::ElastAgent;
+use elast_control::agents::{CemAgent, ElastAgent};
 use elast_control::{AgentError, Encoder, StateEmbedding, TargetPolicy, TrueModel, run_episode};
-use elast_plan::PlannerConfig;
+use elast_plan::{CemConfig, CemExecute, PlannerConfig};
 use elast_sim::make_env;
 use elast_sim::testcases::{TEST_SEED, generate};
 
@@ -62,7 +65,13 @@ fn main() {
     let n: usize = args.get(5).and_then(|s| s.parse().ok()).unwrap_or(20);
     // "runner": the runner's ELAST settings (r_discard 0.75 r_neigh, 4 x
     // n_iter while no exact plan is held); anything else: the paper's.
-    let runner = args.get(6).map(String::as_str) == Some("runner");
+    let mode = args.get(6).map(String::as_str);
+    let runner = mode == Some("runner");
+    let cem = match mode {
+        Some("cem") => Some(CemExecute::Mean),
+        Some("cem-best") => Some(CemExecute::BestSample),
+        _ => None,
+    };
     let suite = generate(env_name, level, None, n, TEST_SEED, &|_| {}).expect("suite");
     let (mut ok, mut steps, mut plan_s, mut plans) = (0, 0, 0.0, 0);
     for case in &suite.cases {
@@ -71,6 +80,25 @@ fn main() {
         let mut model_env = make_env(env_name, None, 32).unwrap();
         model_env.set_context(&case.draft.context).unwrap();
         let model = TrueModel::new(model_env, 0).unwrap();
+        let mut env = make_env(env_name, None, 32).unwrap();
+        if let Some(execute) = cem {
+            let agent = CemAgent::new(
+                StateEncoder { latest: Vec::new() },
+                model,
+                CemConfig {
+                    execute,
+                    ..CemConfig::default()
+                },
+            );
+            let rec = run_episode(env.as_mut(), &mut WrappedCem { agent }, case, 0, None).unwrap();
+            ok += rec.success as usize;
+            if rec.success {
+                steps += rec.steps;
+            }
+            plan_s += rec.planning_seconds.iter().sum::<f64>();
+            plans += rec.planning_seconds.len();
+            continue;
+        }
         let cfg = PlannerConfig {
             n_iter,
             seed: case.id as u64,
@@ -97,7 +125,6 @@ fn main() {
         } else {
             agent.keep_exact_plan = false;
         }
-        let mut env = make_env(env_name, None, 32).unwrap();
         let mut wrapped = Wrapped { agent };
         let rec = run_episode(env.as_mut(), &mut wrapped, case, 0, None).unwrap();
         ok += rec.success as usize;
@@ -107,8 +134,12 @@ fn main() {
         plan_s += rec.planning_seconds.iter().sum::<f64>();
         plans += rec.planning_seconds.len();
     }
+    let what = match cem {
+        Some(e) => format!("true-model CEM ({e:?})"),
+        None => format!("n_iter {n_iter}"),
+    };
     println!(
-        "{env_name} {level:?} n_iter {n_iter}: success {ok}/{} mean steps {:.1}, planning {:.1} ms/call",
+        "{env_name} {level:?} {what}: success {ok}/{} mean steps {:.1}, planning {:.1} ms/call",
         suite.cases.len(),
         steps as f64 / ok.max(1) as f64,
         plan_s * 1e3 / plans.max(1) as f64
@@ -121,6 +152,26 @@ struct Wrapped {
 impl elast_control::Agent for Wrapped {
     fn name(&self) -> &str {
         "elast-true"
+    }
+    fn begin(&mut self, setup: &elast_control::EpisodeSetup) -> Result<(), AgentError> {
+        self.agent.encoder.latest = self.agent.model.latent_of(setup.goal_state);
+        self.agent.begin(setup)
+    }
+    fn act(
+        &mut self,
+        obs: &elast_control::Observation,
+    ) -> Result<elast_control::Decision, AgentError> {
+        self.agent.encoder.latest = self.agent.model.latent_of(obs.state);
+        self.agent.act(obs)
+    }
+}
+
+struct WrappedCem {
+    agent: CemAgent<StateEncoder, TrueModel>,
+}
+impl elast_control::Agent for WrappedCem {
+    fn name(&self) -> &str {
+        "cem-true"
     }
     fn begin(&mut self, setup: &elast_control::EpisodeSetup) -> Result<(), AgentError> {
         self.agent.encoder.latest = self.agent.model.latent_of(setup.goal_state);

@@ -244,3 +244,49 @@ fn a_search_out_of_budget_returns_an_approximate_route_the_closed_loop_finishes(
     let ep = run_closed_loop(env.as_mut(), model.as_mut(), &[], &start, &goal, &cfg).unwrap();
     assert!(ep.success && ep.replans > 1, "{ep:?}");
 }
+
+/// The oracle on the cable's 100 test cases (run by hand, ~2 min):
+/// `cargo test -p elast-sim --test testcases cable_oracle -- --ignored --nocapture`.
+/// Prints the success rate, mean steps and the failed cases; 0.93 before
+/// the side-of-the-pole heuristic.
+#[test]
+#[ignore]
+fn cable_oracle_on_the_full_suite() {
+    let s = generate(
+        "cable",
+        None,
+        None,
+        100,
+        elast_sim::testcases::TEST_SEED,
+        &|_| {},
+    )
+    .unwrap();
+    let mut env = make_env("cable", None, 32).unwrap();
+    let mut model = make_env("cable", None, 32).unwrap();
+    let cfg = SearchConfig::for_env("cable");
+    let (mut ok, mut steps, mut failed) = (0, 0, Vec::new());
+    for case in &s.cases {
+        let d = &case.draft;
+        let ep = run_closed_loop(
+            env.as_mut(),
+            model.as_mut(),
+            &d.context,
+            &d.start,
+            &d.goal,
+            &cfg,
+        )
+        .unwrap();
+        if ep.success {
+            ok += 1;
+            steps += ep.steps;
+        } else {
+            failed.push(case.id);
+        }
+    }
+    println!(
+        "cable oracle: {ok} of {}, mean steps {:.1}; failed {failed:?}",
+        s.cases.len(),
+        steps as f64 / ok.max(1) as f64
+    );
+    assert!(ok >= 93, "{ok} of 100");
+}

@@ -118,17 +118,64 @@ pub(super) fn mean_node_distance(a: &[f32], b: &[f32]) -> f32 {
 /// Mean over corresponding nodes of the shortest distance that goes around
 /// the pole (a disk of the pole's radius plus the cable's, which node centres
 /// cannot enter): the oracle's heuristic, which the straight-line
-/// [`mean_node_distance`] misleads by measuring through the pole.
+/// [`mean_node_distance`] misleads by measuring through the pole. A node
+/// that must cross the pole's vertical line goes round on the side where the
+/// target cable `b` passes the pole ([`side_of_pole`]): a cable dragged over
+/// the pole cannot take the shape of one wrapped under it, however close the
+/// nodes are in the plane.
 pub(super) fn mean_node_distance_around_pole(a: &[f32], b: &[f32]) -> f32 {
     if a.len() != 2 * NODES || b.len() != 2 * NODES {
         return f32::INFINITY;
     }
+    let r = POLE_RADIUS + CABLE_RADIUS;
+    let side = side_of_pole(b);
     let sum: f32 = a
         .chunks_exact(2)
         .zip(b.chunks_exact(2))
-        .map(|(p, q)| distance_around_disk([p[0], p[1]], [q[0], q[1]], POLE_RADIUS + CABLE_RADIUS))
+        .map(|(p, q)| {
+            let (p, q) = ([p[0], p[1]], [q[0], q[1]]);
+            match side {
+                Some(side) => distance_around_disk_on_side(p, q, r, side),
+                None => distance_around_disk(p, q, r),
+            }
+        })
         .sum();
     sum / NODES as f32
+}
+
+/// Where the segment from `p` to `q` crosses the pole's vertical line
+/// (`x = 0`), if it does.
+fn crossing_height(p: [f32; 2], q: [f32; 2]) -> Option<f32> {
+    if (p[0] < 0.0) == (q[0] < 0.0) || p[0] == q[0] {
+        return None;
+    }
+    Some(p[1] + (q[1] - p[1]) * (-p[0]) / (q[0] - p[0]))
+}
+
+/// The side (+1 above, -1 below) on which the cable `nodes` passes the
+/// pole: the sign of its crossing of the pole's vertical line nearest the
+/// pole; `None` when the cable lies on one side of that line.
+pub(super) fn side_of_pole(nodes: &[f32]) -> Option<f32> {
+    let points: Vec<[f32; 2]> = nodes.chunks_exact(2).map(|p| [p[0], p[1]]).collect();
+    points
+        .windows(2)
+        .filter_map(|w| crossing_height(w[0], w[1]))
+        .min_by(|a, b| a.abs().total_cmp(&b.abs()))
+        .map(|y| if y < 0.0 { -1.0 } else { 1.0 })
+}
+
+/// [`distance_around_disk`] for a path that must pass the disk on `side`
+/// (+1 above, -1 below) when it crosses the disk's vertical line: through
+/// the rim's top or bottom point when the straight segment crosses that line
+/// on the other side or through the disk.
+pub(super) fn distance_around_disk_on_side(p: [f32; 2], q: [f32; 2], r: f32, side: f32) -> f32 {
+    match crossing_height(p, q) {
+        Some(y) if y * side < r => {
+            let w = [0.0, side * r];
+            distance_around_disk(p, w, r) + distance_around_disk(w, q, r)
+        }
+        _ => distance_around_disk(p, q, r),
+    }
 }
 
 /// Shortest path length from `p` to `q` that avoids the open disk of radius

@@ -539,7 +539,51 @@ fn distance_around_the_pole_goes_round_it() {
     assert!((e.search_distance(&a, &shifted) - e.distance(&a, &shifted)).abs() < 1e-5);
 }
 
+#[test]
+fn a_node_goes_round_the_pole_on_the_target_cables_side() {
+    let r = 0.5;
+    // Above the disk: straight when the side is "over", round the bottom
+    // rim point when it must go under.
+    let (p, q) = ([-1.0, 0.8], [1.0, 0.8]);
+    assert!((distance_around_disk_on_side(p, q, r, 1.0) - 2.0).abs() < 1e-6);
+    let under = distance_around_disk_on_side(p, q, r, -1.0);
+    let via = 2.0 * distance_around_disk(p, [0.0, -r], r);
+    assert!((under - via).abs() < 1e-5 && under > 2.5, "{under}");
+    // A node that stays on its side of the pole is not constrained.
+    let (p, q) = ([-1.0, 0.8], [-0.6, -0.9]);
+    assert_eq!(
+        distance_around_disk_on_side(p, q, r, 1.0),
+        distance_around_disk(p, q, r)
+    );
+    // The side of a cable: where it crosses the pole's vertical line
+    // nearest the pole; none when it does not cross.
+    let cable = |y: f32| -> Vec<f32> {
+        (0..NODES)
+            .flat_map(|i| [-0.8 + 1.6 * i as f32 / (NODES - 1) as f32, y])
+            .collect()
+    };
+    assert_eq!(side_of_pole(&cable(-0.3)), Some(-1.0));
+    assert_eq!(side_of_pole(&cable(0.3)), Some(1.0));
+    let upright: Vec<f32> = (0..NODES)
+        .flat_map(|i| [0.5, -0.8 + 0.1 * i as f32])
+        .collect();
+    assert_eq!(side_of_pole(&upright), None);
+}
+
 proptest! {
+    /// A side constraint never makes the way round shorter.
+    #[test]
+    fn going_round_on_a_side_is_never_shorter(
+        p in prop::array::uniform2(-1.0f32..1.0),
+        q in prop::array::uniform2(-1.0f32..1.0),
+        above in any::<bool>(),
+    ) {
+        let r = POLE_RADIUS + CABLE_RADIUS;
+        prop_assume!(norm(p) >= r && norm(q) >= r);
+        let side = if above { 1.0 } else { -1.0 };
+        prop_assert!(distance_around_disk_on_side(p, q, r, side) >= distance_around_disk(p, q, r) - 1e-5);
+    }
+
     /// Going round never beats the straight line, and it is symmetric
     /// (for points outside the disk, where cable nodes are).
     #[test]
