@@ -63,7 +63,8 @@ while [ "$landed" -lt "$kills" ]; do
     delay=$(( 1 + RANDOM % (took > 1 ? took : 2) ))
   fi
   set +e
-  timeout -s KILL "$delay" "$elast" "${args[@]}" --out "$work/killed" >> "$work/killed.log" 2>&1
+  # In a subshell: the shell's own "Killed" notice goes to /dev/null too.
+  (timeout -s KILL "$delay" "$elast" "${args[@]}" --out "$work/killed" >> "$work/killed.log" 2>&1) 2>/dev/null
   rc=$?
   set -e
   if [ "$rc" -eq 137 ]; then

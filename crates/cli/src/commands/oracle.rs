@@ -30,7 +30,7 @@ pub struct Args {
 pub fn run(a: &Args) -> Result<()> {
     let mut cells = Vec::new();
     println!(
-        "{:<16} {:>7} {:>8} {:>10} {:>10} {:>9}",
+        "{:<22} {:>7} {:>8} {:>10} {:>10} {:>9}",
         "suite", "cases", "success", "steps", "witness", "plan s"
     );
     for id in a.suites.suites()? {
@@ -52,7 +52,7 @@ pub fn run(a: &Args) -> Result<()> {
             eps.iter().map(f).sum::<f64>() / eps.len().max(1) as f64
         };
         println!(
-            "{:<16} {:>7} {:>8.2} {:>10.1} {:>10.1} {:>9.3}   ({:.1} s)",
+            "{:<22} {:>7} {:>8.2} {:>10.1} {:>10.1} {:>9.3}   ({:.1} s)",
             id.name(),
             eps.len(),
             cell.success_rate(),
