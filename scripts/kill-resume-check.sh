@@ -63,8 +63,9 @@ while [ "$landed" -lt "$kills" ]; do
     delay=$(( 1 + RANDOM % (took > 1 ? took : 2) ))
   fi
   set +e
-  # In a subshell: the shell's own "Killed" notice goes to /dev/null too.
-  (timeout -s KILL "$delay" "$elast" "${args[@]}" --out "$work/killed" >> "$work/killed.log" 2>&1) 2>/dev/null
+  # In a subshell that exits by itself (not exec-ed into timeout), so the
+  # shell prints no "Killed" notice.
+  (timeout -s KILL "$delay" "$elast" "${args[@]}" --out "$work/killed" >> "$work/killed.log" 2>&1; exit $?) 2>/dev/null
   rc=$?
   set -e
   if [ "$rc" -eq 137 ]; then
