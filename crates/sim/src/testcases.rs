@@ -450,9 +450,19 @@ pub fn generate(
         });
         progress(cases.len());
     }
-    let def = suite_def(env_name, level).ok_or_else(|| {
-        SimError::Invalid(format!("{env_name} has no test suite at level {level:?}"))
-    })?;
+    // A layout under a name of its own has no lanes: the sampler draws
+    // start and goal anywhere free.
+    let anywhere = "start and goal anywhere in the free space of the custom layout";
+    let (family, definition) = match (suite_def(env_name, level), &custom) {
+        (Some(_), Some(l)) if EnvKind::from_name(&l.name).is_none() => (Family::Paper, anywhere),
+        (Some(d), _) => (d.family, d.definition),
+        (None, Some(_)) if EnvKind::from_name(env_name).is_none() => (Family::Paper, anywhere),
+        (None, _) => {
+            return Err(SimError::Invalid(format!(
+                "{env_name} has no test suite at level {level:?}"
+            )));
+        }
+    };
     let mut suite = TestSuite {
         format_version: FORMAT_VERSION,
         env: env_name.to_string(),
@@ -461,15 +471,8 @@ pub fn generate(
         max_steps,
         elast_version: crate::VERSION.to_string(),
         layout_hash,
-        family: def.family,
-        definition: match &custom {
-            // A layout under a name of its own has no lanes: the sampler
-            // draws start and goal anywhere free.
-            Some(l) if EnvKind::from_name(&l.name).is_none() => {
-                "start and goal anywhere in the free space of the custom layout".to_string()
-            }
-            _ => def.definition.to_string(),
-        },
+        family,
+        definition: definition.to_string(),
         hash: String::new(),
         cases,
     };
