@@ -75,58 +75,53 @@ fn main() {
     let suite = generate(env_name, level, None, n, TEST_SEED, &|_| {}).expect("suite");
     let (mut ok, mut steps, mut plan_s, mut plans) = (0, 0, 0.0, 0);
     for case in &suite.cases {
-        // The encoder cannot see the env, so wrap the episode by hand: the
-        // agent's encode() returns the state we put in before each act().
         let mut model_env = make_env(env_name, None, 32).unwrap();
         model_env.set_context(&case.draft.context).unwrap();
         let model = TrueModel::new(model_env, 0).unwrap();
         let mut env = make_env(env_name, None, 32).unwrap();
-        if let Some(execute) = cem {
-            let agent = CemAgent::new(
-                StateEncoder { latest: Vec::new() },
-                model,
-                CemConfig {
-                    execute,
-                    ..CemConfig::default()
-                },
-            );
-            let rec = run_episode(env.as_mut(), &mut WrappedCem { agent }, case, 0, None).unwrap();
-            ok += rec.success as usize;
-            if rec.success {
-                steps += rec.steps;
+        let rec = match cem {
+            Some(execute) => {
+                let agent = CemAgent::new(
+                    StateEncoder { latest: Vec::new() },
+                    model,
+                    CemConfig {
+                        execute,
+                        ..CemConfig::default()
+                    },
+                );
+                run_episode(env.as_mut(), &mut TrueState(agent), case, 0, None)
             }
-            plan_s += rec.planning_seconds.iter().sum::<f64>();
-            plans += rec.planning_seconds.len();
-            continue;
-        }
-        let cfg = PlannerConfig {
-            n_iter,
-            seed: case.id as u64,
-            r_discard_factor: runner.then_some(0.75),
-            ..PlannerConfig::default()
-        };
-        let mut agent = ElastAgent::new(
-            StateEncoder { latest: Vec::new() },
-            model,
-            Straight {
-                embedding: StateEmbedding::for_env(env_name),
-                // SPEC §2: the arm's joints move 0.12 a, a block 0.1 a.
-                step: if env_name == "planar-robot" {
-                    0.12
+            None => {
+                let cfg = PlannerConfig {
+                    n_iter,
+                    seed: case.id as u64,
+                    r_discard_factor: runner.then_some(0.75),
+                    ..PlannerConfig::default()
+                };
+                let mut agent = ElastAgent::new(
+                    StateEncoder { latest: Vec::new() },
+                    model,
+                    Straight {
+                        embedding: StateEmbedding::for_env(env_name),
+                        // SPEC §2: the arm's joints move 0.12 a, a block 0.1 a.
+                        step: if env_name == "planar-robot" {
+                            0.12
+                        } else {
+                            0.1
+                        },
+                    },
+                    cfg,
+                );
+                agent.replan_every = replan;
+                if runner {
+                    agent.unsolved_iterations = Some(4 * n_iter);
                 } else {
-                    0.1
-                },
-            },
-            cfg,
-        );
-        agent.replan_every = replan;
-        if runner {
-            agent.unsolved_iterations = Some(4 * n_iter);
-        } else {
-            agent.keep_exact_plan = false;
+                    agent.keep_exact_plan = false;
+                }
+                run_episode(env.as_mut(), &mut TrueState(agent), case, 0, None)
+            }
         }
-        let mut wrapped = Wrapped { agent };
-        let rec = run_episode(env.as_mut(), &mut wrapped, case, 0, None).unwrap();
+        .unwrap();
         ok += rec.success as usize;
         if rec.success {
             steps += rec.steps;
@@ -146,42 +141,38 @@ fn main() {
     );
 }
 
-struct Wrapped {
-    agent: ElastAgent<StateEncoder, TrueModel, Straight>,
+/// An agent on the true model whose encoder is handed the true state's
+/// latent before each call.
+trait OnTrueState: elast_control::Agent {
+    fn hold(&mut self, state: &[f32]);
 }
-impl elast_control::Agent for Wrapped {
-    fn name(&self) -> &str {
-        "elast-true"
+impl OnTrueState for ElastAgent<StateEncoder, TrueModel, Straight> {
+    fn hold(&mut self, state: &[f32]) {
+        self.encoder.latest = self.model.latent_of(state);
     }
-    fn begin(&mut self, setup: &elast_control::EpisodeSetup) -> Result<(), AgentError> {
-        self.agent.encoder.latest = self.agent.model.latent_of(setup.goal_state);
-        self.agent.begin(setup)
-    }
-    fn act(
-        &mut self,
-        obs: &elast_control::Observation,
-    ) -> Result<elast_control::Decision, AgentError> {
-        self.agent.encoder.latest = self.agent.model.latent_of(obs.state);
-        self.agent.act(obs)
+}
+impl OnTrueState for CemAgent<StateEncoder, TrueModel> {
+    fn hold(&mut self, state: &[f32]) {
+        self.encoder.latest = self.model.latent_of(state);
     }
 }
 
-struct WrappedCem {
-    agent: CemAgent<StateEncoder, TrueModel>,
-}
-impl elast_control::Agent for WrappedCem {
+/// The encoder cannot see the env, so the episode is wrapped by hand: the
+/// agent's encode() returns the state put in before each call.
+struct TrueState<A>(A);
+impl<A: OnTrueState> elast_control::Agent for TrueState<A> {
     fn name(&self) -> &str {
-        "cem-true"
+        self.0.name()
     }
     fn begin(&mut self, setup: &elast_control::EpisodeSetup) -> Result<(), AgentError> {
-        self.agent.encoder.latest = self.agent.model.latent_of(setup.goal_state);
-        self.agent.begin(setup)
+        self.0.hold(setup.goal_state);
+        self.0.begin(setup)
     }
     fn act(
         &mut self,
         obs: &elast_control::Observation,
     ) -> Result<elast_control::Decision, AgentError> {
-        self.agent.encoder.latest = self.agent.model.latent_of(obs.state);
-        self.agent.act(obs)
+        self.0.hold(obs.state);
+        self.0.act(obs)
     }
 }
