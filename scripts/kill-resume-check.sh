@@ -56,6 +56,7 @@ echo "took ${took} s"
 rm -rf "$work/killed"
 early=$(( took < 15 ? (took > 1 ? took : 2) : 15 ))
 landed=0
+restarts=0
 while [ "$landed" -lt "$kills" ]; do
   if [ "$landed" -lt $(( (kills + 1) / 2 )) ]; then
     delay=$(( 1 + RANDOM % early ))
@@ -74,6 +75,11 @@ while [ "$landed" -lt "$kills" ]; do
   elif [ "$rc" -eq 0 ]; then
     echo "the resumed run finished within ${delay} s:"
     compare
+    restarts=$(( restarts + 1 ))
+    if [ "$restarts" -gt $(( 3 * kills )) ]; then
+      echo "runs finish before their kills ($restarts restarts): too short to kill"
+      exit 1
+    fi
     echo "starting the killed folder over"
     rm -rf "$work/killed"
   else

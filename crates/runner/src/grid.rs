@@ -175,26 +175,30 @@ pub fn reproduce(grid: &Grid, on: &dyn Fn(Event)) -> Result<()> {
 
 /// The hash each suite's cells must carry: the one of its file in
 /// `testcases/` when that reads, else the first cell's, so that cells of
-/// two different suites under one name are never averaged together.
+/// two different suites under one name are never averaged together. A cell
+/// without a hash (made before suites had one) is left out.
 #[derive(Default)]
-struct SuiteHashes(std::collections::BTreeMap<String, Option<String>>);
+struct SuiteHashes(std::collections::BTreeMap<String, String>);
 
 impl SuiteHashes {
     fn check(&mut self, out: &Results, cell: &CellResult) -> std::result::Result<(), String> {
+        let Some(have) = &cell.suite_hash else {
+            return Err(format!(
+                "records no suite hash (made before suites had one): evaluate {} again",
+                cell.suite
+            ));
+        };
         let want = self.0.entry(cell.suite.clone()).or_insert_with(|| {
             TestSuite::load(&suite_file(&out.testcases(), &cell.suite))
-                .map(|s| Some(s.hash))
-                .unwrap_or_else(|_| cell.suite_hash.clone())
+                .map(|s| s.hash)
+                .unwrap_or_else(|_| have.clone())
         });
-        if *want == cell.suite_hash {
+        if want == have {
             return Ok(());
         }
-        let show = |h: &Option<String>| h.clone().unwrap_or_else(|| "none".into());
         Err(format!(
-            "made on another suite {} (suite hash {}, the suite's is {}): evaluate it again",
-            cell.suite,
-            show(&cell.suite_hash),
-            show(want)
+            "made on another suite {} (suite hash {have}, the suite's is {want}): evaluate it again",
+            cell.suite
         ))
     }
 }

@@ -10,7 +10,7 @@ use elast_runner::{Method, Results, load_cells};
 fn cell(suite: &str, seed: u64) -> CellResult {
     CellResult {
         suite: suite.into(),
-        suite_hash: None,
+        suite_hash: Some("0123456789abcdef".into()),
         method: Method::Random,
         seed,
         episodes: Vec::new(),
@@ -92,14 +92,14 @@ fn cells_of_another_suite_under_the_same_name_are_left_out() {
     write_json(&eval(0), &with_hash(0, Some(&suite.hash))).unwrap();
     // Made on an earlier suite file of the same name, and on one that
     // recorded no hash at all.
-    write_json(&eval(1), &with_hash(1, Some("0123456789abcdef"))).unwrap();
+    write_json(&eval(1), &with_hash(1, Some("fedcba9876543210"))).unwrap();
     write_json(&eval(2), &with_hash(2, None)).unwrap();
     let (cells, skipped) = load_cells(&out);
     assert_eq!(cells.len(), 1, "{cells:?}");
     assert_eq!(cells[0].seed, 0);
     assert_eq!(skipped.len(), 2, "{skipped:?}");
     assert!(
-        skipped.iter().all(|s| s.reason.contains("another suite")),
+        skipped[0].reason.contains("another suite") && skipped[1].reason.contains("no suite hash"),
         "{skipped:?}"
     );
     let _ = std::fs::remove_dir_all(&dir);

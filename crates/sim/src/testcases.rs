@@ -454,7 +454,7 @@ pub fn generate(
     // start and goal anywhere free.
     let anywhere = "start and goal anywhere in the free space of the custom layout";
     let (family, definition) = match (suite_def(env_name, level), &custom) {
-        (Some(_), Some(l)) if EnvKind::from_name(&l.name).is_none() => (Family::Paper, anywhere),
+        (Some(d), Some(l)) if EnvKind::from_name(&l.name).is_none() => (d.family, anywhere),
         (Some(d), _) => (d.family, d.definition),
         (None, Some(_)) if EnvKind::from_name(env_name).is_none() => (Family::Paper, anywhere),
         (None, _) => {

@@ -290,3 +290,26 @@ fn cable_oracle_on_the_full_suite() {
     );
     assert!(ok >= 93, "{ok} of 100");
 }
+
+#[test]
+fn a_custom_layouts_suites_of_either_family_load_back() {
+    // block-s's walls under a name of its own: drawn anywhere free, keyed
+    // by the layout's hash, and read back whatever the level's family.
+    let dir = std::env::temp_dir().join(format!("elast-tc-custom-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let text = elast_sim::layout::BlockLayout::builtin_text("block-s")
+        .unwrap()
+        .replace("name = \"block-s\"", "name = \"longer-s\"");
+    let layout = dir.join("longer-s.toml");
+    std::fs::write(&layout, text).unwrap();
+    for (level, family) in [("medium", Family::Paper), ("medium-strict", Family::Strict)] {
+        let s = generate("block-s", Some(level), Some(&layout), 2, 5, &|_| {}).unwrap();
+        assert_eq!(s.family, family);
+        assert!(s.definition.contains("anywhere"), "{}", s.definition);
+        assert!(s.layout_hash.is_some());
+        let p = dir.join(format!("{}.json", s.name()));
+        s.save(&p).unwrap();
+        assert_eq!(TestSuite::load(&p).unwrap(), s);
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
