@@ -421,6 +421,17 @@ pub fn generate(
         Some(path) => Some(crate::layout::BlockLayout::from_file(path)?),
         None => None,
     };
+    if let Some(l) = &custom
+        && EnvKind::from_name(&l.name).is_some()
+        && l.name != env_name
+    {
+        // The samplers follow the layout's name (its lanes, its stream):
+        // the suite would record one env's rule and draw another's.
+        return Err(SimError::Invalid(format!(
+            "the layout is named '{}', a built-in env, but the env is '{env_name}': use --env {} or rename the layout",
+            l.name, l.name
+        )));
+    }
     let layout_hash = custom.as_ref().map(|l| l.hash());
     let max_steps = env.max_steps();
     let mut cases = Vec::with_capacity(n);

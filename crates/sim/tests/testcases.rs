@@ -311,5 +311,16 @@ fn a_custom_layouts_suites_of_either_family_load_back() {
         s.save(&p).unwrap();
         assert_eq!(TestSuite::load(&p).unwrap(), s);
     }
+    // A layout under another built-in env's name is refused, naming both.
+    let asym = dir.join("named-block-asym.toml");
+    std::fs::write(
+        &asym,
+        elast_sim::layout::BlockLayout::builtin_text("block-asym").unwrap(),
+    )
+    .unwrap();
+    let e = generate("block-s", Some("hard"), Some(&asym), 1, 5, &|_| {})
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("block-asym") && e.contains("--env"), "{e}");
     let _ = std::fs::remove_dir_all(&dir);
 }
