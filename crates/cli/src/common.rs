@@ -9,15 +9,17 @@ use indicatif::{ProgressBar, ProgressStyle};
 use elast_runner::Event;
 use elast_runner::layout::DEFAULT_RESULTS;
 use elast_runner::provenance::Status;
-use elast_sim::ENV_NAMES;
+use elast_sim::World;
 
-/// The env a command works on.
-#[derive(clap::Args)]
+/// The env a command works on: a built-in env, or a custom block world.
+#[derive(clap::Args, Clone)]
 pub struct EnvArgs {
-    /// Environment: block-s, block-asym, block-param, planar-robot or cable.
-    #[arg(long, default_value = "block-s")]
-    pub env: String,
-    /// A block-world layout TOML file replacing the built-in layout (block envs).
+    /// Environment: block-s (the default), block-asym, block-param,
+    /// planar-robot or cable; with --layout, the layout's name (may be left out).
+    #[arg(long)]
+    pub env: Option<String>,
+    /// A block-world layout TOML file: a custom world, named by its `name`
+    /// field, its artifacts keyed by the layout's hash.
     #[arg(long)]
     pub layout: Option<PathBuf>,
 }
@@ -26,8 +28,10 @@ impl EnvArgs {
     pub fn layout(&self) -> Option<&Path> {
         self.layout.as_deref()
     }
-    pub fn check(&self) -> Result<()> {
-        check_env(&self.env, self.layout())
+    /// The world named (checked: a built-in env, or a readable layout whose
+    /// name `--env`, if given, is).
+    pub fn world(&self) -> Result<World> {
+        Ok(World::resolve(self.env.as_deref(), self.layout())?)
     }
 }
 
@@ -49,34 +53,24 @@ pub struct SuiteArgs {
 impl SuiteArgs {
     /// The suites addressed, keyed by the custom layout's hash if any.
     pub fn suites(&self) -> Result<Vec<elast_runner::suites::SuiteId>> {
-        self.env.check()?;
-        let hash = layout_hash(self.env.layout())?;
+        let world = self.env.world()?;
+        if world.is_custom() && self.all {
+            bail!("--all names the built-in envs' suites; leave out --layout or --all");
+        }
+        if let (true, Some(l)) = (world.is_custom(), &self.level) {
+            bail!(
+                "--level {l}: a custom layout ({world}) has one suite, drawn by the oracle's \
+                 path length; levels belong to the built-in envs"
+            );
+        }
+        let hash = world.layout_hash();
         Ok(
-            elast_runner::suites::select(&self.env.env, self.level.as_deref(), self.all)?
+            elast_runner::suites::select(world.name(), self.level.as_deref(), self.all)?
                 .into_iter()
                 .map(|id| id.in_layout(hash.clone()))
                 .collect(),
         )
     }
-}
-
-/// The hash of a custom layout file (`BlockLayout::hash`), read and checked.
-pub fn layout_hash(layout: Option<&Path>) -> Result<Option<String>> {
-    Ok(match layout {
-        Some(path) => Some(elast_sim::layout::BlockLayout::from_file(path)?.hash()),
-        None => None,
-    })
-}
-
-/// A built-in env's name (or, with a layout, any name).
-pub fn check_env(name: &str, layout: Option<&Path>) -> Result<()> {
-    if layout.is_none() && elast_sim::EnvKind::from_name(name).is_none() {
-        bail!(
-            "unknown environment '{name}'; known environments: {}",
-            ENV_NAMES.join(", ")
-        );
-    }
-    Ok(())
 }
 
 /// The test-case folder every command reads and writes by default: the one

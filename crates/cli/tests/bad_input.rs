@@ -88,6 +88,18 @@ fn workspace() -> PathBuf {
     std::fs::create_dir_all(&other_dir).unwrap();
     std::fs::write(other_dir.join("model.safetensors"), other).unwrap();
     std::fs::create_dir_all(dir.join("empty-results")).unwrap();
+    // A custom world, and a header-only checkpoint of another world of the
+    // same name (its wall moved).
+    let room = "name = \"room\"\nmax_steps = 60\nlatent_dim = 8\n[[walls]]\nmin = [-0.05, -1.0]\nmax = [0.05, 0.6]\n";
+    std::fs::write(dir.join("room.toml"), room).unwrap();
+    let moved = room.replace("0.6]", "0.4]");
+    let meta = serde_json::json!({"__metadata__": {"elast.env": "room", "elast.layout": moved}});
+    let header = serde_json::to_vec(&meta).unwrap();
+    let mut other = (header.len() as u64).to_le_bytes().to_vec();
+    other.extend_from_slice(&header);
+    let room_dir = dir.join("room-run/model");
+    std::fs::create_dir_all(&room_dir).unwrap();
+    std::fs::write(room_dir.join("model.safetensors"), other).unwrap();
     dir
 }
 
@@ -207,6 +219,35 @@ const CORPUS: &[(&str, &str)] = &[
     (
         "eval --env block-s --run-dir asym-run --n 1",
         "trained on block-asym",
+    ),
+    // Custom worlds: the model's world is checked by its layout's hash.
+    (
+        "eval --layout room.toml --run-dir room-run --n 1",
+        "trained on room (custom layout",
+    ),
+    (
+        "eval --env block-s --run-dir room-run --n 1",
+        "not on block-s",
+    ),
+    (
+        "eval --layout room.toml --run-dir asym-run --n 1",
+        "trained on block-asym",
+    ),
+    (
+        "eval --layout room.toml --level medium --run-dir room-run",
+        "one suite",
+    ),
+    (
+        "testcases --env block-s --layout room.toml --out tc",
+        "named 'room'",
+    ),
+    (
+        "reproduce --env block-s,cable --layout room.toml --out r",
+        "one world",
+    ),
+    (
+        "train --layout room.toml --quick --data good.npz --out m",
+        "not room (custom layout",
     ),
     ("inspect --run-dir nowhere", "nowhere"),
     ("report --out empty-results", "no evaluated cells"),

@@ -163,27 +163,30 @@ fn collect_testcases_and_oracle_on_a_custom_layout() {
             .replacen("name = \"block-s\"", "name = \"longer-s\"", 1),
     );
     let e = edited.to_str().unwrap();
-    let text = succeeds(&[
-        "testcases",
-        "--env",
-        "block-s",
-        "--layout",
-        e,
-        "--level",
-        "medium",
-        "--n",
-        "2",
-        "--out",
-        c,
-    ]);
-    assert!(text.contains("block-s-medium-layout-"), "{text}");
+    let text = succeeds(&["testcases", "--layout", e, "--n", "2", "--out", c]);
+    assert!(text.contains("longer-s-layout-"), "{text}");
     assert!(!cases.join("block-s-medium.json").exists());
+    // With --layout the env is the layout's: a built-in name is refused.
+    fails_with(
+        &[
+            "testcases",
+            "--env",
+            "block-s",
+            "--layout",
+            e,
+            "--level",
+            "medium",
+            "--out",
+            c,
+        ],
+        &["longer-s", "--env"],
+    );
     let keyed = std::fs::read_dir(&cases)
         .unwrap()
         .map(|e| e.unwrap().path())
         .find(|p| {
             let n = p.file_name().unwrap().to_string_lossy().into_owned();
-            n.starts_with("block-s-medium-layout-") && n.ends_with(".json")
+            n.starts_with("longer-s-layout-") && n.ends_with(".json")
         })
         .unwrap();
     std::fs::copy(&keyed, cases.join("block-s-medium.json")).unwrap();
@@ -193,5 +196,63 @@ fn collect_testcases_and_oracle_on_a_custom_layout() {
         ],
         &["block-s-medium.json", "layout"],
     );
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+#[test]
+fn a_custom_world_runs_through_the_grid_under_its_layouts_key() {
+    let dir = tmp("custom-grid");
+    let layout = write_layout(
+        &dir,
+        "room.toml",
+        "name = 'room'\nmax_steps = 60\nlatent_dim = 8\n[[walls]]\nmin = [-0.05, -1.0]\nmax = [0.05, 0.6]\n",
+    );
+    let out = dir.join("results");
+    let text = succeeds(&[
+        "reproduce",
+        "--layout",
+        layout.to_str().unwrap(),
+        "--methods",
+        "random,oracle",
+        "--quick",
+        "--episodes",
+        "10",
+        "--seeds",
+        "0",
+        "--cases",
+        "3",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    // The run, its dataset, its suite and its cells are filed under the
+    // layout's name and hash, never a bare or built-in name.
+    let runs: Vec<String> = std::fs::read_dir(out.join("runs"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    assert_eq!(runs.len(), 1, "{runs:?}");
+    let key = &runs[0];
+    assert!(key.starts_with("room-layout-"), "{key}");
+    let run = out.join("runs").join(key).join("seed0");
+    assert!(run.join("data.npz").exists());
+    let cell = run.join("eval").join(key).join("oracle.json");
+    let cell: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&cell).unwrap()).unwrap();
+    assert_eq!(cell["suite"], key.as_str());
+    assert!(out.join("testcases").join(format!("{key}.json")).exists());
+    // The oracle solves every case, and the report lists the suite.
+    let eps = cell["episodes"].as_array().unwrap();
+    assert_eq!(eps.len(), 3);
+    assert!(eps.iter().all(|e| e["success"] == true), "{cell}");
+    let table = std::fs::read_to_string(out.join("report/TABLE1.md")).unwrap();
+    assert!(table.contains(key.as_str()), "{table}\n{text}");
+    // Every case is far apart by the oracle's route: at least max_steps / 4.
+    let suite: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(out.join("testcases").join(format!("{key}.json"))).unwrap(),
+    )
+    .unwrap();
+    for c in suite["cases"].as_array().unwrap() {
+        assert!(c["witness_steps"].as_u64().unwrap() * 4 >= 60, "{c}");
+    }
     let _ = std::fs::remove_dir_all(dir);
 }

@@ -15,8 +15,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let context = matches!(env, "block-param" | "planar-robot");
     let ds = collect(
         &CollectSpec {
-            env,
-            layout: None,
+            world: &elast_sim::World::builtin(env).unwrap(),
             resolution: 64,
             size: CollectSize::quick(context),
             seed: 1,

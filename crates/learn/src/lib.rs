@@ -54,7 +54,7 @@ pub mod visual_bc;
 
 use std::path::Path;
 
-pub use common::checkpoint::trained_env;
+pub use common::checkpoint::{trained_env, trained_world};
 pub use common::config::Precision;
 pub use common::io::{METRICS_FILE, MODEL_FILE, write_atomic};
 pub use common::meta::VERSION;

@@ -13,8 +13,7 @@ fn context_pipeline_learns_the_scene() {
     elast_learn::tune_malloc();
     let ds = collect(
         &CollectSpec {
-            env: "block-param",
-            layout: None,
+            world: &elast_sim::World::builtin("block-param").unwrap(),
             resolution: 64,
             size: CollectSize {
                 contexts: 10,

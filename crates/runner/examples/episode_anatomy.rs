@@ -221,7 +221,9 @@ fn main() {
                 Some(a.holds_exact_plan())
             });
             let w = follow_witness(world.as_mut(), &bytes, case, seed, full_speed);
-            let mut oracle = Method::Oracle.agent(&env_name, None, None).expect("oracle");
+            let mut oracle = Method::Oracle
+                .agent(&elast_sim::World::builtin(&env_name).expect("env"), None)
+                .expect("oracle");
             let o = run(world.as_mut(), oracle.as_mut(), case, seed, |_| None);
             (case.id, case.witness_steps, e, o, w)
         })

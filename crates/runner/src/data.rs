@@ -3,7 +3,7 @@
 use std::path::Path;
 
 use elast_sim::dataset::{CollectSize, CollectSpec, Dataset, collect};
-use elast_sim::{DEFAULT_RESOLUTION, make_env};
+use elast_sim::{DEFAULT_RESOLUTION, World};
 
 use crate::provenance::{self, Record, Status};
 use crate::{Result, RunError};
@@ -22,9 +22,10 @@ pub struct SizeRequest {
 }
 
 impl SizeRequest {
-    /// The size for `env` (a built-in name, or the name of `layout`).
-    pub fn resolve(&self, env: &str, layout: Option<&Path>) -> Result<CollectSize> {
-        let probe = make_env(env, layout, DEFAULT_RESOLUTION)?;
+    /// The size for `world`.
+    pub fn resolve(&self, world: &World) -> Result<CollectSize> {
+        let probe = world.make(DEFAULT_RESOLUTION)?;
+        let env = world.name();
         let context_env = probe.context_dim() > 0;
         let mut size = if self.quick {
             CollectSize::quick(context_env)
@@ -69,23 +70,24 @@ pub fn collect_to(
 
 /// Stage: the run's dataset at `path`, of the requested size, unless one
 /// collected with the same settings is there; returns how it stood.
-pub fn ensure_data(path: &Path, env: &str, seed: u64, size: &SizeRequest) -> Result<Status> {
+pub fn ensure_data(path: &Path, world: &World, seed: u64, size: &SizeRequest) -> Result<Status> {
     let spec = CollectSpec {
-        env,
-        layout: None,
+        world,
         resolution: DEFAULT_RESOLUTION,
-        size: size.resolve(env, None)?,
+        size: size.resolve(world)?,
         seed,
     };
-    let record = Record::new(
-        "collect",
-        serde_json::json!({
-            "env": env,
-            "seed": seed,
-            "size": spec.size,
-            "resolution": spec.resolution,
-        }),
-    );
+    let mut settings = serde_json::json!({
+        "env": world.name(),
+        "seed": seed,
+        "size": spec.size,
+        "resolution": spec.resolution,
+    });
+    // A built-in env's record stays as it was before custom worlds.
+    if let Some(hash) = world.layout_hash() {
+        settings["layout"] = hash.into();
+    }
+    let record = Record::new("collect", settings);
     provenance::ensure(path, &record, || {
         collect_to(&spec, path, &|_| {})?;
         Ok(())

@@ -8,7 +8,7 @@ use rayon::prelude::*;
 
 use elast_control::{EpisodeRecord, run_episode};
 use elast_sim::testcases::TestSuite;
-use elast_sim::{DEFAULT_RESOLUTION, SimError, make_env};
+use elast_sim::{DEFAULT_RESOLUTION, SimError, World};
 
 use crate::io::{train_seconds, write_json};
 use crate::layout::RunLayout;
@@ -31,23 +31,43 @@ pub struct CellSpec<'a> {
     pub model: Option<&'a Path>,
     /// The run seed (with the case, the seed of each episode).
     pub seed: u64,
-    /// A block-world layout replacing the env's built-in one.
-    pub layout: Option<&'a Path>,
+    /// The suite's world (a built-in env or a custom block world).
+    pub world: &'a World,
 }
 
 /// The error unless `bytes`, the checkpoint of `method` read from `path`,
-/// is an elast checkpoint trained on `env`: a model trained on another world
-/// would run, and mean nothing.
-pub fn check_trained_on(method: Method, path: &Path, bytes: &[u8], env: &str) -> Result<()> {
-    let trained = elast_learn::trained_env(bytes).map_err(|e| RunError::Load {
+/// is an elast checkpoint trained in `world` (its env and, for a custom
+/// block world, its layout's hash): a model trained on another world would
+/// run, and mean nothing.
+pub fn check_trained_on(method: Method, path: &Path, bytes: &[u8], world: &World) -> Result<()> {
+    let trained = elast_learn::trained_world(bytes).map_err(|e| RunError::Load {
         method,
         path: path.to_path_buf(),
         source: Box::new(e.into()),
     })?;
-    if trained != env {
+    if trained != *world {
         return Err(RunError::Invalid(format!(
-            "{}: the {method} model was trained on {trained}, not on {env} (the suite's env)",
+            "{}: the {method} model was trained on {trained}, not on {world} (the suite's world)",
             path.display()
+        )));
+    }
+    Ok(())
+}
+
+/// The error unless `world` is the one `suite` was drawn in.
+pub fn check_suite_world(suite: &TestSuite, world: &World) -> Result<()> {
+    if suite.env != world.name() || suite.layout_hash != world.layout_hash() {
+        return Err(RunError::Invalid(format!(
+            "the suite {} was drawn in {}{}, not in {world}",
+            suite.name(),
+            suite.env,
+            suite
+                .layout_hash
+                .as_ref()
+                .map_or(String::new(), |h| format!(
+                    " (custom layout {})",
+                    &h[..h.len().min(8)]
+                ))
         )));
     }
     Ok(())
@@ -62,21 +82,21 @@ pub fn evaluate(cell: &CellSpec, done: &(dyn Fn(usize) + Sync)) -> Result<CellRe
         method,
         model,
         seed,
-        layout,
+        world,
     } = *cell;
-    let env = suite.env.as_str();
+    check_suite_world(suite, world)?;
     let bytes = match (method.needs_model(), model) {
         (true, Some(p)) => Some(std::fs::read(p).map_err(|e| SimError::io(p, e))?),
         (true, None) => return Err(RunError::MissingModel { method }),
         (false, _) => None,
     };
     if let (Some(b), Some(path)) = (bytes.as_deref(), model) {
-        check_trained_on(method, path, b, env)?;
+        check_trained_on(method, path, b, world)?;
     }
     // Fail here, with the typed error, if the agent or the env cannot be
     // built at all; the workers then build their own.
     method
-        .agent(env, layout, bytes.as_deref())
+        .agent(world, bytes.as_deref())
         .map_err(|e| match model {
             Some(path) => RunError::Load {
                 method,
@@ -85,7 +105,7 @@ pub fn evaluate(cell: &CellSpec, done: &(dyn Fn(usize) + Sync)) -> Result<CellRe
             },
             None => e,
         })?;
-    make_env(env, layout, DEFAULT_RESOLUTION)?;
+    world.make(DEFAULT_RESOLUTION)?;
     // One libtorch thread per episode worker: episodes are the parallelism.
     // The caller's setting comes back afterwards.
     let threads = tch::get_num_threads();
@@ -97,8 +117,8 @@ pub fn evaluate(cell: &CellSpec, done: &(dyn Fn(usize) + Sync)) -> Result<CellRe
         .map_init(
             || -> Result<_> {
                 Ok((
-                    method.agent(env, layout, bytes.as_deref())?,
-                    make_env(env, layout, DEFAULT_RESOLUTION)?,
+                    method.agent(world, bytes.as_deref())?,
+                    world.make(DEFAULT_RESOLUTION)?,
                 ))
             },
             |worker, case| -> Result<EpisodeRecord> {
@@ -146,6 +166,7 @@ pub fn ensure_cell(
     method: Method,
     model: Option<&Path>,
     seed: u64,
+    world: &World,
 ) -> Result<(PathBuf, Status)> {
     let (suite, suite_file) = suite;
     let name = suite.name();
@@ -164,7 +185,7 @@ pub fn ensure_cell(
             method,
             model,
             seed,
-            layout: None,
+            world,
         };
         write_json(&path, &evaluate(&spec, &|_| {})?)
     })?;

@@ -7,17 +7,20 @@
 //! it stopped.
 
 use elast_learn::Progress;
+use std::path::PathBuf;
+
+use elast_sim::World;
 use elast_sim::testcases::TestSuite;
 
 use crate::data::{SizeRequest, ensure_data};
 use crate::evaluate::ensure_cell;
 use crate::inspect::{HEALTH_FILE, held_out_seed, inspect};
 use crate::io::read_json;
-use crate::layout::{Results, suite_file};
+use crate::layout::{Results, RunLayout, suite_file};
 use crate::method::{Method, Stage, TrainPlan};
 use crate::provenance::{self, Record, Status};
 use crate::report::table::CellResult;
-use crate::suites::{Generate, load_or_generate, suites_of};
+use crate::suites::{Generate, SuiteId, load_or_generate, suites_of};
 use crate::{Result, RunError};
 
 /// What to run.
@@ -37,6 +40,10 @@ pub struct Grid {
     pub out: Results,
     /// `(i, n)`: run the pairs whose index is `i` modulo `n`.
     pub shard: (usize, usize),
+    /// A custom block world (a layout TOML file) instead of a built-in
+    /// env: `envs` is then its name alone. Its runs, suites and cells are
+    /// filed under the layout's name and hash ([`World::key`]).
+    pub layout: Option<PathBuf>,
 }
 
 impl Grid {
@@ -53,13 +60,36 @@ impl Grid {
             .collect()
     }
 
+    /// The world of one of the grid's envs: the built-in env, or the
+    /// grid's custom layout (which must be named `env`).
+    pub fn world(&self, env: &str) -> Result<World> {
+        Ok(World::resolve(Some(env), self.layout.as_deref())?)
+    }
+
+    /// The folder of an (env, seed) run of the grid.
+    pub fn run(&self, env: &str, seed: u64) -> Result<RunLayout> {
+        Ok(self.out.run(&self.world(env)?.key(), seed))
+    }
+
+    /// The suites of an env of the grid, keyed by its world's layout.
+    pub fn suite_ids(&self, env: &str) -> Result<Vec<SuiteId>> {
+        let hash = self.world(env)?.layout_hash();
+        Ok(suites_of(env)
+            .into_iter()
+            .map(|id| id.in_layout(hash.clone()))
+            .collect())
+    }
+
     /// The first `cases` test cases of a suite of the grid's results folder.
     pub fn suite(&self, env: &str, index: usize) -> Result<Option<TestSuite>> {
-        let Some(id) = suites_of(env).into_iter().nth(index) else {
+        let Some(id) = self.suite_ids(env)?.into_iter().nth(index) else {
             return Ok(None);
         };
-        let (suite, _) =
-            load_or_generate(&self.out.testcases(), &id, self.cases, &Generate::default())?;
+        let how = Generate {
+            layout: self.layout.as_deref(),
+            ..Generate::default()
+        };
+        let (suite, _) = load_or_generate(&self.out.testcases(), &id, self.cases, &how)?;
         Ok(Some(suite))
     }
 }
@@ -97,11 +127,19 @@ pub fn reproduce(grid: &Grid, on: &dyn Fn(Event)) -> Result<()> {
         episodes: grid.episodes,
         ..SizeRequest::default()
     };
+    if grid.layout.is_some() && grid.envs.len() != 1 {
+        return Err(RunError::Invalid(format!(
+            "--layout runs one world, the layout's; got {} envs ({})",
+            grid.envs.len(),
+            grid.envs.join(", ")
+        )));
+    }
     for path in elast_sim::io::remove_stale_temps(grid.out.dir()) {
         on(Event::StaleTemp { path: &path });
     }
     for (env, seed) in grid.share() {
-        let run = grid.out.run(env, seed);
+        let world = grid.world(env)?;
+        let run = grid.run(env, seed)?;
         let stage = |stage: &str, status: &Status| {
             on(Event::Stage {
                 env,
@@ -111,7 +149,7 @@ pub fn reproduce(grid: &Grid, on: &dyn Fn(Event)) -> Result<()> {
             })
         };
         let data = run.data();
-        stage("collect", &ensure_data(&data, env, seed, &size)?);
+        stage("collect", &ensure_data(&data, &world, seed, &size)?);
         let data_id = provenance::id_of(&data)?;
         let plan = TrainPlan {
             run: &run,
@@ -130,7 +168,7 @@ pub fn reproduce(grid: &Grid, on: &dyn Fn(Event)) -> Result<()> {
                 let suite = grid.suite(env, 0)?;
                 let mut record = Record::new("inspect", serde_json::Value::Null)
                     .input("model", &provenance::id_of(&model)?);
-                if let Some(first) = suites_of(env).first().filter(|_| suite.is_some()) {
+                if let Some(first) = grid.suite_ids(env)?.first().filter(|_| suite.is_some()) {
                     let file = suite_file(&grid.out.testcases(), &first.name());
                     record = record.input("suite", &provenance::file_id(&file)?);
                 }
@@ -142,15 +180,22 @@ pub fn reproduce(grid: &Grid, on: &dyn Fn(Event)) -> Result<()> {
                 stage("inspect", &status);
             }
         }
-        for id in suites_of(env) {
-            let (suite, _) =
-                load_or_generate(&grid.out.testcases(), &id, grid.cases, &Generate::default())?;
+        for (k, id) in grid.suite_ids(env)?.into_iter().enumerate() {
+            let Some(suite) = grid.suite(env, k)? else {
+                break;
+            };
             let name = id.name();
             let file = suite_file(&grid.out.testcases(), &name);
             for &method in &grid.methods {
                 let model = method.model_file(&run);
-                let (path, status) =
-                    ensure_cell(&run, (&suite, &file), method, model.as_deref(), seed)?;
+                let (path, status) = ensure_cell(
+                    &run,
+                    (&suite, &file),
+                    method,
+                    model.as_deref(),
+                    seed,
+                    &world,
+                )?;
                 if let Status::Redone(why) = &status {
                     stage(
                         &format!("eval {name} {method}"),

@@ -41,7 +41,6 @@ use elast_control::{Encoder, EpisodeStart, run_episode};
 use elast_learn::LearnedModel;
 use elast_plan::LatentModel;
 use elast_sim::dataset::{CollectSize, CollectSpec, Dataset, collect};
-use elast_sim::make_env;
 use elast_sim::testcases::TestSuite;
 
 use crate::io::write_json;
@@ -127,27 +126,15 @@ pub fn inspect(
     held_out_seed: u64,
     suite: Option<&TestSuite>,
 ) -> Result<HealthReport> {
-    // Datasets record their block layout's text; a built-in env's is the
-    // embedded file. The held-out data is collected on the built-in env.
-    let custom = elast_sim::EnvKind::from_name(&data.meta.env).is_none()
-        || data.meta.layout.as_deref().is_some_and(|text| {
-            elast_sim::layout::BlockLayout::builtin_text(&data.meta.env) != Some(text)
-        });
-    if custom {
-        return Err(RunError::Invalid(format!(
-            "the dataset of '{}' was collected on a custom layout; the health report \
-             supports the built-in envs only so far",
-            data.meta.env
-        )));
-    }
+    // The held-out data comes from the dataset's world (its recorded layout).
+    let world = elast_sim::World::from_record(&data.meta.env, data.meta.layout.as_deref())?;
     let mut model = LearnedModel::load(model_path)?;
     model.check_fits(&data.meta)?;
     let env = data.meta.env.clone();
     let context_env = data.meta.context_dim > 0;
     let fresh = collect(
         &CollectSpec {
-            env: &env,
-            layout: None,
+            world: &world,
             resolution: data.meta.image_size,
             size: CollectSize::quick(context_env),
             seed: held_out_seed,
@@ -158,7 +145,7 @@ pub fn inspect(
     let held_out = measure(&mut model, &fresh, 2)?;
     let latent_dim = model.meta().latent_dim;
     let witness = match suite {
-        Some(s) => Some(follow_witnesses(model, s, data.meta.image_size)?),
+        Some(s) => Some(follow_witnesses(model, s, &world, data.meta.image_size)?),
         None => None,
     };
     let report = HealthReport {
@@ -179,12 +166,14 @@ pub fn inspect(
 pub fn follow_witnesses(
     model: LearnedModel,
     suite: &TestSuite,
+    world: &elast_sim::World,
     resolution: usize,
 ) -> Result<WitnessFollowing> {
+    crate::evaluate::check_suite_world(suite, world)?;
     let shared = Shared(Rc::new(RefCell::new(model)));
     let reach = shared.thresholds().r_neigh;
     let mut agent = PathFollowerAgent::new(shared.clone(), shared.clone(), reach);
-    let mut env = make_env(&suite.env, None, resolution)?;
+    let mut env = world.make(resolution)?;
     let mut image = vec![0u8; resolution * resolution * 3];
     let (mut successes, mut distance) = (0, 0.0);
     let cases = &suite.cases[..suite.cases.len().min(WITNESS_CASES)];
@@ -378,7 +367,8 @@ fn measure(model: &mut LearnedModel, data: &Dataset, stream: u64) -> Result<Heal
         start = end;
     }
     let n = samples.len() as f64;
-    let probe_env = make_env(&data.meta.env, None, 8)?;
+    let probe_env =
+        elast_sim::World::from_record(&data.meta.env, data.meta.layout.as_deref())?.make(8)?;
     let positions: Vec<[f32; 2]> = samples
         .iter()
         .map(|s| probe_env.agent_position(data.state(s.t)))

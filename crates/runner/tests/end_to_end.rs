@@ -25,6 +25,7 @@ fn quick_grid_produces_records_table_and_resumes() {
         cases: 2,
         out: Results::new(&out),
         shard: (0, 1),
+        layout: None,
     };
     reproduce(&grid, &|_| {}).unwrap();
     let run = grid.out.run("block-s", 0);

@@ -29,8 +29,7 @@ fn htm_trains_resumably_runs_an_episode_and_draws_its_graph() {
     let data = dir.join("data.npz");
     collect(
         &CollectSpec {
-            env: "block-s",
-            layout: None,
+            world: &elast_sim::World::builtin("block-s").unwrap(),
             resolution: 64,
             size: CollectSize {
                 contexts: 1,
@@ -76,9 +75,13 @@ fn htm_trains_resumably_runs_an_episode_and_draws_its_graph() {
     let case = &suite.cases[0];
     let bytes = std::fs::read(&path).expect("read");
     let mut agent = Method::Htm
-        .agent("block-s", None, Some(&bytes))
+        .agent(&elast_sim::World::builtin("block-s").unwrap(), Some(&bytes))
         .expect("agent");
-    assert!(Method::Htm.agent("block-s", None, None).is_err());
+    assert!(
+        Method::Htm
+            .agent(&elast_sim::World::builtin("block-s").unwrap(), None)
+            .is_err()
+    );
     let mut world = make_env("block-s", None, 64).expect("env");
     let rec = run_episode(world.as_mut(), agent.as_mut(), case, 7, None).expect("episode");
     eprintln!(
@@ -97,15 +100,8 @@ fn htm_trains_resumably_runs_an_episode_and_draws_its_graph() {
 
     // The picture of the graph and the path.
     let png = dir.join("htm-graph.png");
-    let fig = htm_case_figure(
-        HtmModel::load(&path).expect("load"),
-        "block-s",
-        case,
-        0,
-        320,
-        &png,
-    )
-    .expect("figure");
+    let fig =
+        htm_case_figure(HtmModel::load(&path).expect("load"), case, 0, 320, &png).expect("figure");
     assert!(!fig.nodes.is_empty());
     let meta = std::fs::metadata(&png).expect("png written");
     assert!(meta.len() > 1000);

@@ -37,8 +37,7 @@ fn step_and_render(bencher: divan::Bencher, env: &str) {
 #[divan::bench(sample_count = 5)]
 fn collect_full_block_s() {
     let spec = CollectSpec {
-        env: "block-s",
-        layout: None,
+        world: &elast_sim::World::builtin("block-s").unwrap(),
         resolution: RES,
         size: CollectSize::paper(false),
         seed: 0,

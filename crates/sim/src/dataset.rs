@@ -25,10 +25,10 @@ use rand_distr::{Distribution, Normal};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::layout::BlockLayout;
 use crate::limits::{check_fits, checked_bytes};
 use crate::npz::{NpyArray, NpyData, read_npz_arrays, write_npz};
-use crate::{Env, SimError, make_env};
+use crate::world::World;
+use crate::{Env, SimError};
 
 /// Standard deviation of the Gaussian action increments (paper A.1).
 pub const ACTION_NOISE_STD: f32 = 0.3;
@@ -121,8 +121,8 @@ pub struct Dataset {
 
 /// What to collect from.
 pub struct CollectSpec<'a> {
-    pub env: &'a str,
-    pub layout: Option<&'a Path>,
+    /// A built-in env or a custom block world.
+    pub world: &'a World,
     pub resolution: usize,
     pub size: CollectSize,
     pub seed: u64,
@@ -191,7 +191,7 @@ fn collect_episode(
 
 /// Collect a dataset. `progress` is called with the number of finished episodes.
 pub fn collect(spec: &CollectSpec, progress: &(dyn Fn(usize) + Sync)) -> Result<Dataset, SimError> {
-    let mut probe = make_env(spec.env, spec.layout, spec.resolution)?;
+    let mut probe = spec.world.make(spec.resolution)?;
     let size = spec.size;
     if size.episodes() == 0 || size.episode_len < 2 {
         return Err(SimError::Invalid(format!(
@@ -231,7 +231,7 @@ pub fn collect(spec: &CollectSpec, progress: &(dyn Fn(usize) + Sync)) -> Result<
     let episodes: Vec<Episode> = (0..episodes_n)
         .into_par_iter()
         .map_init(
-            || make_env(spec.env, spec.layout, spec.resolution),
+            || spec.world.make(spec.resolution),
             |env, i| {
                 let env = env.as_mut().map_err(|e| SimError::Invalid(e.to_string()))?;
                 let c = i / size.episodes_per_context;
@@ -247,10 +247,7 @@ pub fn collect(spec: &CollectSpec, progress: &(dyn Fn(usize) + Sync)) -> Result<
         meta: DatasetMeta {
             format_version: FORMAT_VERSION,
             env: probe.name().to_string(),
-            layout: match spec.layout {
-                Some(p) => Some(std::fs::read_to_string(p).map_err(|e| SimError::io(p, e))?),
-                None => BlockLayout::builtin_text(spec.env).map(str::to_string),
-            },
+            layout: spec.world.layout_text(),
             image_size: res,
             frames_per_observation: 1,
             action_dim: probe.action_dim(),

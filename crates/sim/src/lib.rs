@@ -26,10 +26,12 @@ pub mod render;
 pub mod seed;
 mod slide;
 pub mod testcases;
+pub mod world;
 
 pub use env::{ContextParams, Env, StepInfo, sanitize_action};
 pub use error::SimError;
 pub use registry::{DEFAULT_RESOLUTION, ENV_NAMES, EnvKind, make_env};
+pub use world::World;
 
 /// Crate version, recorded in dataset and test-case metadata.
 pub const VERSION: &str = env!("CARGO_PKG_VERSION");

@@ -6,6 +6,7 @@ use crate::arm::PlanarRobotEnv;
 use crate::block::BlockEnv;
 use crate::cable::CableEnv;
 use crate::layout::BlockLayout;
+use crate::world::World;
 use crate::{Env, SimError};
 
 /// The built-in environments. Their names are parsed here and nowhere else
@@ -63,21 +64,16 @@ pub const ENV_NAMES: [&str; 5] = [
 /// The image side, in pixels, of every observation the paper uses (64 x 64 RGB).
 pub const DEFAULT_RESOLUTION: usize = 64;
 
-/// Build an environment by name. `layout` replaces the built-in layout of a
-/// block env (any name then works, the layout file's `name` is used).
+/// Build an environment by name. With `layout` (a block-world TOML file)
+/// the env is the layout's world and `name` must be the layout's name
+/// ([`World::resolve`]).
 pub fn make_env(
     name: &str,
     layout: Option<&Path>,
     resolution: usize,
 ) -> Result<Box<dyn Env>, SimError> {
-    if let Some(path) = layout {
-        let layout = BlockLayout::from_file(path)?;
-        if !(name.starts_with("block") || name == layout.name) {
-            return Err(SimError::Invalid(format!(
-                "--layout describes a block world; env '{name}' is not a block env"
-            )));
-        }
-        return Ok(Box::new(BlockEnv::new(layout, resolution)?));
+    if layout.is_some() {
+        return World::resolve(Some(name), layout)?.make(resolution);
     }
     let unknown = || SimError::UnknownEnv {
         name: name.to_string(),

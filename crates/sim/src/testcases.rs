@@ -18,7 +18,8 @@ use crate::dataset::derived_rng;
 use crate::layout::Aabb;
 use crate::npz::write_atomic;
 use crate::oracle::{SearchConfig, replay, search};
-use crate::{Env, SimError, make_env};
+use crate::world::World;
+use crate::{Env, SimError};
 
 /// The fixed seed every method is evaluated with.
 pub const TEST_SEED: u64 = 0x7E57_CA5E;
@@ -69,6 +70,14 @@ const fn def(
 /// Start and goal of a paper-literal block-s medium case are at least this
 /// far apart ("far distant", A.1).
 pub const FAR_APART: f32 = 0.8;
+
+/// A custom world's test cases are far apart by the oracle's route: its
+/// witness takes at least `1 / CUSTOM_MIN_WITNESS_SHARE` of the step budget.
+pub const CUSTOM_MIN_WITNESS_SHARE: usize = 4;
+
+/// The definition a custom world's suite records.
+pub const CUSTOM_DEFINITION: &str = "start and goal anywhere in the free space of the custom layout, \
+     the oracle's route at least a quarter of max_steps long";
 
 /// Every suite: the paper-literal ones first, in Table 1's column order,
 /// then the strict ones.
@@ -410,28 +419,35 @@ pub fn generate(
     seed: u64,
     progress: &dyn Fn(usize),
 ) -> Result<TestSuite, SimError> {
+    let world = World::resolve(Some(env_name), layout)?;
+    generate_in(&world, level, n, seed, progress)
+}
+
+/// [`generate`] in a world already resolved (a built-in env, or a custom
+/// block world, e.g. the one a dataset records).
+pub fn generate_in(
+    world: &World,
+    level: Option<&str>,
+    n: usize,
+    seed: u64,
+    progress: &dyn Fn(usize),
+) -> Result<TestSuite, SimError> {
+    let env_name = world.name();
     check_level(env_name, level)?;
     if n > MAX_CASES {
         return Err(SimError::Invalid(format!(
             "{n} test cases asked for; a suite holds at most {MAX_CASES} (each is searched by the oracle)"
         )));
     }
-    let mut env = make_env(env_name, layout, crate::DEFAULT_RESOLUTION)?;
-    let custom = match layout {
-        Some(path) => Some(crate::layout::BlockLayout::from_file(path)?),
-        None => None,
-    };
-    if let Some(l) = &custom
-        && EnvKind::from_name(&l.name).is_some()
-        && l.name != env_name
-    {
-        // The samplers follow the layout's name (its lanes, its stream):
-        // the suite would record one env's rule and draw another's.
+    if world.is_custom() && level.is_some() {
         return Err(SimError::Invalid(format!(
-            "the layout is named '{}', a built-in env, but the env is '{env_name}': use --env {} or rename the layout",
-            l.name, l.name
+            "--level {}: a custom layout ({world}) has one suite, drawn by the oracle's path \
+             length; levels belong to the built-in envs",
+            level.unwrap_or_default()
         )));
     }
+    let mut env = world.make(crate::DEFAULT_RESOLUTION)?;
+    let custom = world.layout().cloned();
     let layout_hash = custom.as_ref().map(|l| l.hash());
     let max_steps = env.max_steps();
     let mut cases = Vec::with_capacity(n);
@@ -445,7 +461,7 @@ pub fn generate(
         }
         let mut rng = derived_rng(seed, 3, attempt);
         attempt += 1;
-        let draft = sample_draft(env.as_mut(), env_name, level, layout, &mut rng)?;
+        let draft = sample_draft(env.as_mut(), env_name, level, custom.as_ref(), &mut rng)?;
         let Some(draft) = draft else { continue };
         env.set_context(&draft.context)?;
         if draft.witness.len() > max_steps {
@@ -454,6 +470,11 @@ pub fn generate(
         let Some(steps) = replay(env.as_mut(), &draft.start, &draft.goal, &draft.witness)? else {
             continue;
         };
+        if custom.is_some() && steps * CUSTOM_MIN_WITNESS_SHARE < max_steps {
+            // A custom world has no lanes to say what "far apart" is: the
+            // oracle's route must take a quarter of the step budget.
+            continue;
+        }
         cases.push(TestCase {
             id: cases.len(),
             draft,
@@ -461,14 +482,10 @@ pub fn generate(
         });
         progress(cases.len());
     }
-    // A layout under a name of its own has no lanes: the sampler draws
-    // start and goal anywhere free.
-    let anywhere = "start and goal anywhere in the free space of the custom layout";
     let (family, definition) = match (suite_def(env_name, level), &custom) {
-        (Some(d), Some(l)) if EnvKind::from_name(&l.name).is_none() => (d.family, anywhere),
-        (Some(d), _) => (d.family, d.definition),
-        (None, Some(_)) if EnvKind::from_name(env_name).is_none() => (Family::Paper, anywhere),
-        (None, _) => {
+        (_, Some(_)) => (Family::Paper, CUSTOM_DEFINITION),
+        (Some(d), None) => (d.family, d.definition),
+        (None, None) => {
             return Err(SimError::Invalid(format!(
                 "{env_name} has no test suite at level {level:?}"
             )));
@@ -495,7 +512,7 @@ fn sample_draft(
     env: &mut dyn Env,
     env_name: &str,
     level: Option<&str>,
-    layout: Option<&Path>,
+    custom: Option<&crate::layout::BlockLayout>,
     rng: &mut ChaCha8Rng,
 ) -> Result<Option<TestCaseDraft>, SimError> {
     // The samplers need the concrete env; rebuild one of the right type (cheap).
@@ -509,8 +526,8 @@ fn sample_draft(
             Ok(crate::cable::sample_test_case(&mut cable, rng))
         }
         _ => {
-            let layout = match layout {
-                Some(path) => crate::layout::BlockLayout::from_file(path)?,
+            let layout = match custom {
+                Some(l) => l.clone(),
                 None => crate::layout::BlockLayout::builtin(env_name).ok_or_else(|| {
                     SimError::UnknownEnv {
                         name: env_name.to_string(),

@@ -1,9 +1,11 @@
 //! Datasets: determinism, thread-count independence, file round trips, bad files.
 
+use elast_sim::World;
 use elast_sim::dataset::{CollectSize, CollectSpec, Dataset, collect};
 use elast_sim::npz::{NpyArray, read_npz, write_npz};
 
-fn spec(env: &str, seed: u64) -> CollectSpec<'_> {
+fn spec(world: &World, seed: u64) -> CollectSpec<'_> {
+    let env = world.name();
     let context = env == "block-param" || env == "planar-robot";
     let size = if context {
         CollectSize {
@@ -19,8 +21,7 @@ fn spec(env: &str, seed: u64) -> CollectSpec<'_> {
         }
     };
     CollectSpec {
-        env,
-        layout: None,
+        world,
         resolution: 32,
         size,
         seed,
@@ -34,13 +35,14 @@ fn tmp(name: &str) -> std::path::PathBuf {
 #[test]
 fn same_seed_same_bytes_different_seed_differs_any_thread_count() {
     for env in ["block-s", "block-param", "planar-robot"] {
-        let a = collect(&spec(env, 7), &|_| {}).unwrap();
+        let a = collect(&spec(&World::builtin(env).unwrap(), 7), &|_| {}).unwrap();
         let one_thread = rayon::ThreadPoolBuilder::new()
             .num_threads(1)
             .build()
             .unwrap();
-        let b = one_thread.install(|| collect(&spec(env, 7), &|_| {}).unwrap());
-        let c = collect(&spec(env, 8), &|_| {}).unwrap();
+        let b = one_thread
+            .install(|| collect(&spec(&World::builtin(env).unwrap(), 7), &|_| {}).unwrap());
+        let c = collect(&spec(&World::builtin(env).unwrap(), 8), &|_| {}).unwrap();
         assert_eq!(a, b, "{env}: thread count changed the data");
         assert_ne!(
             a.frames, c.frames,
@@ -63,7 +65,7 @@ fn same_seed_same_bytes_different_seed_differs_any_thread_count() {
 
 #[test]
 fn data_follow_the_random_action_process_and_the_dynamics() {
-    let d = collect(&spec("block-s", 1), &|_| {}).unwrap();
+    let d = collect(&spec(&World::builtin("block-s").unwrap(), 1), &|_| {}).unwrap();
     assert_eq!(d.len(), 48);
     assert_eq!(d.episode_starts, vec![0, 8, 16, 24, 32, 40, 48]);
     let mut increments = Vec::new();
@@ -85,7 +87,7 @@ fn data_follow_the_random_action_process_and_the_dynamics() {
     let rms = (increments.iter().map(|x| x * x).sum::<f32>() / increments.len() as f32).sqrt();
     assert!(rms < 0.45, "action increments rms {rms}");
     // Contexts: one image per context, and every frame points at one.
-    let p = collect(&spec("block-param", 1), &|_| {}).unwrap();
+    let p = collect(&spec(&World::builtin("block-param").unwrap(), 1), &|_| {}).unwrap();
     assert_eq!(p.contexts.len(), 3 * 3);
     assert_eq!(p.context_images.len(), 3 * 32 * 32 * 3);
     assert_eq!(p.context_id.iter().max(), Some(&2));
@@ -93,7 +95,7 @@ fn data_follow_the_random_action_process_and_the_dynamics() {
 
 #[test]
 fn bad_files_are_clear_errors() {
-    let d = collect(&spec("block-s", 2), &|_| {}).unwrap();
+    let d = collect(&spec(&World::builtin("block-s").unwrap(), 2), &|_| {}).unwrap();
     let path = tmp("good.npz");
     d.save(&path).unwrap();
     let bytes = std::fs::read(&path).unwrap();

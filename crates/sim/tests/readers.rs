@@ -15,8 +15,7 @@ fn dataset_bytes() -> &'static [u8] {
     static BYTES: std::sync::OnceLock<Vec<u8>> = std::sync::OnceLock::new();
     BYTES.get_or_init(|| {
         let spec = CollectSpec {
-            env: "block-s",
-            layout: None,
+            world: &elast_sim::World::builtin("block-s").unwrap(),
             resolution: 16,
             size: CollectSize {
                 contexts: 1,

@@ -292,9 +292,9 @@ fn cable_oracle_on_the_full_suite() {
 }
 
 #[test]
-fn a_custom_layouts_suites_of_either_family_load_back() {
+fn a_custom_worlds_suite_is_far_apart_by_the_oracles_route_and_loads_back() {
     // block-s's walls under a name of its own: drawn anywhere free, keyed
-    // by the layout's hash, and read back whatever the level's family.
+    // by the layout's hash, every witness at least a quarter of max steps.
     let dir = std::env::temp_dir().join(format!("elast-tc-custom-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let text = elast_sim::layout::BlockLayout::builtin_text("block-s")
@@ -302,16 +302,33 @@ fn a_custom_layouts_suites_of_either_family_load_back() {
         .replace("name = \"block-s\"", "name = \"longer-s\"");
     let layout = dir.join("longer-s.toml");
     std::fs::write(&layout, text).unwrap();
-    for (level, family) in [("medium", Family::Paper), ("medium-strict", Family::Strict)] {
-        let s = generate("block-s", Some(level), Some(&layout), 2, 5, &|_| {}).unwrap();
-        assert_eq!(s.family, family);
-        assert!(s.definition.contains("anywhere"), "{}", s.definition);
-        assert!(s.layout_hash.is_some());
-        let p = dir.join(format!("{}.json", s.name()));
-        s.save(&p).unwrap();
-        assert_eq!(TestSuite::load(&p).unwrap(), s);
+    let s = generate("longer-s", None, Some(&layout), 6, 5, &|_| {}).unwrap();
+    assert_eq!(s.family, Family::Paper);
+    assert!(s.definition.contains("anywhere"), "{}", s.definition);
+    assert!(s.layout_hash.is_some());
+    for c in &s.cases {
+        assert!(
+            c.witness_steps * 4 >= s.max_steps,
+            "case {}: witness {} of {}",
+            c.id,
+            c.witness_steps,
+            s.max_steps
+        );
     }
-    // A layout under another built-in env's name is refused, naming both.
+    let p = dir.join(format!("{}.json", s.name()));
+    assert!(s.name().starts_with("longer-s-layout-"), "{}", s.name());
+    s.save(&p).unwrap();
+    assert_eq!(TestSuite::load(&p).unwrap(), s);
+    // Levels are the built-in envs'; a custom world has one suite.
+    let e = generate("longer-s", Some("medium"), Some(&layout), 1, 5, &|_| {})
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("medium") && e.contains("custom layout"), "{e}");
+    // The env of a layout is its name: another --env is refused, naming both.
+    let e = generate("block-s", Some("medium"), Some(&layout), 1, 5, &|_| {})
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("longer-s") && e.contains("--env"), "{e}");
     let asym = dir.join("named-block-asym.toml");
     std::fs::write(
         &asym,

@@ -39,19 +39,18 @@ pub struct Args {
 }
 
 pub fn run(a: &Args) -> Result<()> {
-    a.env.check()?;
-    let env = &a.env.env;
+    let world = a.env.world()?;
     let size = SizeRequest {
         quick: a.quick,
         episodes: a.episodes,
         contexts: a.contexts,
         episode_len: a.episode_len,
     }
-    .resolve(env, a.env.layout())?;
+    .resolve(&world)?;
     let out = a
         .out
         .clone()
-        .unwrap_or_else(|| elast_sim::dataset::default_path(env, a.seed));
+        .unwrap_or_else(|| elast_sim::dataset::default_path(&world.key(), a.seed));
     // The montage goes beside the dataset as .png: any other name could be
     // the montage's (or another tool's) and be written over.
     if out.extension().is_none_or(|e| e != "npz") {
@@ -63,8 +62,7 @@ pub fn run(a: &Args) -> Result<()> {
     let pb = bar(size.episodes(), "episodes");
     let began = Instant::now();
     let spec = CollectSpec {
-        env,
-        layout: a.env.layout(),
+        world: &world,
         resolution: a.resolution,
         size,
         seed: a.seed,
@@ -75,7 +73,7 @@ pub fn run(a: &Args) -> Result<()> {
     let montage = out.with_extension("png");
     dataset_montage(&data, MONTAGE_FRAMES, &montage)?;
     println!(
-        "collected {} frames ({} episodes) of {env} in {:.2} s: {}\nmontage: {}",
+        "collected {} frames ({} episodes) of {world} in {:.2} s: {}\nmontage: {}",
         data.len(),
         size.episodes(),
         began.elapsed().as_secs_f64(),

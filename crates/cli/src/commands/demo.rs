@@ -9,6 +9,7 @@ use anyhow::Result;
 use elast_runner::report::inputs::{MONTAGE_FRAMES, dataset_montage, testcase_panels};
 use elast_runner::report::write_report;
 use elast_runner::{Grid, Method, Results};
+use elast_sim::World;
 use elast_sim::dataset::Dataset;
 
 use super::reproduce::run_grid;
@@ -22,6 +23,9 @@ pub struct Args {
     /// Test cases per block-s level.
     #[arg(long, default_value_t = 4)]
     cases: usize,
+    /// Run the demo on a custom block world (layout TOML) instead of block-s.
+    #[arg(long)]
+    layout: Option<PathBuf>,
 }
 
 /// Episodes of the demo's dataset. The quick preset's 100 leave ELAST's
@@ -29,16 +33,16 @@ pub struct Args {
 /// the first 20 medium cases with quick training, in under 2 minutes of it.
 const DEMO_EPISODES: usize = 400;
 
-const ENV: &str = "block-s";
-
 pub fn run(a: &Args) -> Result<()> {
     let began = Instant::now();
+    let world = World::resolve(None, a.layout.as_deref())?;
+    let env = world.name();
     println!(
-        "elast demo: {ENV}, quick training preset on {DEMO_EPISODES} random episodes, output in {}",
+        "elast demo: {world}, quick training preset on {DEMO_EPISODES} random episodes, output in {}",
         a.out.display()
     );
     let grid = Grid {
-        envs: vec![ENV.into()],
+        envs: vec![env.into()],
         seeds: vec![a.seed],
         methods: Method::TABLE1.to_vec(),
         quick: true,
@@ -46,24 +50,25 @@ pub fn run(a: &Args) -> Result<()> {
         cases: a.cases,
         out: Results::new(&a.out),
         shard: (0, 1),
+        layout: a.layout.clone(),
     };
     run_grid(&grid)?;
     // Pictures of the inputs: the dataset's frames and the test cases.
     let figs = grid.out.figures();
-    let data = Dataset::load(&grid.out.run(ENV, a.seed).data())?;
+    let data = Dataset::load(&grid.run(env, a.seed)?.data())?;
     dataset_montage(
         &data,
         MONTAGE_FRAMES,
-        &figs.join(format!("{ENV}-dataset-frames.png")),
+        &figs.join(format!("{}-dataset-frames.png", world.key())),
     )?;
     for k in 0.. {
-        let Some(suite) = grid.suite(ENV, k)? else {
+        let Some(suite) = grid.suite(env, k)? else {
             break;
         };
-        let name = elast_sim::testcases::suite_name(ENV, suite.level.as_deref());
+        let name = suite.name();
         testcase_panels(
             &suite,
-            None,
+            a.layout.as_deref(),
             16,
             160,
             &figs.join(format!("{name}-testcases.png")),

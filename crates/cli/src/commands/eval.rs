@@ -8,15 +8,15 @@ use anyhow::{Context, Result, bail};
 use elast_runner::evaluate::check_trained_on;
 use elast_runner::io::write_json;
 use elast_runner::layout::suite_file;
-use elast_runner::suites::{Generate, SuiteId, load_or_generate, suites_of};
+use elast_runner::suites::{Generate, load_or_generate};
 use elast_runner::{CellSpec, Method, RunLayout, evaluate};
 
-use crate::common::{bar, check_env, default_testcases};
+use crate::common::{EnvArgs, SuiteArgs, bar, default_testcases};
 
 #[derive(clap::Args)]
 pub struct Args {
-    #[arg(long, default_value = "block-s")]
-    env: String,
+    #[command(flatten)]
+    env: EnvArgs,
     /// Suite level: block-s medium, hard or medium-strict; `strict` for the
     /// strict suites of block-asym, block-param and planar-robot (none: the
     /// paper's). Without it, every suite of the env.
@@ -45,11 +45,13 @@ pub struct Args {
 const SUITE_SIZE: usize = 100;
 
 pub fn run(a: &Args) -> Result<()> {
-    check_env(&a.env, None)?;
-    let ids = match &a.level {
-        Some(l) => vec![SuiteId::new(&a.env, Some(l))],
-        None => suites_of(&a.env),
-    };
+    let world = a.env.world()?;
+    let ids = SuiteArgs {
+        env: a.env.clone(),
+        level: a.level.clone(),
+        all: false,
+    }
+    .suites()?;
     let run = RunLayout::new(&a.run_dir);
     let model = a.method.model_file(&run);
     if let Some(m) = model.as_ref().filter(|m| !m.exists()) {
@@ -68,7 +70,7 @@ pub fn run(a: &Args) -> Result<()> {
     // Refuse a bad or foreign checkpoint before any suite is generated.
     if let Some(m) = model.as_ref() {
         let bytes = std::fs::read(m).with_context(|| m.display().to_string())?;
-        check_trained_on(a.method, m, &bytes, &a.env)?;
+        check_trained_on(a.method, m, &bytes, &world)?;
     }
     for id in ids {
         // A suite file that is there needs only the cases asked for; a new
@@ -78,7 +80,11 @@ pub fn run(a: &Args) -> Result<()> {
         } else {
             a.n.max(SUITE_SIZE)
         };
-        let (mut suite, _) = load_or_generate(&a.cases, &id, size, &Generate::default())?;
+        let how = Generate {
+            layout: a.env.layout(),
+            ..Generate::default()
+        };
+        let (mut suite, _) = load_or_generate(&a.cases, &id, size, &how)?;
         suite.cases.truncate(a.n);
         let pb = bar(suite.cases.len(), a.method.name());
         let spec = CellSpec {
@@ -86,7 +92,7 @@ pub fn run(a: &Args) -> Result<()> {
             method: a.method,
             model: model.as_deref(),
             seed: a.seed,
-            layout: None,
+            world: &world,
         };
         let cell = evaluate(&spec, &|k| pb.set_position(k as u64))?;
         pb.finish_and_clear();

@@ -10,7 +10,7 @@ use elast_runner::inspect::{HEALTH_FILE, HealthMetrics, WITNESS_CASES, held_out_
 use elast_runner::layout::suite_file;
 use elast_runner::suites::{load, suites_of};
 use elast_sim::dataset::Dataset;
-use elast_sim::testcases::{TEST_SEED, generate};
+use elast_sim::testcases::{TEST_SEED, generate_in};
 
 use crate::common::default_testcases;
 
@@ -43,17 +43,19 @@ pub fn run(a: &Args) -> Result<()> {
     };
     let ds = Dataset::load(&data)?;
     let seed = held_out_seed(ds.meta.seed);
-    let id = suites_of(&ds.meta.env).remove(0);
+    let world = elast_sim::World::from_record(&ds.meta.env, ds.meta.layout.as_deref())?;
+    let id = suites_of(world.name())
+        .remove(0)
+        .in_layout(world.layout_hash());
     // The suite's file if there is one; else its first cases, made here and
     // not saved (a short file would stop `elast reproduce` from using the
     // folder; the first cases of a suite do not depend on its size).
     let suite = if suite_file(&a.cases, &id.name()).exists() {
         load(&a.cases, &id)?
     } else {
-        generate(
-            &id.env,
+        generate_in(
+            &world,
             id.level.as_deref(),
-            None,
             WITNESS_CASES,
             TEST_SEED,
             &|_| {},

@@ -33,7 +33,14 @@ pub fn run(a: &Args) -> Result<()> {
         "{:<22} {:>7} {:>8} {:>10} {:>10} {:>9}",
         "suite", "cases", "success", "steps", "witness", "plan s"
     );
+    let named = a.suites.env.world()?;
     for id in a.suites.suites()? {
+        // `--all` runs every built-in env's suites.
+        let world = if id.env == named.name() {
+            named.clone()
+        } else {
+            elast_sim::World::builtin(&id.env)?
+        };
         let suite = load_or_build(&id, a.suites.env.layout(), &a.cases, a.n)?;
         let began = Instant::now();
         let pb = bar(suite.cases.len(), "oracle");
@@ -42,7 +49,7 @@ pub fn run(a: &Args) -> Result<()> {
             method: Method::Oracle,
             model: None,
             seed: 0,
-            layout: a.suites.env.layout(),
+            world: &world,
         };
         let cell = evaluate(&spec, &|k| pb.set_position(k as u64))?;
         pb.finish_and_clear();

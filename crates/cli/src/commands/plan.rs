@@ -11,7 +11,7 @@ use elast_plan::{Planner, PlannerConfig, Termination};
 use elast_runner::io::write_json;
 use elast_runner::report::plan_picture::draw_plan;
 use elast_runner::suites::SuiteId;
-use elast_sim::{DEFAULT_RESOLUTION, make_env};
+use elast_sim::DEFAULT_RESOLUTION;
 
 use super::testcases::load_or_build;
 use crate::common::{EnvArgs, default_testcases};
@@ -83,7 +83,7 @@ fn parse_floats(text: &str, flag: &str) -> Result<Vec<f32>> {
 const PICTURE: usize = 512;
 
 pub fn run(a: &Args) -> Result<()> {
-    a.env.check()?;
+    let world = a.env.world()?;
     let png = a.png.clone().unwrap_or_else(|| {
         a.json
             .as_ref()
@@ -96,12 +96,11 @@ pub fn run(a: &Args) -> Result<()> {
             path.display()
         );
     }
-    let env_name = &a.env.env;
+    let env_name = world.name();
     let layout = a.env.layout();
     let (context, start, goal) = match a.case {
         Some(k) => {
-            let id = SuiteId::new(env_name, a.level.as_deref())
-                .in_layout(crate::common::layout_hash(layout)?);
+            let id = SuiteId::new(env_name, a.level.as_deref()).in_layout(world.layout_hash());
             let suite = load_or_build(&id, layout, &a.cases, 100)?;
             let case = suite.cases.get(k).with_context(|| {
                 format!("--case {k}: the suite has {} cases", suite.cases.len())
@@ -121,7 +120,7 @@ pub fn run(a: &Args) -> Result<()> {
             )
         }
     };
-    let mut env = make_env(env_name, layout, DEFAULT_RESOLUTION)?;
+    let mut env = world.make(DEFAULT_RESOLUTION)?;
     env.set_context(&context)?;
     env.set_state(&start).context("--start")?;
     env.set_state(&goal).context("--goal")?;
@@ -167,9 +166,9 @@ pub fn run(a: &Args) -> Result<()> {
     }
     let embedding = model.embedding();
     let goal_position = model.env().agent_position(&goal);
-    let mut draw_env = make_env(env_name, layout, PICTURE)?;
+    let mut draw_env = world.make(PICTURE)?;
     draw_env.set_context(&context)?;
-    let probe = make_env(env_name, layout, 8)?;
+    let probe = world.make(8)?;
     let position_of = |z: &[f32]| {
         let mut st = Vec::new();
         embedding.to_state(z, &mut st);

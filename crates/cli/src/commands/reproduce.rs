@@ -4,15 +4,15 @@
 use std::path::PathBuf;
 use std::time::Instant;
 
-use anyhow::{Context, Result};
+use anyhow::{Context, Result, bail};
 
 use elast_runner::layout::DEFAULT_RESULTS;
 use elast_runner::report::run_figures::grid_figures;
 use elast_runner::report::write_report;
 use elast_runner::{Grid, Method, Results, reproduce};
-use elast_sim::ENV_NAMES;
+use elast_sim::{ENV_NAMES, World};
 
-use crate::common::{check_env, show_event};
+use crate::common::show_event;
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -42,16 +42,34 @@ pub struct Args {
     shard: String,
     #[arg(long, default_value = DEFAULT_RESULTS)]
     out: PathBuf,
+    /// A custom block world (layout TOML) instead of the built-in envs: the
+    /// grid runs on it alone, filed under its name and hash.
+    #[arg(long)]
+    layout: Option<PathBuf>,
 }
 
 pub fn run(a: &Args) -> Result<()> {
-    let envs = a
-        .env
-        .clone()
-        .unwrap_or_else(|| ENV_NAMES.iter().map(|s| s.to_string()).collect());
-    for e in &envs {
-        check_env(e, None)?;
-    }
+    let envs = match (&a.layout, &a.env) {
+        (Some(path), envs) => {
+            let world = match envs.as_deref() {
+                None => World::resolve(None, Some(path))?,
+                Some([one]) => World::resolve(Some(one), Some(path))?,
+                Some(many) => bail!(
+                    "--env {} --layout {}: a custom layout is one world; leave --env out",
+                    many.join(","),
+                    path.display()
+                ),
+            };
+            vec![world.name().to_string()]
+        }
+        (None, Some(envs)) => {
+            for e in envs {
+                World::builtin(e)?;
+            }
+            envs.clone()
+        }
+        (None, None) => ENV_NAMES.iter().map(|s| s.to_string()).collect(),
+    };
     let shard = a
         .shard
         .split_once('/')
@@ -66,6 +84,7 @@ pub fn run(a: &Args) -> Result<()> {
         cases: a.cases,
         out: Results::new(&a.out),
         shard,
+        layout: a.layout.clone(),
     };
     run_grid(&grid)
 }

@@ -7,15 +7,19 @@ use anyhow::{Context, Result, bail};
 
 use elast_learn::{LearnedModel, MODEL_FILE, Precision, Progress, TrainConfig};
 use elast_runner::report::curves::{CURVES_FILE, training_curves};
+use elast_sim::World;
 use elast_sim::dataset::Dataset;
-
-use crate::common::check_env;
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// Env the dataset comes from (checked against the dataset).
+    /// Env the dataset comes from (checked against the dataset; default:
+    /// the dataset's).
     #[arg(long)]
-    env: String,
+    env: Option<String>,
+    /// The custom block-world layout the dataset was collected in (checked
+    /// against the layout the dataset records, by hash).
+    #[arg(long)]
+    layout: Option<PathBuf>,
     /// Dataset (.npz) written by `elast collect`.
     #[arg(long)]
     data: PathBuf,
@@ -51,15 +55,15 @@ pub struct Args {
 
 pub fn run(a: &Args) -> Result<()> {
     elast_learn::tune_malloc();
-    check_env(&a.env, None)?;
+    let named = match (&a.env, &a.layout) {
+        (None, None) => None,
+        (env, layout) => Some(World::resolve(env.as_deref(), layout.as_deref())?),
+    };
     let ds = Dataset::load(&a.data)?;
-    if ds.meta.env != a.env {
-        bail!(
-            "{}: holds {} data, not {}",
-            a.data.display(),
-            ds.meta.env,
-            a.env
-        );
+    let recorded = World::from_record(&ds.meta.env, ds.meta.layout.as_deref())
+        .with_context(|| a.data.display().to_string())?;
+    if let Some(named) = named.filter(|n| *n != recorded) {
+        bail!("{}: holds {recorded} data, not {named}", a.data.display());
     }
     let mut cfg = match &a.config {
         Some(path) => {

@@ -70,6 +70,22 @@ pub fn trained_env(bytes: &[u8]) -> Result<String> {
         .ok_or_else(|| problem("metadata has no `elast.env`: not an elast checkpoint".into()))
 }
 
+/// The world a checkpoint of any kind was trained in: its env and, for a
+/// custom block world, its layout (`elast.layout`), so that a model of a
+/// custom world never passes for a built-in env's.
+pub fn trained_world(bytes: &[u8]) -> Result<elast_sim::World> {
+    let env = trained_env(bytes)?;
+    let (_, header) = SafeTensors::read_metadata(bytes)
+        .map_err(|e| problem(format!("not a readable safetensors file (truncated?): {e}")))?;
+    let layout = header
+        .metadata()
+        .as_ref()
+        .and_then(|m| m.get("elast.layout"))
+        .cloned();
+    elast_sim::World::from_record(&env, layout.as_deref())
+        .map_err(|e| problem(format!("metadata `elast.layout`: {e}")))
+}
+
 /// The error unless a file of `file_bytes` can hold networks of at least
 /// `min_parameters` f32 parameters. A checkpoint's header says how large
 /// its networks are, and they are allocated before any tensor is compared:

@@ -12,8 +12,7 @@ use rand_chacha::ChaCha8Rng;
 pub fn dataset(env: &str, size: CollectSize, seed: u64) -> Dataset {
     collect(
         &CollectSpec {
-            env,
-            layout: None,
+            world: &elast_sim::World::builtin(env).unwrap(),
             resolution: 64,
             size,
             seed,

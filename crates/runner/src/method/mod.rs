@@ -53,16 +53,12 @@ impl Method {
         }
     }
 
-    /// The method's agent for `env` (with its block-world `layout`, if not
-    /// the built-in one; only the oracle looks at the world itself).
+    /// The method's agent in `world` (only the oracle looks at the world
+    /// itself; ELAST takes its env's settings by name).
     /// `model` is its checkpoint's bytes (each worker thread decodes its own
     /// copy).
-    pub fn agent(
-        self,
-        env: &str,
-        layout: Option<&Path>,
-        model: Option<&[u8]>,
-    ) -> Result<Box<dyn Agent>> {
+    pub fn agent(self, world: &elast_sim::World, model: Option<&[u8]>) -> Result<Box<dyn Agent>> {
+        let env = world.name();
         let bytes = || model.ok_or(RunError::MissingModel { method: self });
         Ok(match self {
             Method::Elast => Box::new(elast::agent(elast::shared(bytes()?)?, env)),
@@ -76,7 +72,7 @@ impl Method {
             Method::VisualBc => visual_bc::agent(bytes()?)?,
             Method::Htm => htm::agent(bytes()?)?,
             Method::Random => random::agent(),
-            Method::Oracle => oracle::agent(env, layout)?,
+            Method::Oracle => oracle::agent(world)?,
         })
     }
 }

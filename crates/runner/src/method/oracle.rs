@@ -2,11 +2,9 @@
 //! dynamics, replanned whenever the state leaves the plan; Table 1's
 //! upper-bound row.
 
-use std::path::Path;
-
 use elast_control::Agent;
 use elast_control::agents::OracleAgent;
-use elast_sim::make_env;
+use elast_sim::World;
 
 use crate::Result;
 
@@ -14,10 +12,6 @@ use crate::Result;
 /// smallest image that builds an env will do.
 const SEARCH_RESOLUTION: usize = 32;
 
-pub fn agent(env: &str, layout: Option<&Path>) -> Result<Box<dyn Agent>> {
-    Ok(Box::new(OracleAgent::new(make_env(
-        env,
-        layout,
-        SEARCH_RESOLUTION,
-    )?)))
+pub fn agent(world: &World) -> Result<Box<dyn Agent>> {
+    Ok(Box::new(OracleAgent::new(world.make(SEARCH_RESOLUTION)?)))
 }

@@ -11,7 +11,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 use crate::evaluate::episode_seed;
-use crate::layout::Results;
+use crate::layout::{Results, RunLayout};
 use crate::method::Method;
 use crate::method::htm::{HtmAgent, HtmAgentConfig};
 use crate::{Result, RunError};
@@ -112,13 +112,15 @@ pub struct HtmFigure {
 /// order, the goal observation (bordered in green / purple).
 pub fn htm_case_figure(
     model: HtmModel,
-    env_name: &str,
     case: &TestCase,
     seed: u64,
     draw_size: usize,
     path: &Path,
 ) -> Result<HtmFigure> {
-    let mut world = elast_sim::make_env(env_name, None, model.meta().image_size)?;
+    // The model's world: its env, in its recorded block layout.
+    let world_of =
+        elast_sim::World::from_record(&model.meta().env, model.meta().layout.as_deref())?;
+    let mut world = world_of.make(model.meta().image_size)?;
     let mut agent = HtmAgent::new(model, HtmAgentConfig::default());
     let episode_seed = episode_seed(seed, case.id);
     // One decision of a real episode: the agent builds its memory and plans.
@@ -129,7 +131,7 @@ pub fn htm_case_figure(
     let (scene, goal_image) = (&start.scene, &start.goal_image);
     let mut start_image = vec![0u8; px];
     world.render(&mut start_image)?;
-    let setup = start.setup(env_name, world.as_ref(), case, episode_seed);
+    let setup = start.setup(world_of.name(), world.as_ref(), case, episode_seed);
     let invalid = |source: AgentError| RunError::Episode {
         method: Method::Htm,
         case: case.id,
@@ -169,7 +171,7 @@ pub fn htm_case_figure(
         })
         .unzip();
     // Top: the scene with the graph.
-    let mut draw = elast_sim::make_env(env_name, None, draw_size)?;
+    let mut draw = world_of.make(draw_size)?;
     draw.set_context(&d.context)?;
     draw.set_state(&d.start)?;
     let mut rgb = vec![0u8; draw_size * draw_size * 3];
@@ -240,11 +242,12 @@ pub fn htm_case_figure(
 /// figures folder, if the run has an HTM model.
 pub fn run_htm_figure(
     results: &Results,
-    env: &str,
+    run: &RunLayout,
+    tag: &str,
     seed: u64,
     suite: &TestSuite,
 ) -> Result<Option<PathBuf>> {
-    let model_path = results.run(env, seed).htm_model();
+    let model_path = run.htm_model();
     let Some(case) = suite.cases.first() else {
         return Ok(None);
     };
@@ -255,10 +258,7 @@ pub fn run_htm_figure(
     let figs = results.figures();
     std::fs::create_dir_all(&figs).map_err(|e| SimError::io(&figs, e))?;
     let name = suite.name();
-    let to = figs.join(format!(
-        "{env}-seed{seed}-{name}-case{}-htm-graph.png",
-        case.id
-    ));
-    htm_case_figure(model, env, case, seed, 448, &to)?;
+    let to = figs.join(format!("{tag}-{name}-case{}-htm-graph.png", case.id));
+    htm_case_figure(model, case, seed, 448, &to)?;
     Ok(Some(to))
 }

@@ -10,7 +10,7 @@ use elast_learn::LearnedModel;
 use elast_plan::Planner;
 use elast_sim::dataset::{Dataset, sample_frame_indices};
 use elast_sim::testcases::TestSuite;
-use elast_sim::{SimError, make_env};
+use elast_sim::{SimError, World};
 
 use super::curves::training_curves;
 use super::figures::{DrawnPlan, episode_gif, isomap_figure};
@@ -22,7 +22,6 @@ use crate::io::read_json;
 use crate::layout::Results;
 use crate::method::Method;
 use crate::method::elast::{Shared, agent as elast_agent, planner_config};
-use crate::suites::suites_of;
 use crate::{Result, RunError};
 
 /// The figures of every (env, seed) run of the grid's share that has
@@ -32,13 +31,14 @@ pub fn grid_figures(grid: &Grid) -> Result<Vec<PathBuf>> {
     let figs = grid.out.figures();
     let mut written = Vec::new();
     for (env, seed) in grid.share() {
-        if !grid.out.run(env, seed).dir().exists() {
+        let world = grid.world(env)?;
+        if !grid.run(env, seed)?.dir().exists() {
             continue;
         }
-        let Some(first) = suites_of(env).into_iter().next() else {
+        let Some(first) = grid.suite_ids(env)?.into_iter().next() else {
             continue;
         };
-        let prefix = format!("{env}-seed{seed}-{}-case", first.name());
+        let prefix = format!("{}-seed{seed}-{}-case", world.key(), first.name());
         let done = std::fs::read_dir(&figs).is_ok_and(|d| {
             d.flatten()
                 .any(|e| e.file_name().to_string_lossy().starts_with(&prefix))
@@ -49,7 +49,7 @@ pub fn grid_figures(grid: &Grid) -> Result<Vec<PathBuf>> {
         let Some(suite) = grid.suite(env, 0)? else {
             continue;
         };
-        written.extend(run_figures(&grid.out, env, seed, &suite, 2)?);
+        written.extend(run_figures(&grid.out, &world, seed, &suite, 2)?);
     }
     Ok(written)
 }
@@ -58,16 +58,17 @@ pub fn grid_figures(grid: &Grid) -> Result<Vec<PathBuf>> {
 /// their paths.
 pub fn run_figures(
     out: &Results,
-    env: &str,
+    world: &World,
     seed: u64,
     suite: &TestSuite,
     episodes: usize,
 ) -> Result<Vec<PathBuf>> {
-    let run = out.run(env, seed);
+    let env = world.name();
+    let run = out.run(&world.key(), seed);
     let figs = out.figures();
     std::fs::create_dir_all(&figs).map_err(|e| SimError::io(&figs, e))?;
     let mut written = Vec::new();
-    let tag = format!("{env}-seed{seed}");
+    let tag = format!("{}-seed{seed}", world.key());
     let metrics = run.elast_metrics();
     if metrics.exists() {
         let to = figs.join(format!("{tag}-training-curves.png"));
@@ -75,7 +76,7 @@ pub fn run_figures(
         written.push(to);
     }
     // HTM's graph and path for the suite's first case (if HTM was trained).
-    written.extend(run_htm_figure(out, env, seed, suite)?);
+    written.extend(run_htm_figure(out, &run, &tag, seed, suite)?);
     let model_path = run.elast_model();
     let data_path = run.data();
     if !model_path.exists() || !data_path.exists() {
@@ -86,7 +87,7 @@ pub fn run_figures(
     // Encode a sample of the data (per context, under its own scene code).
     let idx = sample_frame_indices(data.len(), 700, seed);
     let (mut latents, mut positions) = (Vec::new(), Vec::new());
-    let probe = make_env(env, None, data.meta.image_size)?;
+    let probe = world.make(data.meta.image_size)?;
     let per_context = data.meta.context_dim > 0;
     for &t in &idx {
         if per_context {
@@ -102,7 +103,7 @@ pub fn run_figures(
     let dz = model.borrow().meta().latent_dim;
     let name = suite.name();
     // Trees and paths of a few test cases, planned on the learned model.
-    let mut env_r = make_env(env, None, data.meta.image_size)?;
+    let mut env_r = world.make(data.meta.image_size)?;
     let mut plans = Vec::new();
     let px = data.meta.image_size * data.meta.image_size * 3;
     for case in suite.cases.iter().take(3) {
@@ -144,8 +145,8 @@ pub fn run_figures(
     // Episode animations with the plan drawn over the true scene.
     let index = LatentIndex::new(dz, latents, positions);
     let mut agent = elast_agent(Shared(model.clone()), env);
-    let mut world = make_env(env, None, data.meta.image_size)?;
-    let mut draw = make_env(env, None, 192)?;
+    let mut draw = world.make(192)?;
+    let mut world = world.make(data.meta.image_size)?;
     for case in suite.cases.iter().take(episodes) {
         let mut trace = EpisodeTrace::default();
         // The case's recorded episode: the same episode seed as in evaluation.
