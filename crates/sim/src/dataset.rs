@@ -143,6 +143,123 @@ pub fn random_actions(rng: &mut ChaCha8Rng, dim: usize, len: usize) -> Vec<Vec<f
     out
 }
 
+/// The random actions of episode `episode` of a dataset with seed `seed`,
+/// the paper's process ([`random_actions`]) from the stream [`collect`]
+/// uses, for collectors outside elast (the Python `elast.collect`). The
+/// stream is the same; a simulated env's reset draws from it first, so
+/// the sequence is not the one `collect` applies to that episode.
+pub fn episode_actions(seed: u64, episode: usize, dim: usize, len: usize) -> Vec<Vec<f32>> {
+    random_actions(
+        &mut derived_rng(seed, STREAM_EPISODE, episode as u64),
+        dim,
+        len,
+    )
+}
+
+/// Frames and actions recorded outside elast (the Python `elast.collect`
+/// on any Gymnasium env), episode after episode.
+pub struct ExternalRecording<'a> {
+    /// The env's id; the dataset's env is `gym:<id>` ([`World::external`]).
+    pub id: &'a str,
+    /// Square RGB frames `[T, image_size, image_size, 3]`, row-major.
+    pub frames: &'a [u8],
+    pub image_size: usize,
+    /// `[T, action_dim]`, in `[-1, 1]`: the action taken at each frame
+    /// (the last frame of an episode has none; any value is ignored).
+    pub actions: &'a [f32],
+    pub action_dim: usize,
+    /// `[T, state_dim]`: whatever true state the env reveals (may be empty).
+    pub states: &'a [f32],
+    pub state_dim: usize,
+    /// Frames per episode, in order; their sum is `T`.
+    pub episode_lengths: &'a [usize],
+    pub seed: u64,
+}
+
+impl Dataset {
+    /// A dataset of an external env, checked: sizes agree, actions are
+    /// finite and in `[-1, 1]`, every episode has at least 2 frames.
+    pub fn from_external(r: &ExternalRecording) -> Result<Dataset, SimError> {
+        let world = World::external(r.id)?;
+        let bad = |m: String| Err(SimError::Invalid(m));
+        let t: usize = r.episode_lengths.iter().sum();
+        let px = r.image_size * r.image_size * 3;
+        if r.image_size == 0 || r.frames.len() != t * px {
+            return bad(format!(
+                "frames: {} bytes, expected {t} frames of {0}x{0}x3 = {} (the episode lengths sum to {t})",
+                r.frames.len(),
+                t * px
+            ));
+        }
+        if r.action_dim == 0 || r.actions.len() != t * r.action_dim {
+            return bad(format!(
+                "actions: {} values, expected {t} x {} (action_dim > 0)",
+                r.actions.len(),
+                r.action_dim
+            ));
+        }
+        if r.states.len() != t * r.state_dim {
+            return bad(format!(
+                "states: {} values, expected {t} x {}",
+                r.states.len(),
+                r.state_dim
+            ));
+        }
+        if let Some(k) = r.episode_lengths.iter().position(|&l| l < 2) {
+            return bad(format!(
+                "episode {k} has {} frames; an episode needs at least 2",
+                r.episode_lengths[k]
+            ));
+        }
+        if let Some(i) = r
+            .actions
+            .iter()
+            .position(|a| !a.is_finite() || a.abs() > 1.0)
+        {
+            return bad(format!(
+                "action value {i} = {}: actions must be finite and in [-1, 1]",
+                r.actions[i]
+            ));
+        }
+        let episodes = r.episode_lengths.len();
+        let len = r.episode_lengths.iter().copied().max().unwrap_or(0);
+        let (mut episode, mut episode_starts) = (Vec::with_capacity(t), vec![0i64]);
+        for (e, &l) in r.episode_lengths.iter().enumerate() {
+            episode.extend(std::iter::repeat_n(e as i64, l));
+            episode_starts.push(episode.len() as i64);
+        }
+        Ok(Dataset {
+            meta: DatasetMeta {
+                format_version: FORMAT_VERSION,
+                env: world.name().to_string(),
+                layout: None,
+                image_size: r.image_size,
+                frames_per_observation: 1,
+                action_dim: r.action_dim,
+                state_dim: r.state_dim,
+                context_dim: 0,
+                seed: r.seed,
+                size: CollectSize {
+                    contexts: 1,
+                    episodes_per_context: episodes,
+                    episode_len: len,
+                },
+                elast_version: crate::VERSION.to_string(),
+            },
+            frames: r.frames.to_vec(),
+            actions: r.actions.to_vec(),
+            states: r.states.to_vec(),
+            episode,
+            episode_starts,
+            context_id: vec![0; t],
+            contexts: Vec::new(),
+            // No scene: the first frame stands for it (a context env's
+            // scene image; unused without context).
+            context_images: r.frames[..px.min(r.frames.len())].to_vec(),
+        })
+    }
+}
+
 /// A generator for one purpose (`stream`) and index, independent of any other.
 pub fn derived_rng(seed: u64, stream: u64, index: u64) -> ChaCha8Rng {
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ stream.wrapping_mul(0x9E37_79B9_7F4A_7C15));
@@ -391,7 +508,10 @@ impl Dataset {
                 meta.format_version
             )));
         }
-        if !crate::ENV_NAMES.contains(&meta.env.as_str()) && meta.layout.is_none() {
+        if !crate::ENV_NAMES.contains(&meta.env.as_str())
+            && meta.layout.is_none()
+            && !meta.env.starts_with(crate::world::EXTERNAL_PREFIX)
+        {
             return Err(bad(format!(
                 "metadata.env = '{}' is not a known environment",
                 meta.env

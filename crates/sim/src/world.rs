@@ -14,9 +14,16 @@ use crate::{Env, SimError};
 pub struct World {
     name: String,
     /// A custom layout; `None` for a built-in env (even when its embedded
-    /// layout was read from a file).
+    /// layout was read from a file) and for an external one.
     layout: Option<BlockLayout>,
+    /// An env elast has no simulator for (a dataset collected from Python,
+    /// `elast.collect`): named [`EXTERNAL_PREFIX`]`<id>`.
+    external: bool,
 }
+
+/// The name prefix of an external env's datasets and models, e.g.
+/// `gym:gym_pusht/PushT-v0`: data elast can train on but not simulate.
+pub const EXTERNAL_PREFIX: &str = "gym:";
 
 impl World {
     /// A built-in env by name.
@@ -30,6 +37,23 @@ impl World {
         Ok(World {
             name: name.to_string(),
             layout: None,
+            external: false,
+        })
+    }
+
+    /// An env elast cannot simulate, by its id (e.g. a Gymnasium id); its
+    /// name is the id behind [`EXTERNAL_PREFIX`].
+    pub fn external(id: &str) -> Result<World, SimError> {
+        let id = id.strip_prefix(EXTERNAL_PREFIX).unwrap_or(id);
+        if id.is_empty() || id.chars().any(|c| c.is_control()) {
+            return Err(SimError::Invalid(format!(
+                "external env id '{id}': must be non-empty printable text"
+            )));
+        }
+        Ok(World {
+            name: format!("{EXTERNAL_PREFIX}{id}"),
+            layout: None,
+            external: true,
         })
     }
 
@@ -61,7 +85,11 @@ impl World {
             Some(b) if b == layout => None,
             _ => Some(layout),
         };
-        World { name, layout }
+        World {
+            name,
+            layout,
+            external: false,
+        }
     }
 
     /// The world a dataset or checkpoint records: its env name and its
@@ -84,6 +112,7 @@ impl World {
                 }
                 Ok(world)
             }
+            None if env.starts_with(EXTERNAL_PREFIX) => World::external(env),
             None => World::builtin(env),
         }
     }
@@ -107,14 +136,40 @@ impl World {
         self.layout.is_some()
     }
 
-    /// The name its files go under: the env's, or for a custom world the
-    /// layout's name and the first 8 digits of its hash.
+    /// An env without a simulator in elast ([`World::external`]).
+    pub fn is_external(&self) -> bool {
+        self.external
+    }
+
+    /// The name its files go under: the env's, for a custom world the
+    /// layout's name and the first 8 digits of its hash, for an external
+    /// env its name with every character but letters, digits, `-` and `_`
+    /// replaced by `-`.
     pub fn key(&self) -> String {
+        if self.external {
+            return self
+                .name
+                .chars()
+                .map(|c| {
+                    if c.is_ascii_alphanumeric() || c == '-' || c == '_' {
+                        c
+                    } else {
+                        '-'
+                    }
+                })
+                .collect();
+        }
         crate::testcases::keyed_suite_name(&self.name, None, self.layout_hash().as_deref())
     }
 
     /// A fresh env of this world at `resolution` pixels.
     pub fn make(&self, resolution: usize) -> Result<Box<dyn Env>, SimError> {
+        if self.external {
+            return Err(SimError::Invalid(format!(
+                "{} is an external env: elast has no simulator for it (run it from Python)",
+                self.name
+            )));
+        }
         match &self.layout {
             Some(l) => Ok(Box::new(crate::block::BlockEnv::new(
                 l.clone(),
@@ -167,5 +222,17 @@ mod tests {
             .to_string();
         assert!(e.contains("longer-s"), "{e}");
         assert!(World::builtin("block-x").is_err());
+    }
+
+    #[test]
+    fn an_external_env_is_named_by_prefix_and_has_no_simulator() {
+        let w = World::external("gym_pusht/PushT-v0").unwrap();
+        assert_eq!(w.name(), "gym:gym_pusht/PushT-v0");
+        assert_eq!(World::from_record(w.name(), None).unwrap(), w);
+        assert!(w.is_external() && !w.is_custom());
+        assert_eq!(w.key(), "gym-gym_pusht-PushT-v0");
+        let e = w.make(64).err().unwrap().to_string();
+        assert!(e.contains("no simulator"), "{e}");
+        assert!(World::external("").is_err());
     }
 }

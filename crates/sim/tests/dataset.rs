@@ -139,3 +139,47 @@ fn bad_files_are_clear_errors() {
         let _ = std::fs::remove_file(p);
     }
 }
+
+#[test]
+fn an_external_recording_saves_loads_and_refuses_bad_arrays() {
+    use elast_sim::dataset::{ExternalRecording, episode_actions};
+    let (s, t) = (16usize, 7usize);
+    let frames: Vec<u8> = (0..t * s * s * 3).map(|i| (i % 251) as u8).collect();
+    let actions: Vec<f32> = episode_actions(3, 0, 2, t).into_iter().flatten().collect();
+    let rec = ExternalRecording {
+        id: "my/Env-v0",
+        frames: &frames,
+        image_size: s,
+        actions: &actions,
+        action_dim: 2,
+        states: &[],
+        state_dim: 0,
+        episode_lengths: &[4, 3],
+        seed: 3,
+    };
+    let d = Dataset::from_external(&rec).unwrap();
+    assert_eq!(d.meta.env, "gym:my/Env-v0");
+    assert_eq!(d.episode_starts, vec![0, 4, 7]);
+    assert_eq!(d.transitions().count(), 5);
+    let path = tmp("external.npz");
+    d.save(&path).unwrap();
+    assert_eq!(Dataset::load(&path).unwrap(), d);
+    let _ = std::fs::remove_file(&path);
+    let wide = vec![1.5f32; t * 2];
+    let e = Dataset::from_external(&ExternalRecording {
+        actions: &wide,
+        ..rec
+    })
+    .err()
+    .unwrap()
+    .to_string();
+    assert!(e.contains("[-1, 1]"), "{e}");
+    let e = Dataset::from_external(&ExternalRecording {
+        episode_lengths: &[6, 1],
+        ..rec
+    })
+    .err()
+    .unwrap()
+    .to_string();
+    assert!(e.contains("episode 1"), "{e}");
+}

@@ -220,10 +220,15 @@ pub(crate) fn elast_split(ds: &Dataset, val_fraction: f64, seed: u64) -> Result<
     )
 }
 
+/// The latent width of an external env's model unless configured (no env
+/// to ask): the paper's widest (Table 4).
+pub const EXTERNAL_LATENT_DIM: usize = 16;
+
 /// The latent width: `configured`, else the env's.
 pub(crate) fn latent_width(configured: Option<usize>, meta: &DatasetMeta) -> Result<usize> {
     match configured {
         Some(d) => Ok(d),
+        None if meta.env.starts_with(elast_sim::world::EXTERNAL_PREFIX) => Ok(EXTERNAL_LATENT_DIM),
         None => Ok(env_for(meta)?.latent_dim()),
     }
 }
