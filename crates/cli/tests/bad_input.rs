@@ -71,6 +71,7 @@ fn workspace() -> PathBuf {
         ),
         ("broken.toml", "name = \"b\nmax_steps = ".into()),
         ("zero-steps.toml", "name = \"z\"\nmax_steps = 0\nlatent_dim = 8\n".into()),
+        ("path-name.toml", "name = \"../up\"\nmax_steps = 50\nlatent_dim = 8\n".into()),
     ];
     for (name, text) in layouts {
         std::fs::write(dir.join(name), text).unwrap();
@@ -298,6 +299,10 @@ const CORPUS: &[(&str, &str)] = &[
     (
         "collect --quick --layout missing.toml --out a.npz",
         "missing.toml",
+    ),
+    (
+        "collect --quick --layout path-name.toml --out a.npz",
+        "field 'name'",
     ),
     (
         "plan --layout covering.toml --start 0,0 --goal 0.5,0.5",

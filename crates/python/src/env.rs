@@ -1,7 +1,9 @@
 //! `SimEnv`: one of elast's simulated worlds (a built-in env or a custom
 //! block layout), stepped from Python. Each `reset(seed)` draws one test
-//! case of the world's suite (the same rule as `elast testcases`, proven
-//! solvable by the oracle), so a Gymnasium episode is a Table 1 episode.
+//! case by the rules of the world's suite (those of `elast testcases`,
+//! proven solvable by the oracle): an episode of the suite's kind, though
+//! not one of the 100 fixed cases of Table 1 (those come from the test
+//! seed), so Python success rates are not Table 1's cells.
 
 use std::path::PathBuf;
 

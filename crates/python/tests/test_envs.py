@@ -41,7 +41,7 @@ def test_reset_seed_draws_the_same_case_and_truncates_at_max_steps():
 def test_the_oracle_agent_solves_episodes_through_the_python_face(env_id):
     env = gym.make(env_id)
     agent = elast.Agent.load(method="oracle", env=elast.ENV_IDS[env_id])
-    r = elast.evaluate(agent, env.unwrapped, episodes=3, seed=1)
+    r = elast.evaluate(agent, env, episodes=3, seed=1)
     assert r.episodes == 3
     assert r.success_rate == 1.0, r
     assert all(s <= env.unwrapped.max_steps for s in r.steps)
@@ -65,6 +65,19 @@ def test_a_custom_layout_is_its_own_world(tmp_path):
     check_env(env)
     _, info = env.reset(seed=0)
     assert info["witness_steps"] * 4 >= 60
+    # Its data is recorded under its own key, never a built-in id.
+    n = elast.collect(env, 2, 5, 0, tmp_path / "room.npz")
+    meta = elast.read_dataset_meta(tmp_path / "room.npz")
+    assert n >= 4 and f'"gym:elast/{env.sim.key}"' in meta
+    bad = tmp_path / "bad.toml"
+    bad.write_text('name = "../x"\nmax_steps = 60\nlatent_dim = 8\n')
+    with pytest.raises(elast.ElastError, match="name"):
+        elast.ElastEnv(layout=str(bad))
+
+
+def test_context_envs_are_refused_by_the_python_collector(tmp_path):
+    with pytest.raises(ValueError, match="context env"):
+        elast.collect(gym.make("elast/BlockParam-v0"), 1, 3, 0, tmp_path / "p.npz")
 
 
 def test_bad_input_is_a_clear_error():

@@ -72,6 +72,13 @@ fn quick_grid_produces_records_table_and_resumes() {
         "{figures:?}"
     );
     assert!(figures.iter().all(|p| p.exists()));
+    // Every method that missed a case of the first suite has a GIF of it.
+    let first = grid.suite("block-s", 0).unwrap().unwrap().name();
+    for c in cells.iter().filter(|c| c.suite == first) {
+        let missed = c.episodes.iter().any(|e| !e.success);
+        let gif = format!("{first}-{}-case", c.method);
+        assert_eq!(named(&gif), missed, "{} ({gif}): {figures:?}", c.method);
+    }
     assert!(grid_figures(&grid).unwrap().is_empty());
     let report = write_report(&grid.out).unwrap().dir;
     let table = std::fs::read_to_string(report.join("TABLE1.md")).unwrap();

@@ -182,23 +182,31 @@ impl Dataset {
     pub fn from_external(r: &ExternalRecording) -> Result<Dataset, SimError> {
         let world = World::external(r.id)?;
         let bad = |m: String| Err(SimError::Invalid(m));
-        let t: usize = r.episode_lengths.iter().sum();
-        let px = r.image_size * r.image_size * 3;
-        if r.image_size == 0 || r.frames.len() != t * px {
+        let t = r
+            .episode_lengths
+            .iter()
+            .try_fold(0usize, |a, &l| a.checked_add(l))
+            .ok_or_else(|| SimError::Invalid("episode lengths: their sum overflows".into()))?;
+        let px = r
+            .image_size
+            .checked_mul(r.image_size)
+            .and_then(|p| p.checked_mul(3))
+            .ok_or_else(|| SimError::Invalid(format!("image size {} is absurd", r.image_size)))?;
+        if r.image_size == 0 || Some(r.frames.len()) != t.checked_mul(px) {
             return bad(format!(
                 "frames: {} bytes, expected {t} frames of {0}x{0}x3 = {} (the episode lengths sum to {t})",
                 r.frames.len(),
-                t * px
+                t.saturating_mul(px)
             ));
         }
-        if r.action_dim == 0 || r.actions.len() != t * r.action_dim {
+        if r.action_dim == 0 || Some(r.actions.len()) != t.checked_mul(r.action_dim) {
             return bad(format!(
                 "actions: {} values, expected {t} x {} (action_dim > 0)",
                 r.actions.len(),
                 r.action_dim
             ));
         }
-        if r.states.len() != t * r.state_dim {
+        if Some(r.states.len()) != t.checked_mul(r.state_dim) {
             return bad(format!(
                 "states: {} values, expected {t} x {}",
                 r.states.len(),
@@ -364,7 +372,7 @@ pub fn collect(spec: &CollectSpec, progress: &(dyn Fn(usize) + Sync)) -> Result<
         meta: DatasetMeta {
             format_version: FORMAT_VERSION,
             env: probe.name().to_string(),
-            layout: spec.world.layout_text(),
+            layout: spec.world.layout_text()?,
             image_size: res,
             frames_per_observation: 1,
             action_dim: probe.action_dim(),

@@ -143,6 +143,21 @@ impl BlockLayout {
     }
 
     fn validate(&self) -> Result<(), String> {
+        // The name becomes a folder and file name: keep it to a safe alphabet.
+        let name_ok = !self.name.is_empty()
+            && self.name.len() <= 64
+            && !self.name.starts_with('.')
+            && self
+                .name
+                .bytes()
+                .all(|b| b.is_ascii_alphanumeric() || b == b'-' || b == b'_' || b == b'.');
+        if !name_ok {
+            return Err(format!(
+                "field 'name' = {:?}: a world's name is 1 to 64 letters, digits, '-', '_' or '.', \
+                 not starting with '.' (it names folders and files)",
+                self.name
+            ));
+        }
         let finite = |v: f32| v.is_finite();
         if !(finite(self.agent_size) && self.agent_size > 0.0 && self.agent_size < 1.0) {
             return Err(format!(

@@ -309,6 +309,8 @@ fn sample_block(
             (left, right)
         }
         _ => {
+            // A custom layout with a movable wall draws its context per case.
+            env.sample_context(rng);
             let all = region([lo, hi], [lo, hi]);
             (all, all)
         }
@@ -454,8 +456,17 @@ pub fn generate_in(
     let mut attempt = 0u64;
     while cases.len() < n {
         if attempt > 200 * n as u64 + 1000 {
+            let rule = if custom.is_some() {
+                format!(
+                    " whose oracle route takes at least max_steps / {CUSTOM_MIN_WITNESS_SHARE} = {} steps \
+                     (raise max_steps or make the routes longer)",
+                    max_steps.div_ceil(CUSTOM_MIN_WITNESS_SHARE)
+                )
+            } else {
+                String::new()
+            };
             return Err(SimError::Invalid(format!(
-                "could only build {} of {n} solvable test cases for {env_name} in {attempt} attempts",
+                "could only build {} of {n} solvable test cases{rule} for {env_name} in {attempt} attempts",
                 cases.len()
             )));
         }
@@ -567,6 +578,16 @@ impl TestSuite {
         }
         let suite: TestSuite = serde_json::from_str(&text)
             .map_err(|e| SimError::file(path, format!("not a test-case file: {e}")))?;
+        if let Some(h) = suite
+            .layout_hash
+            .as_ref()
+            .filter(|h| h.len() != 16 || !h.bytes().all(|b| b.is_ascii_hexdigit()))
+        {
+            return Err(SimError::file(
+                path,
+                format!("field layout_hash = {h:?} is not a layout hash (16 hex digits)"),
+            ));
+        }
         let hash = suite.cases_hash();
         if suite.hash != hash {
             return Err(SimError::file(

@@ -62,7 +62,10 @@ impl World {
     /// out or must be that name.
     pub fn resolve(env: Option<&str>, layout: Option<&Path>) -> Result<World, SimError> {
         let Some(path) = layout else {
-            return World::builtin(env.unwrap_or("block-s"));
+            return match env {
+                Some(e) if e.starts_with(EXTERNAL_PREFIX) => World::external(e),
+                e => World::builtin(e.unwrap_or("block-s")),
+            };
         };
         let parsed = BlockLayout::from_file(path)?;
         if let Some(e) = env.filter(|e| *e != parsed.name) {
@@ -181,10 +184,12 @@ impl World {
 
     /// The layout text a dataset records: the custom layout's, or the
     /// built-in block env's embedded file (`None` for the arm and cable).
-    pub fn layout_text(&self) -> Option<String> {
+    pub fn layout_text(&self) -> Result<Option<String>, SimError> {
         match &self.layout {
-            Some(l) => toml::to_string(l).ok(),
-            None => BlockLayout::builtin_text(&self.name).map(str::to_string),
+            Some(l) => toml::to_string(l)
+                .map(Some)
+                .map_err(|e| SimError::Invalid(format!("writing the layout of {}: {e}", self.name))),
+            None => Ok(BlockLayout::builtin_text(&self.name).map(str::to_string)),
         }
     }
 }
@@ -215,7 +220,7 @@ mod tests {
         let w = World::of_layout(edited);
         assert!(w.is_custom());
         assert!(w.key().starts_with("longer-s-layout-"), "{}", w.key());
-        let text = w.layout_text().unwrap();
+        let text = w.layout_text().unwrap().unwrap();
         assert_eq!(World::from_record("longer-s", Some(&text)).unwrap(), w);
         let e = World::from_record("block-s", Some(&text))
             .unwrap_err()

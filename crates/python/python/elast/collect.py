@@ -73,6 +73,19 @@ def collect(
         raise ValueError(f"action space {box}: needs finite bounds, high > low")
     if episodes < 1 or episode_len < 2:
         raise ValueError(f"episodes={episodes}, episode_len={episode_len}: need >= 1 episode of >= 2 frames")
+    from .gym import ElastEnv
+
+    inner = getattr(env, "unwrapped", env)
+    if isinstance(inner, ElastEnv):
+        if inner.sim.context_dim > 0:
+            raise ValueError(
+                f"{inner.sim.name} is a context env: elast.collect records no scene per episode; "
+                "use `elast collect` for its dataset"
+            )
+        if env_id is None:
+            # The world's key (a custom layout's name and hash) and the
+            # suite its starts come from, never a built-in id for a custom world.
+            env_id = f"elast/{inner.sim.key}" + (f"-{inner.sim.level}" if inner.sim.level else "")
     if env_id is None:
         spec = getattr(env, "spec", None)
         env_id = getattr(spec, "id", None)

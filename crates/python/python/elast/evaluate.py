@@ -64,7 +64,17 @@ def evaluate(
     """
     box = env.action_space
     low, high = np.asarray(box.low, np.float64), np.asarray(box.high, np.float64)
-    limit = max_steps or getattr(env, "max_steps", None) or getattr(getattr(env, "spec", None), "max_episode_steps", None)
+    limit = max_steps
+    if limit is None:
+        try:
+            limit = env.get_wrapper_attr("max_steps")
+        except AttributeError:
+            limit = getattr(env, "max_steps", None)
+    if limit is None:
+        limit = getattr(getattr(env, "spec", None), "max_episode_steps", None)
+    # Only the oracle reads true states; other envs' info["state"] may be anything.
+    wants_state = getattr(agent, "method", None) == "oracle"
+    flat = lambda v: None if v is None else [float(x) for x in np.ravel(v)]  # noqa: E731
     if not limit:
         raise ValueError("the env has no step limit: pass max_steps=")
     result = EvalResult()
@@ -79,18 +89,15 @@ def evaluate(
         agent.reset(
             _frame(goal, image_key),
             scene_image=info.get("scene"),
-            goal_state=None if info.get("goal_state") is None else list(map(float, info["goal_state"])),
-            context=None if info.get("context") is None else list(map(float, info["context"])),
+            goal_state=flat(info.get("goal_state")) if wants_state else None,
+            context=flat(info.get("context")) if wants_state else None,
             max_steps=int(limit),
-            seed=e,
+            seed=_reset_seed(seed, e) ^ 0x5EED,
         )
         ok, steps = False, 0
         while steps < limit:
-            state = info.get("state")
-            a = np.asarray(
-                agent.act(_frame(obs, image_key), state=None if state is None else list(map(float, state))),
-                np.float64,
-            )
+            state = flat(info.get("state")) if wants_state else None
+            a = np.asarray(agent.act(_frame(obs, image_key), state=state), np.float64)
             t = agent.last_planning_seconds()
             if t is not None:
                 result.planning_seconds.append(t)

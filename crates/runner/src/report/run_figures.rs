@@ -51,6 +51,102 @@ pub fn grid_figures(grid: &Grid) -> Result<Vec<PathBuf>> {
         };
         written.extend(run_figures(&grid.out, &world, seed, &suite, 2)?);
     }
+    for (env, seed) in grid.share() {
+        let world = grid.world(env)?;
+        if !grid.run(env, seed)?.dir().exists() {
+            continue;
+        }
+        let Some(suite) = grid.suite(env, 0)? else {
+            continue;
+        };
+        for &method in &grid.methods {
+            written.extend(failure_gifs(
+                &grid.out,
+                &world,
+                seed,
+                &suite,
+                method,
+                FAILURE_GIFS,
+            )?);
+        }
+    }
+    Ok(written)
+}
+
+/// Failed episodes shown per method and run (the first suite's).
+pub const FAILURE_GIFS: usize = 2;
+
+/// GIFs of the first `n` cases of `suite` that `method` missed in the run
+/// (by its evaluated cell), replayed with the cell's episode seeds, unless
+/// the run has such GIFs already. Returns the files written.
+pub fn failure_gifs(
+    out: &Results,
+    world: &World,
+    seed: u64,
+    suite: &TestSuite,
+    method: Method,
+    n: usize,
+) -> Result<Vec<PathBuf>> {
+    let run = out.run(&world.key(), seed);
+    let figs = out.figures();
+    let name = suite.name();
+    let tag = format!("{}-seed{seed}-{name}-{method}-", world.key());
+    let done = std::fs::read_dir(&figs).is_ok_and(|d| {
+        d.flatten()
+            .any(|e| e.file_name().to_string_lossy().starts_with(&tag))
+    });
+    let Ok(cell) = read_json::<crate::report::table::CellResult>(&run.cell(&name, method)) else {
+        return Ok(Vec::new());
+    };
+    if done || cell.suite_hash.as_deref() != Some(suite.hash.as_str()) {
+        return Ok(Vec::new());
+    }
+    let missed: Vec<usize> = cell
+        .episodes
+        .iter()
+        .filter(|e| !e.success)
+        .map(|e| e.case)
+        .take(n)
+        .collect();
+    if missed.is_empty() {
+        return Ok(Vec::new());
+    }
+    let model = method.model_file(&run);
+    let bytes = match model.as_ref().filter(|_| method.needs_model()) {
+        Some(p) => Some(std::fs::read(p).map_err(|e| SimError::io(p, e))?),
+        None => None,
+    };
+    let mut agent = method.agent(world, bytes.as_deref())?;
+    std::fs::create_dir_all(&figs).map_err(|e| SimError::io(&figs, e))?;
+    let mut sim = world.make(elast_sim::DEFAULT_RESOLUTION)?;
+    let mut draw = world.make(192)?;
+    let mut written = Vec::new();
+    for case in suite.cases.iter().filter(|c| missed.contains(&c.id)) {
+        let mut trace = EpisodeTrace::default();
+        run_episode(
+            sim.as_mut(),
+            agent.as_mut(),
+            case,
+            episode_seed(seed, case.id),
+            Some(&mut trace),
+        )
+        .map_err(|source| RunError::Episode {
+            method,
+            case: case.id,
+            source,
+        })?;
+        let to = figs.join(format!("{tag}case{}-failure.gif", case.id));
+        episode_gif(
+            draw.as_mut(),
+            &case.draft.context,
+            &case.draft.goal,
+            &trace,
+            None,
+            192,
+            &to,
+        )?;
+        written.push(to);
+    }
     Ok(written)
 }
 
