@@ -186,9 +186,9 @@ impl World {
     /// built-in block env's embedded file (`None` for the arm and cable).
     pub fn layout_text(&self) -> Result<Option<String>, SimError> {
         match &self.layout {
-            Some(l) => toml::to_string(l)
-                .map(Some)
-                .map_err(|e| SimError::Invalid(format!("writing the layout of {}: {e}", self.name))),
+            Some(l) => toml::to_string(l).map(Some).map_err(|e| {
+                SimError::Invalid(format!("writing the layout of {}: {e}", self.name))
+            }),
             None => Ok(BlockLayout::builtin_text(&self.name).map(str::to_string)),
         }
     }
