@@ -26,14 +26,14 @@ def test_collect_train_act_on_block_s(tmp_path):
     # An episode ends early where the random walk happens onto its goal.
     assert 50 * 25 < n <= 60 * 25
     meta = json.loads(elast.read_dataset_meta(path))
-    assert meta["env"] == "gym:elast/BlockS-v0"
+    assert meta["env"] == "gym:elast/block-s-medium"  # the world and the suite its starts come from
     assert meta["size"]["episodes_per_context"] == 60
     assert meta["action_dim"] == 2 and meta["image_size"] == 64
     run = tmp_path / "run"
     elast.train(path, run, quick=True, seed=0, threads=2, verbose=False)
     _check_trained(run)
     agent = elast.Agent.load(run, method="elast")
-    assert agent.env == "gym:elast/BlockS-v0" and agent.action_dim == 2
+    assert agent.env == "gym:elast/block-s-medium" and agent.action_dim == 2
     obs, info = env.reset(seed=5)
     agent.reset(info["goal"], max_steps=100)
     a = agent.act(obs)
