@@ -62,7 +62,7 @@ pub use elast::config::TrainConfig;
 pub use elast::model::{LearnedModel, ModelMeta, TorchNets};
 pub use elast::train::{TrainReport, Trained, retrain_heads, train};
 pub use error::{LearnError, Result};
-pub use progress::Progress;
+pub use progress::{Progress, Sink, set_log, set_sink};
 pub use visual_bc::{VisualBcConfig, VisualBcModel, train_visual_bc, train_visual_bc_to_dir};
 
 /// Tunes glibc's allocator for training: call once at start-up (before the

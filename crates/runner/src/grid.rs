@@ -94,8 +94,13 @@ impl Grid {
     }
 }
 
-/// Events the caller may show (progress lines).
+/// Events the caller may show (progress lines and bars).
 pub enum Event<'a> {
+    /// What the run is going to do, in order, before it starts: one kind
+    /// per stage (`collect`, `train`, `inspect`, `train visual-bc`, `train
+    /// htm`, `eval <method>`); every later `Stage` of these kinds and every
+    /// `Cell` is one of them done.
+    Plan { stages: &'a [String] },
     Stage {
         env: &'a str,
         seed: u64,
@@ -110,8 +115,13 @@ pub enum Event<'a> {
         suite: &'a str,
         method: Method,
         success: Option<f64>,
+        /// Found done before, not evaluated now.
+        reused: bool,
     },
 }
+
+/// The file of a run's per-epoch training lines (`elast reproduce`).
+pub const TRAIN_LOG: &str = "train.log";
 
 /// Runs the grid's share: data, models, every cell. Already finished stages
 /// are found and not redone.
@@ -137,6 +147,20 @@ pub fn reproduce(grid: &Grid, on: &dyn Fn(Event)) -> Result<()> {
     for path in elast_sim::io::remove_stale_temps(grid.out.dir()) {
         on(Event::StaleTemp { path: &path });
     }
+    let mut plan = Vec::new();
+    for (env, _) in grid.share() {
+        plan.push("collect".to_string());
+        for s in Stage::needed_by(&grid.methods) {
+            plan.push(s.label().to_string());
+            if s == Stage::Elast {
+                plan.push("inspect".to_string());
+            }
+        }
+        for _ in grid.suite_ids(env)? {
+            plan.extend(grid.methods.iter().map(|m| format!("eval {m}")));
+        }
+    }
+    on(Event::Plan { stages: &plan });
     for (env, seed) in grid.share() {
         let world = grid.world(env)?;
         let run = grid.run(env, seed)?;
@@ -151,6 +175,8 @@ pub fn reproduce(grid: &Grid, on: &dyn Fn(Event)) -> Result<()> {
         let data = run.data();
         stage("collect", &ensure_data(&data, &world, seed, &size)?);
         let data_id = provenance::id_of(&data)?;
+        // Training's per-epoch lines go to the run's log, not the terminal.
+        elast_learn::set_log(Some(run.dir().join(TRAIN_LOG)));
         let plan = TrainPlan {
             run: &run,
             data: &data,
@@ -211,10 +237,12 @@ pub fn reproduce(grid: &Grid, on: &dyn Fn(Event)) -> Result<()> {
                     suite: &name,
                     method,
                     success,
+                    reused: status == Status::Reused,
                 });
             }
         }
     }
+    elast_learn::set_log(None);
     Ok(())
 }
 

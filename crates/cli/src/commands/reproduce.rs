@@ -12,7 +12,7 @@ use elast_runner::report::write_report;
 use elast_runner::{Grid, Method, Results, reproduce};
 use elast_sim::{ENV_NAMES, World};
 
-use crate::common::show_event;
+use crate::common::GridProgress;
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -93,7 +93,10 @@ pub fn run(a: &Args) -> Result<()> {
 pub fn run_grid(grid: &Grid) -> Result<()> {
     elast_learn::tune_malloc();
     let began = Instant::now();
-    reproduce(grid, &|ev| show_event(began, ev))?;
+    {
+        let progress = GridProgress::new();
+        reproduce(grid, &|ev| progress.on(ev))?;
+    }
     let figures = grid_figures(grid)?;
     if !figures.is_empty() {
         println!(

@@ -101,10 +101,20 @@ pub fn failure_gifs(
     if done || cell.suite_hash.as_deref() != Some(suite.hash.as_str()) {
         return Ok(Vec::new());
     }
+    // ELAST's first cases have their GIFs from `run_figures` already.
+    let drawn = |case: usize| {
+        method == Method::Elast
+            && figs
+                .join(format!(
+                    "{}-seed{seed}-{name}-case{case}-failure.gif",
+                    world.key()
+                ))
+                .exists()
+    };
     let missed: Vec<usize> = cell
         .episodes
         .iter()
-        .filter(|e| !e.success)
+        .filter(|e| !e.success && !drawn(e.case))
         .map(|e| e.case)
         .take(n)
         .collect();
