@@ -74,8 +74,13 @@ fn quick_grid_produces_records_table_and_resumes() {
     assert!(figures.iter().all(|p| p.exists()));
     // Every method that missed a case of the first suite has a GIF of it.
     let first = grid.suite("block-s", 0).unwrap().unwrap().name();
+    // (ELAST's first two cases are drawn by the run's own episode GIFs.)
     for c in cells.iter().filter(|c| c.suite == first) {
-        let missed = c.episodes.iter().any(|e| !e.success);
+        let drawn = |id: usize| named(&format!("{first}-case{id}-failure"));
+        let missed = c
+            .episodes
+            .iter()
+            .any(|e| !e.success && !(c.method == Method::Elast && drawn(e.case)));
         let gif = format!("{first}-{}-case", c.method);
         assert_eq!(named(&gif), missed, "{} ({gif}): {figures:?}", c.method);
     }
