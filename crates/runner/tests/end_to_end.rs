@@ -80,7 +80,8 @@ fn quick_grid_produces_records_table_and_resumes() {
         let missed = c
             .episodes
             .iter()
-            .any(|e| !e.success && !(c.method == Method::Elast && drawn(e.case)));
+            .filter(|e| !e.success)
+            .any(|e| c.method != Method::Elast || !drawn(e.case));
         let gif = format!("{first}-{}-case", c.method);
         assert_eq!(named(&gif), missed, "{} ({gif}): {figures:?}", c.method);
     }
