@@ -44,7 +44,8 @@ pub struct SuiteArgs {
     pub env: EnvArgs,
     /// Suite level: block-s medium, hard or medium-strict; `strict` for the
     /// strict suites of block-asym, block-param and planar-robot (none: the
-    /// paper's). Without it, every suite of the env.
+    /// paper's); `paper`: the env's paper-literal suites together. Without
+    /// it, every suite of the env.
     #[arg(long)]
     pub level: Option<String>,
     /// Every env's suites.

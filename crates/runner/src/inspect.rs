@@ -80,7 +80,25 @@ pub struct HealthMetrics {
     pub zero_action_mse: f64,
     pub policy_mean_abs_action: f64,
     pub data_mean_abs_action: f64,
+    /// Share of the sampled transitions the world cut short (a wall, the
+    /// arm's obstacle, the pole), found by replaying each in the simulator.
+    #[serde(default)]
+    pub blocked_share: f64,
+    /// The ensemble's MSE on the blocked transitions alone (`None`: fewer
+    /// than [`MIN_BLOCKED`]): near their mean squared step, the ensemble
+    /// predicts the free move and the tree leaks through obstacles.
+    #[serde(default)]
+    pub ensemble_mse_blocked: Option<f64>,
+    /// The mean squared latent step of the blocked transitions.
+    #[serde(default)]
+    pub mean_sq_step_blocked: Option<f64>,
 }
+
+/// Blocked transitions needed to report the ensemble's error on them.
+pub const MIN_BLOCKED: usize = 20;
+
+/// Scenes the context probe draws.
+const CONTEXT_PROBE_SCENES: usize = 3000;
 
 /// The report of one checkpoint.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -95,6 +113,11 @@ pub struct HealthReport {
     pub held_out_seed: u64,
     /// The policy following encoded witness routes, if test cases were given.
     pub witness: Option<WitnessFollowing>,
+    /// How well the context code `c` tells each true context parameter, on
+    /// freshly drawn scenes (`None`: no context). Low: the
+    /// context-conditioned networks cannot know where the obstacle is.
+    #[serde(default)]
+    pub context_probe: Option<ContextProbe>,
 }
 
 /// The local policy on encoded witness routes.
@@ -144,6 +167,16 @@ pub fn inspect(
     let training = measure(&mut model, data, 1)?;
     let held_out = measure(&mut model, &fresh, 2)?;
     let latent_dim = model.meta().latent_dim;
+    let context_probe = if context_env {
+        Some(context_probe(
+            &model,
+            &world,
+            data.meta.image_size,
+            held_out_seed,
+        )?)
+    } else {
+        None
+    };
     let witness = match suite {
         Some(s) => Some(follow_witnesses(model, s, &world, data.meta.image_size)?),
         None => None,
@@ -156,9 +189,82 @@ pub fn inspect(
         held_out,
         held_out_seed,
         witness,
+        context_probe,
     };
     write_json(&model_path.with_file_name(HEALTH_FILE), &report)?;
     Ok(report)
+}
+
+/// How well the context code `c` tells the true context parameters, on
+/// [`CONTEXT_PROBE_SCENES`] freshly drawn scenes (fitted on even scenes,
+/// scored on odd ones), per parameter.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ContextProbe {
+    /// R² of a linear map from `c`.
+    pub linear_r2: Vec<f64>,
+    /// R² of the mean of the [`CONTEXT_PROBE_NEIGHBOURS`] nearest fitted
+    /// codes: what `c` holds in any form, up to the sampling's resolution.
+    /// Low: the autoencoder loses the scene; high beside a bad held-out
+    /// ensemble: the networks on `c` fail to generalise.
+    pub knn_r2: Vec<f64>,
+}
+
+/// Neighbours of the nonlinear context probe.
+pub const CONTEXT_PROBE_NEIGHBOURS: usize = 5;
+
+/// Probes the model's context code on freshly drawn scenes of `world`.
+pub fn context_probe(
+    model: &LearnedModel,
+    world: &elast_sim::World,
+    resolution: usize,
+    seed: u64,
+) -> Result<ContextProbe> {
+    let mut env = world.make(resolution)?;
+    let mut rng = ChaCha8Rng::seed_from_u64(elast_sim::seed::mix(seed, 0x4354_58));
+    let mut scene = vec![0u8; resolution * resolution * 3];
+    let (mut codes, mut params) = (Vec::new(), Vec::new());
+    for _ in 0..CONTEXT_PROBE_SCENES {
+        env.sample_context(&mut rng);
+        env.render_scene(&mut scene)?;
+        codes.extend(model.scene_code(&scene)?);
+        params.push(env.context());
+    }
+    let dc = codes.len() / CONTEXT_PROBE_SCENES;
+    let dp = params.first().map_or(0, Vec::len);
+    let column = |k: usize| -> Vec<f64> { params.iter().map(|p| f64::from(p[k])).collect() };
+    Ok(ContextProbe {
+        linear_r2: (0..dp).map(|k| probe_r2(&codes, dc, &column(k))).collect(),
+        knn_r2: (0..dp)
+            .map(|k| knn_r2(&codes, dc, &column(k), CONTEXT_PROBE_NEIGHBOURS))
+            .collect(),
+    })
+}
+
+/// R² of a `k`-nearest-neighbour regression from the rows of `x` (`dim`
+/// wide) to `y`: neighbours among the even rows, scored on the odd.
+pub fn knn_r2(x: &[f32], dim: usize, y: &[f64], k: usize) -> f64 {
+    let row = |i: usize| &x[i * dim..(i + 1) * dim];
+    let fit: Vec<usize> = (0..y.len()).step_by(2).collect();
+    let test: Vec<usize> = (1..y.len()).step_by(2).collect();
+    if fit.len() < k || test.is_empty() {
+        return f64::NAN;
+    }
+    let mean = test.iter().map(|&i| y[i]).sum::<f64>() / test.len() as f64;
+    let (mut ss_res, mut ss_tot) = (0.0, 0.0);
+    for &i in &test {
+        let mut near: Vec<(f64, usize)> = fit
+            .iter()
+            .map(|&j| (sum_sq_dist(row(i), row(j)), j))
+            .collect();
+        near.select_nth_unstable_by(k - 1, |a, b| a.0.total_cmp(&b.0));
+        let pred = near[..k].iter().map(|&(_, j)| y[j]).sum::<f64>() / k as f64;
+        ss_res += (y[i] - pred).powi(2);
+        ss_tot += (y[i] - mean).powi(2);
+    }
+    if ss_tot <= 0.0 {
+        return f64::NAN;
+    }
+    1.0 - ss_res / ss_tot
 }
 
 /// The local policy following the encoded witness route of the first
@@ -274,8 +380,10 @@ struct Measured {
     shuffled: Vec<f32>,
     reversed: Vec<f32>,
     noise: Vec<f32>,
-    sq_step: f64,
-    sq_ensemble: f64,
+    /// Per sample, `||z' - z||^2`.
+    sq_step: Vec<f64>,
+    /// Per sample, the ensemble mean's squared error.
+    sq_ensemble: Vec<f64>,
     sq_forward: f64,
     policy: Vec<f32>,
 }
@@ -289,6 +397,21 @@ fn density(m: &mut LearnedModel, from: &[f32], to: &[f32]) -> Result<Vec<f32>> {
 
 fn sum_sq_dist(a: &[f32], b: &[f32]) -> f64 {
     a.iter().zip(b).map(|(x, y)| f64::from(x - y).powi(2)).sum()
+}
+
+/// Squared distance per row of `dim` values.
+fn row_sq_dists(a: &[f32], b: &[f32], dim: usize) -> Vec<f64> {
+    a.chunks(dim)
+        .zip(b.chunks(dim))
+        .map(|(x, y)| sum_sq_dist(x, y))
+        .collect()
+}
+
+/// Whether the world cut transition `t` short, replayed in `env` (its
+/// context set); `None` where the recorded state cannot be restored.
+fn replay_blocked(env: &mut dyn elast_sim::Env, data: &Dataset, t: usize) -> Option<bool> {
+    env.set_state(data.state(t)).ok()?;
+    env.step(data.action(t)).ok().map(|info| info.blocked)
 }
 
 /// Measures one context's samples into `acc`.
@@ -317,8 +440,9 @@ fn measure_group(
     }
     acc.shuffled.extend(density(model, &z, &shuffled)?);
     acc.reversed.extend(density(model, &z1, &z)?);
-    let step = sum_sq_dist(&z, &z1);
-    acc.sq_step += step;
+    let steps = row_sq_dists(&z, &z1, dz);
+    let step: f64 = steps.iter().sum();
+    acc.sq_step.extend(steps);
     // Gaussian steps of the group's mean step length, in a random direction.
     let sd = (step / (n * dz) as f64).sqrt() as f32;
     let noisy: Vec<f32> = z.iter().map(|v| v + sd * gaussian(rng)).collect();
@@ -328,7 +452,7 @@ fn measure_group(
     model
         .expand(&z, &actions, &mut pred, &mut unc)
         .map_err(RunError::LatentModel)?;
-    acc.sq_ensemble += sum_sq_dist(&pred, &z1);
+    acc.sq_ensemble.extend(row_sq_dists(&pred, &z1, dz));
     model.predict_forward(&z, &actions, &mut pred)?;
     acc.sq_forward += sum_sq_dist(&pred, &z1);
     let mut policy = vec![0.0f32; actions.len()];
@@ -367,8 +491,21 @@ fn measure(model: &mut LearnedModel, data: &Dataset, stream: u64) -> Result<Heal
         start = end;
     }
     let n = samples.len() as f64;
-    let probe_env =
+    let mut probe_env =
         elast_sim::World::from_record(&data.meta.env, data.meta.layout.as_deref())?.make(8)?;
+    let dctx = data.meta.context_dim;
+    let mut blocked = Vec::with_capacity(samples.len());
+    for s in &samples {
+        if dctx > 0 {
+            probe_env.set_context(&data.contexts[s.context * dctx..(s.context + 1) * dctx])?;
+        }
+        blocked.push(replay_blocked(probe_env.as_mut(), data, s.t).unwrap_or(false));
+    }
+    let blocked_rows: Vec<usize> = (0..samples.len()).filter(|&i| blocked[i]).collect();
+    let blocked_mean = |v: &[f64]| {
+        (blocked_rows.len() >= MIN_BLOCKED)
+            .then(|| blocked_rows.iter().map(|&i| v[i]).sum::<f64>() / blocked_rows.len() as f64)
+    };
     let positions: Vec<[f32; 2]> = samples
         .iter()
         .map(|s| probe_env.agent_position(data.state(s.t)))
@@ -409,13 +546,16 @@ fn measure(model: &mut LearnedModel, data: &Dataset, stream: u64) -> Result<Heal
         density_auc_reversed: auc(&acc.real, &acc.reversed),
         density_auc_noise: auc(&acc.real, &acc.noise),
         density_pass_rate: acc.real.iter().filter(|&&r| r >= tau_t).count() as f64 / n,
-        mean_sq_step: acc.sq_step / n,
-        ensemble_mse: acc.sq_ensemble / n,
+        mean_sq_step: acc.sq_step.iter().sum::<f64>() / n,
+        ensemble_mse: acc.sq_ensemble.iter().sum::<f64>() / n,
         forward_mse: acc.sq_forward / n,
         policy_mse: mean(&policy_err, &|x| x * x),
         zero_action_mse: mean(&actions, &|x| x * x),
         policy_mean_abs_action: mean(&acc.policy, &f32::abs),
         data_mean_abs_action: mean(&actions, &f32::abs),
+        blocked_share: blocked_rows.len() as f64 / n,
+        ensemble_mse_blocked: blocked_mean(&acc.sq_ensemble),
+        mean_sq_step_blocked: blocked_mean(&acc.sq_step),
     })
 }
 
@@ -577,6 +717,24 @@ mod tests {
         assert!(probe_r2(&x, 3, &linear) > 0.999);
         let noise: Vec<f64> = (0..400).map(|_| rng.random_range(-1.0f64..1.0)).collect();
         assert!(probe_r2(&x, 3, &noise) < 0.1);
+    }
+
+    #[test]
+    fn neighbours_recover_a_curved_code_that_a_linear_probe_misses() {
+        // A position on a circle, coded by its angle's cosine and sine (as
+        // an autoencoder's curved code): the angle is no linear function of
+        // the code, yet the nearest codes tell it.
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let angles: Vec<f64> = (0..2000).map(|_| rng.random_range(0.0..6.0)).collect();
+        let x: Vec<f32> = angles
+            .iter()
+            .flat_map(|&t| [t.cos() as f32, t.sin() as f32])
+            .collect();
+        let y: Vec<f64> = angles.iter().map(|t| (3.0 * t).sin()).collect();
+        assert!(probe_r2(&x, 2, &y) < 0.2);
+        assert!(knn_r2(&x, 2, &y, 5) > 0.98);
+        let noise: Vec<f64> = (0..2000).map(|_| rng.random_range(-1.0f64..1.0)).collect();
+        assert!(knn_r2(&x, 2, &noise, 5) < 0.1);
     }
 
     #[test]

@@ -5,7 +5,7 @@
 use std::path::Path;
 
 use elast_sim::testcases::{
-    SUITES, TEST_SEED, TestSuite, check_level, generate, keyed_suite_name, suites_of_env,
+    Family, SUITES, TEST_SEED, TestSuite, check_level, generate, keyed_suite_name, suites_of_env,
 };
 
 use crate::layout::suite_file;
@@ -55,8 +55,12 @@ pub fn suites_of(env: &str) -> Vec<SuiteId> {
     defs.iter().map(|d| SuiteId::new(env, d.level)).collect()
 }
 
+/// The level that names an env's paper-literal suites together (block-s:
+/// medium and hard; the others: their one paper suite).
+pub const PAPER_FAMILY: &str = "paper";
+
 /// The suites a command addresses: every suite (`all`), one level of
-/// `env`, or every level of it.
+/// `env`, its paper-literal ones ([`PAPER_FAMILY`]), or every level of it.
 pub fn select(env: &str, level: Option<&str>, all: bool) -> Result<Vec<SuiteId>> {
     if all {
         return Ok(SUITES
@@ -66,6 +70,18 @@ pub fn select(env: &str, level: Option<&str>, all: bool) -> Result<Vec<SuiteId>>
     }
     match level {
         None => Ok(suites_of(env)),
+        // The paper-literal family alone: Table 1's columns of the env.
+        Some(PAPER_FAMILY) => {
+            let defs = suites_of_env(env);
+            if defs.is_empty() {
+                return Ok(vec![SuiteId::new(env, None)]);
+            }
+            Ok(defs
+                .iter()
+                .filter(|d| d.family == Family::Paper)
+                .map(|d| SuiteId::new(env, d.level))
+                .collect())
+        }
         Some(l) => {
             check_level(env, Some(l))?;
             Ok(vec![SuiteId::new(env, Some(l))])

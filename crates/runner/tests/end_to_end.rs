@@ -119,6 +119,14 @@ fn quick_grid_produces_records_table_and_resumes() {
     assert!(health.held_out.transitions > 0 && health.training.transitions > 0);
     // On block-s even a quick model tells real successors from shuffled ones.
     assert!(health.training.density_auc_shuffled > 0.8, "{health:?}");
+    // Random walks in the S corridor run into its walls now and then: the
+    // replayed blocked steps are some, not most, of the transitions, enough
+    // to score the ensemble on them; block-s has no context to probe.
+    for m in [&health.training, &health.held_out] {
+        assert!(m.blocked_share > 0.01 && m.blocked_share < 0.5, "{m:?}");
+        assert!(m.ensemble_mse_blocked.is_some() && m.mean_sq_step_blocked.is_some());
+    }
+    assert!(health.context_probe.is_none());
     assert!(html.contains("Model health"));
     // A rerun finds every stage done: nothing is rewritten.
     let cell = run.cell("block-s-medium", Method::Elast);

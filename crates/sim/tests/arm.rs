@@ -118,3 +118,16 @@ fn rendering_draws_the_tip_where_the_state_says() {
         );
     }
 }
+
+#[test]
+fn the_elbow_limit_cuts_a_step_short_and_says_so() {
+    let mut env = PlanarRobotEnv::new(64).unwrap();
+    env.set_context(&[0.1, 0.0, -0.6]).unwrap();
+    env.set_state(&[0.0, ELBOW_LIMIT - 0.05]).unwrap();
+    let info = env.step(&[0.0, 1.0]).unwrap();
+    assert!(info.blocked);
+    assert!((env.state()[1] - ELBOW_LIMIT).abs() < 1e-6);
+    // Moving away from the limit is free.
+    let info = env.step(&[0.0, -1.0]).unwrap();
+    assert!(!info.blocked);
+}

@@ -19,7 +19,8 @@ pub struct Args {
     env: EnvArgs,
     /// Suite level: block-s medium, hard or medium-strict; `strict` for the
     /// strict suites of block-asym, block-param and planar-robot (none: the
-    /// paper's). Without it, every suite of the env.
+    /// paper's); `paper`: the env's paper-literal suites together. Without
+    /// it, every suite of the env.
     #[arg(long)]
     level: Option<String>,
     /// elast, elast-paper, cpc-cem, cpc-bc, htm, visual-bc, random or oracle.

@@ -51,6 +51,9 @@ pub struct EnsembleConfig {
     pub members: usize,
     /// Train each member on a bootstrap resample of the training transitions.
     pub bootstrap: bool,
+    /// Hidden width of each member; `None`: `mlp_width` (the paper's 64).
+    #[serde(default)]
+    pub width: Option<usize>,
 }
 
 /// Transition density `psi` (NCE).
@@ -65,6 +68,9 @@ pub struct DensityConfig {
     pub noise_samples: usize,
     /// `tau_t` = this percentile of `psi` over the data transitions.
     pub percentile: f64,
+    /// Hidden width; `None`: `mlp_width` (the paper's 64).
+    #[serde(default)]
+    pub width: Option<usize>,
 }
 
 /// Local policy `pi(z, z_sub)`.
@@ -168,12 +174,14 @@ impl TrainConfig {
                 stage: StageConfig::adam(400, 30, 256),
                 members: 5,
                 bootstrap: true,
+                width: None,
             },
             density: DensityConfig {
                 stage: small_net_stage(),
                 noise_scale: 2.0,
                 noise_samples: 4,
                 percentile: 2.0,
+                width: None,
             },
             uncertainty_percentile: 98.0,
             policy: PolicyConfig {
@@ -209,6 +217,26 @@ impl TrainConfig {
         crate::common::nets::mlp_widths(din, self.mlp_layers, self.mlp_width, dout)
     }
 
+    /// Layer widths of an ensemble member.
+    pub fn ensemble_dims(&self, din: usize, dout: usize) -> Vec<usize> {
+        let width = self.ensemble.width.unwrap_or(self.mlp_width);
+        crate::common::nets::mlp_widths(din, self.mlp_layers, width, dout)
+    }
+
+    /// Layer widths of the density.
+    pub fn density_dims(&self, din: usize, dout: usize) -> Vec<usize> {
+        let width = self.density.width.unwrap_or(self.mlp_width);
+        crate::common::nets::mlp_widths(din, self.mlp_layers, width, dout)
+    }
+
+    /// The narrowest hidden width of any of its MLPs.
+    pub fn min_width(&self) -> usize {
+        [self.ensemble.width, self.density.width]
+            .into_iter()
+            .flatten()
+            .fold(self.mlp_width, usize::min)
+    }
+
     /// A preset by name (`quick` | `full`).
     pub fn preset(name: &str) -> Result<Self> {
         crate::common::config::preset_by_name("", name, TrainConfig::quick, TrainConfig::full)
@@ -220,6 +248,14 @@ impl TrainConfig {
         crate::common::config::check_val_fraction(self.val_fraction).or_else(bad)?;
         if self.mlp_layers == 0 || self.mlp_width == 0 {
             return bad("MLPs need at least one hidden layer of width > 0".into());
+        }
+        for (name, w) in [
+            ("ensemble.width", self.ensemble.width),
+            ("density.width", self.density.width),
+        ] {
+            if let Some(w) = w.filter(|w| !(1..=4096).contains(w)) {
+                return bad(format!("{name} = {w} outside 1..=4096"));
+            }
         }
         if self.latent_dim == Some(0) {
             return bad("latent_dim must be positive".into());
@@ -266,6 +302,27 @@ mod tests {
         let back: TrainConfig = serde_json::from_value(v).expect("parse");
         assert_eq!(back.bc_policy, TrainConfig::full().bc_policy);
         assert_eq!(back.policy, TrainConfig::quick().policy);
+    }
+
+    #[test]
+    fn ensemble_and_density_widths_override_the_shared_width_only_for_them() {
+        let mut c = TrainConfig::full();
+        assert_eq!(c.ensemble_dims(26, 16), c.mlp_dims(26, 16));
+        c.ensemble.width = Some(128);
+        c.density.width = Some(32);
+        assert_eq!(c.ensemble_dims(26, 16), vec![26, 128, 128, 128, 128, 16]);
+        assert_eq!(c.density_dims(40, 1), vec![40, 32, 32, 32, 32, 1]);
+        assert_eq!(c.mlp_dims(40, 2), vec![40, 64, 64, 64, 64, 2]);
+        assert_eq!(c.min_width(), 32);
+        assert!(c.validate().is_ok());
+        c.ensemble.width = Some(0);
+        let err = c.validate().unwrap_err().to_string();
+        assert!(err.contains("ensemble.width = 0"), "{err}");
+        // Configs written before the fields existed read as the shared width.
+        let mut v = serde_json::to_value(TrainConfig::full()).expect("json");
+        v["ensemble"].as_object_mut().expect("object").remove("width");
+        let back: TrainConfig = serde_json::from_value(v).expect("parse");
+        assert_eq!(back.ensemble.width, None);
     }
 
     #[test]

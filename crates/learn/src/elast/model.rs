@@ -148,7 +148,11 @@ impl ModelMeta {
             && (16..=1024).contains(&meta.image_size)
             && meta.image_size.is_multiple_of(16)
             && (1..=64).contains(&c.mlp_layers)
-            && (1..=4096).contains(&c.mlp_width);
+            && (1..=4096).contains(&c.mlp_width)
+            && [c.ensemble.width, c.density.width]
+                .iter()
+                .flatten()
+                .all(|w| (1..=4096).contains(w));
         if !ok {
             return Err(bad(format!(
                 "implausible dims: latent {}, action {}, context {}, ensemble {}, frames {}, \
@@ -174,7 +178,7 @@ impl ModelMeta {
     fn min_parameters(&self) -> u64 {
         let c = &self.config;
         let nets = self.ensemble_size as u64 + 3;
-        let hidden = (c.mlp_layers as u64).saturating_sub(1) * (c.mlp_width as u64).pow(2);
+        let hidden = (c.mlp_layers as u64).saturating_sub(1) * (c.min_width() as u64).pow(2);
         nets * hidden + self.latent_dim as u64
     }
 }
@@ -211,13 +215,13 @@ impl TorchNets {
             ensemble: MlpNet::new(
                 &(&root / "ensemble"),
                 meta.ensemble_size,
-                &dims(d + a + c, d),
+                &cfg.ensemble_dims(d + a + c, d),
                 OutAct::Identity,
             ),
             density: MlpNet::new(
                 &(&root / "density"),
                 1,
-                &dims(2 * d + c, 1),
+                &cfg.density_dims(2 * d + c, 1),
                 OutAct::Identity,
             ),
             policy: MlpNet::new(&(&root / "policy"), 1, &dims(2 * d + c, a), OutAct::Tanh),

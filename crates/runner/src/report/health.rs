@@ -47,14 +47,14 @@ pub fn health_markdown(reports: &[(String, HealthReport)]) -> String {
         let _ = writeln!(out, "\n## Model health ({split}; `elast inspect`)\n");
         let _ = writeln!(
             out,
-            "| run | probe R² x, y | context share | density AUC shuffled / reversed / noise | pass tau_t | ensemble MSE / step² | h_f MSE | policy MSE / zero-action | witness followed |"
+            "| run | probe R² x, y | context share | density AUC shuffled / reversed / noise | pass tau_t | ensemble MSE / step² | blocked: share, ensemble MSE / step² | h_f MSE | policy MSE / zero-action | witness followed | context probe R² |"
         );
-        let _ = writeln!(out, "|---|---|---|---|---|---|---|---|---|");
+        let _ = writeln!(out, "|---|---|---|---|---|---|---|---|---|---|---|");
         for (name, r) in reports {
             let m: &HealthMetrics = if held_out { &r.held_out } else { &r.training };
             let _ = writeln!(
                 out,
-                "| {name} | {:.2}, {:.2} | {} | {:.3} / {:.3} / {:.3} | {:.3} | {:.4} / {:.4} | {:.4} | {:.3} / {:.3} | {} |",
+                "| {name} | {:.2}, {:.2} | {} | {:.3} / {:.3} / {:.3} | {:.3} | {:.4} / {:.4} | {} | {:.4} | {:.3} / {:.3} | {} | {} |",
                 m.probe_r2[0],
                 m.probe_r2[1],
                 m.context_variance_share
@@ -65,6 +65,10 @@ pub fn health_markdown(reports: &[(String, HealthReport)]) -> String {
                 m.density_pass_rate,
                 m.ensemble_mse,
                 m.mean_sq_step,
+                match (m.ensemble_mse_blocked, m.mean_sq_step_blocked) {
+                    (Some(e), Some(st)) => format!("{:.3}, {e:.3} / {st:.3}", m.blocked_share),
+                    _ => format!("{:.3}, –", m.blocked_share),
+                },
                 m.forward_mse,
                 m.policy_mse,
                 m.zero_action_mse,
@@ -72,6 +76,15 @@ pub fn health_markdown(reports: &[(String, HealthReport)]) -> String {
                     "{} of {} {}",
                     w.successes, w.cases, w.suite
                 )),
+                r.context_probe.as_ref().map_or("–".to_string(), |p| {
+                    let list = |v: &[f64]| {
+                        v.iter()
+                            .map(|x| format!("{x:.2}"))
+                            .collect::<Vec<_>>()
+                            .join(", ")
+                    };
+                    format!("{} (kNN {})", list(&p.linear_r2), list(&p.knn_r2))
+                }),
             );
         }
     }

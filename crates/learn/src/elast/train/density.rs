@@ -74,7 +74,7 @@ pub(super) fn train_density(
     let mut net = MlpNet::new(
         &(vs.root() / "density"),
         1,
-        &cfg.mlp_dims(2 * d + dc, 1),
+        &cfg.density_dims(2 * d + dc, 1),
         OutAct::Identity,
     );
     let (in_mean, in_std) = lat.pair_normalization();

@@ -30,7 +30,7 @@ pub(super) fn train_ensemble(
     let mut net = MlpNet::new(
         &(vs.root() / "ensemble"),
         k,
-        &cfg.mlp_dims(d + da + dc, d),
+        &cfg.ensemble_dims(d + da + dc, d),
         OutAct::Identity,
     );
     let (x_tr, y_tr) = lat.forward_io(&lat.train);
