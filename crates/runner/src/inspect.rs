@@ -220,7 +220,7 @@ pub fn context_probe(
     seed: u64,
 ) -> Result<ContextProbe> {
     let mut env = world.make(resolution)?;
-    let mut rng = ChaCha8Rng::seed_from_u64(elast_sim::seed::mix(seed, 0x4354_58));
+    let mut rng = ChaCha8Rng::seed_from_u64(elast_sim::seed::mix(seed, 0x0043_5458));
     let mut scene = vec![0u8; resolution * resolution * 3];
     let (mut codes, mut params) = (Vec::new(), Vec::new());
     for _ in 0..CONTEXT_PROBE_SCENES {

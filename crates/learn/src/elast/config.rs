@@ -320,7 +320,10 @@ mod tests {
         assert!(err.contains("ensemble.width = 0"), "{err}");
         // Configs written before the fields existed read as the shared width.
         let mut v = serde_json::to_value(TrainConfig::full()).expect("json");
-        v["ensemble"].as_object_mut().expect("object").remove("width");
+        v["ensemble"]
+            .as_object_mut()
+            .expect("object")
+            .remove("width");
         let back: TrainConfig = serde_json::from_value(v).expect("parse");
         assert_eq!(back.ensemble.width, None);
     }
