@@ -11,6 +11,7 @@ use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
 use elast_runner::Event;
 use elast_runner::layout::DEFAULT_RESULTS;
 use elast_runner::provenance::Status;
+use elast_runner::suites::PAPER_FAMILY;
 use elast_sim::World;
 
 /// The env a command works on: a built-in env, or a custom block world.
@@ -60,19 +61,19 @@ impl SuiteArgs {
         if world.is_custom() && self.all {
             bail!("--all names the built-in envs' suites; leave out --layout or --all");
         }
-        if let (true, Some(l)) = (world.is_custom(), &self.level) {
+        let level = self.level.as_deref();
+        if let (true, Some(l)) = (world.is_custom(), level.filter(|&l| l != PAPER_FAMILY)) {
             bail!(
                 "--level {l}: a custom layout ({world}) has one suite, drawn by the oracle's \
-                 path length; levels belong to the built-in envs"
+                 path length (--level {PAPER_FAMILY} names it too); levels belong to the \
+                 built-in envs"
             );
         }
         let hash = world.layout_hash();
-        Ok(
-            elast_runner::suites::select(world.name(), self.level.as_deref(), self.all)?
-                .into_iter()
-                .map(|id| id.in_layout(hash.clone()))
-                .collect(),
-        )
+        Ok(elast_runner::suites::select(world.name(), level, self.all)?
+            .into_iter()
+            .map(|id| id.in_layout(hash.clone()))
+            .collect())
     }
 }
 

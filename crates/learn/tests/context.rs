@@ -28,6 +28,9 @@ fn context_pipeline_learns_the_scene() {
     let mut cfg = TrainConfig::quick();
     // The encoder's learning is tested on block-s; here it only has to run.
     cfg.encoder.stage.max_epochs = 2;
+    // One-context InfoNCE batches: a context here holds about 70 training
+    // transitions, fewer than the preset's batch of 128.
+    cfg.encoder.stage.batch_size = 32;
     cfg.ensemble.stage.max_epochs = 5;
     cfg.density.stage.max_epochs = 5;
     cfg.policy.stage.max_epochs = 5;

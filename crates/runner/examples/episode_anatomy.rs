@@ -16,7 +16,10 @@
 //! `... ENV MODEL --limit-probe [N]`: the elbow's joint limit in the latent
 //! space (planar-robot); `... ENV MODEL --blocked-probe [N] [--train-contexts
 //! DATA]`: the ensemble on N steps the world blocks, beside free ones (on new
-//! contexts, or on the dataset's).
+//! contexts, or on the dataset's); `... ENV MODEL SUITE N --reach-probe
+//! [K]`: whether one query of K x `n_iter` iterations from each case's start
+//! reaches its goal, with the model's density and uncertainty tests, without
+//! each, and without both (which test cuts the start off from the goal).
 //!
 //! With `--train-contexts DATA`, each case's context is replaced by one of
 //! the dataset's training contexts (start and goal kept; cases whose start
@@ -176,6 +179,11 @@ fn main() {
         .and_then(|s| s.parse().ok())
         .unwrap_or(suite.cases.len());
     suite.cases.truncate(n);
+    if let Some(i) = args.iter().position(|a| a == "--reach-probe") {
+        let depth = args.get(i + 1).and_then(|s| s.parse().ok()).unwrap_or(16);
+        reach_probe(&env_name, &bytes, &suite, depth);
+        return;
+    }
     if let Some(i) = args.iter().position(|a| a == "--train-contexts") {
         let data = elast_sim::dataset::Dataset::load(&PathBuf::from(&args[i + 1])).expect("data");
         let ctx_dim = data.meta.context_dim;
@@ -446,5 +454,89 @@ pub fn blocked_probe(
             row[3] / c,
             row[4] / c
         );
+    }
+}
+
+/// One query per case from the encoded start to the encoded goal, `depth` x
+/// `n_iter` iterations stopping at the goal, under four threshold settings:
+/// the model's, without the uncertainty test, without the density test, and
+/// without both. Prints how many reach the goal region, and the mean closest
+/// approach (in `r_neigh`) and rejection shares.
+fn reach_probe(env_name: &str, bytes: &[u8], suite: &TestSuite, depth: usize) {
+    const OFF: f32 = 1e30;
+    let variants: [(&str, Option<f32>, Option<f32>); 4] = [
+        ("model thresholds", None, None),
+        ("no uncertainty test", None, Some(OFF)),
+        ("no density test", Some(-OFF), None),
+        ("neither", Some(-OFF), Some(OFF)),
+    ];
+    tch::set_num_threads(1);
+    let rows: Vec<Vec<(bool, f32, f32, f32)>> = suite
+        .cases
+        .par_iter()
+        .map(|case| {
+            let mut env = make_env(env_name, None, DEFAULT_RESOLUTION).expect("env");
+            let start = EpisodeStart::prepare(env.as_mut(), case).expect("prepare");
+            let mut m = elast::shared(bytes).expect("model");
+            use elast_control::Encoder as _;
+            m.set_scene(&start.scene).expect("scene");
+            let zg = m.encode(&start.goal_image, 1).expect("goal");
+            let mut image = vec![0u8; env.resolution() * env.resolution() * 3];
+            env.render(&mut image).expect("render");
+            let z0 = m.encode(&image, 1).expect("start");
+            let base = elast::planner_config(env_name);
+            let r_neigh = elast_plan::LatentModel::thresholds(&m).r_neigh;
+            variants
+                .iter()
+                .map(|&(_, tau_t, tau_e)| {
+                    let cfg = elast_plan::PlannerConfig {
+                        tau_t,
+                        tau_e,
+                        stop_at_goal: true,
+                        seed: episode_seed(0, case.id),
+                        ..base.clone()
+                    };
+                    let mut p = elast_plan::Planner::new(cfg).expect("planner");
+                    let r = p
+                        .solve(
+                            &mut m,
+                            &z0,
+                            &zg,
+                            elast_plan::Termination::iterations(depth * base.n_iter),
+                        )
+                        .expect("solve");
+                    let tried = r.stats.samples.max(1) as f32;
+                    (
+                        r.exact,
+                        r.goal_distance / r_neigh,
+                        r.stats.rejected_density as f32 / tried,
+                        r.stats.rejected_uncertainty as f32 / tried,
+                    )
+                })
+                .collect()
+        })
+        .collect();
+    let n = rows.len().max(1) as f32;
+    println!(
+        "{} cases, one query of {depth} x n_iter iterations each (stop at the goal)",
+        rows.len()
+    );
+    println!("setting               reached  closest/r_neigh  rej.density  rej.uncertainty");
+    for (k, (name, _, _)) in variants.iter().enumerate() {
+        let reached = rows.iter().filter(|r| r[k].0).count();
+        let mean = |f: &dyn Fn(&(bool, f32, f32, f32)) -> f32| -> f32 {
+            rows.iter().map(|r| f(&r[k])).sum::<f32>() / n
+        };
+        println!(
+            "{name:<21} {reached:>7}  {:>15.2}  {:>11.3}  {:>15.3}",
+            mean(&|x| x.1),
+            mean(&|x| x.2),
+            mean(&|x| x.3)
+        );
+    }
+    println!("per case (reached under each setting):");
+    for (case, r) in suite.cases.iter().zip(&rows) {
+        let marks: String = r.iter().map(|x| if x.0 { 'y' } else { '.' }).collect();
+        println!("  case {:3}: {marks}  closest {:.2}", case.id, r[0].1);
     }
 }

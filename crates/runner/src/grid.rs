@@ -192,7 +192,10 @@ pub fn reproduce(grid: &Grid, on: &dyn Fn(Event)) -> Result<()> {
                 // The model health report, beside the checkpoint.
                 let health = model.with_file_name(HEALTH_FILE);
                 let suite = grid.suite(env, 0)?;
-                let mut record = Record::new("inspect", serde_json::Value::Null)
+                // The settings name the report's version: reports written
+                // before the blocked-step rows and the context probe rerun
+                // (cheap) instead of passing for measured zeros.
+                let mut record = Record::new("inspect", serde_json::json!({ "metrics": 2 }))
                     .input("model", &provenance::id_of(&model)?);
                 if let Some(first) = grid.suite_ids(env)?.first().filter(|_| suite.is_some()) {
                     let file = suite_file(&grid.out.testcases(), &first.name());

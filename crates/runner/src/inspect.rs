@@ -81,17 +81,33 @@ pub struct HealthMetrics {
     pub policy_mean_abs_action: f64,
     pub data_mean_abs_action: f64,
     /// Share of the sampled transitions the world cut short (a wall, the
-    /// arm's obstacle, the pole), found by replaying each in the simulator.
+    /// arm's obstacle, the pole; not the elbow's joint limit), found by
+    /// replaying each in the simulator. `None` in reports written before it
+    /// was measured.
     #[serde(default)]
-    pub blocked_share: f64,
+    pub blocked_share: Option<f64>,
     /// The ensemble's MSE on the blocked transitions alone (`None`: fewer
-    /// than [`MIN_BLOCKED`]): near their mean squared step, the ensemble
-    /// predicts the free move and the tree leaks through obstacles.
+    /// than [`MIN_BLOCKED`]). Well above their own mean squared step (what
+    /// predicting "no change" scores), towards the free steps' size: the
+    /// ensemble predicts the free move and the tree leaks through obstacles.
     #[serde(default)]
     pub ensemble_mse_blocked: Option<f64>,
     /// The mean squared latent step of the blocked transitions.
     #[serde(default)]
     pub mean_sq_step_blocked: Option<f64>,
+}
+
+impl HealthMetrics {
+    /// `share; ensemble MSE / step²` of the blocked steps, for tables.
+    pub fn blocked_summary(&self) -> String {
+        let Some(share) = self.blocked_share else {
+            return "–".into();
+        };
+        match (self.ensemble_mse_blocked, self.mean_sq_step_blocked) {
+            (Some(e), Some(st)) => format!("{share:.3}; {e:.4} / {st:.4}"),
+            _ => format!("{share:.3}; –"),
+        }
+    }
 }
 
 /// Blocked transitions needed to report the ensemble's error on them.
@@ -200,13 +216,27 @@ pub fn inspect(
 /// scored on odd ones), per parameter.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ContextProbe {
-    /// R² of a linear map from `c`.
-    pub linear_r2: Vec<f64>,
+    /// R² of a linear map from `c` (`None`: the parameter does not vary,
+    /// as a custom layout's fixed range, so there is nothing to explain).
+    pub linear_r2: Vec<Option<f64>>,
     /// R² of the mean of the [`CONTEXT_PROBE_NEIGHBOURS`] nearest fitted
     /// codes: what `c` holds in any form, up to the sampling's resolution.
     /// Low: the autoencoder loses the scene; high beside a bad held-out
     /// ensemble: the networks on `c` fail to generalise.
-    pub knn_r2: Vec<f64>,
+    pub knn_r2: Vec<Option<f64>>,
+}
+
+impl ContextProbe {
+    /// `linear R², ... (kNN R², ...)`, for tables.
+    pub fn summary(&self) -> String {
+        let list = |v: &[Option<f64>]| {
+            v.iter()
+                .map(|x| x.map_or("–".to_string(), |x| format!("{x:.2}")))
+                .collect::<Vec<_>>()
+                .join(", ")
+        };
+        format!("{} (kNN {})", list(&self.linear_r2), list(&self.knn_r2))
+    }
 }
 
 /// Neighbours of the nonlinear context probe.
@@ -233,7 +263,9 @@ pub fn context_probe(
     let dp = params.first().map_or(0, Vec::len);
     let column = |k: usize| -> Vec<f64> { params.iter().map(|p| f64::from(p[k])).collect() };
     Ok(ContextProbe {
-        linear_r2: (0..dp).map(|k| probe_r2(&codes, dc, &column(k))).collect(),
+        linear_r2: (0..dp)
+            .map(|k| Some(probe_r2(&codes, dc, &column(k))).filter(|r| r.is_finite()))
+            .collect(),
         knn_r2: (0..dp)
             .map(|k| knn_r2(&codes, dc, &column(k), CONTEXT_PROBE_NEIGHBOURS))
             .collect(),
@@ -242,12 +274,14 @@ pub fn context_probe(
 
 /// R² of a `k`-nearest-neighbour regression from the rows of `x` (`dim`
 /// wide) to `y`: neighbours among the even rows, scored on the odd.
-pub fn knn_r2(x: &[f32], dim: usize, y: &[f64], k: usize) -> f64 {
+/// `None` where it cannot be scored: `k = 0`, fewer than `k` even rows, no
+/// odd row, or a constant `y`.
+pub fn knn_r2(x: &[f32], dim: usize, y: &[f64], k: usize) -> Option<f64> {
     let row = |i: usize| &x[i * dim..(i + 1) * dim];
     let fit: Vec<usize> = (0..y.len()).step_by(2).collect();
     let test: Vec<usize> = (1..y.len()).step_by(2).collect();
-    if fit.len() < k || test.is_empty() {
-        return f64::NAN;
+    if k == 0 || fit.len() < k || test.is_empty() || x.len() < y.len() * dim {
+        return None;
     }
     let mean = test.iter().map(|&i| y[i]).sum::<f64>() / test.len() as f64;
     let (mut ss_res, mut ss_tot) = (0.0, 0.0);
@@ -261,10 +295,7 @@ pub fn knn_r2(x: &[f32], dim: usize, y: &[f64], k: usize) -> f64 {
         ss_res += (y[i] - pred).powi(2);
         ss_tot += (y[i] - mean).powi(2);
     }
-    if ss_tot <= 0.0 {
-        return f64::NAN;
-    }
-    1.0 - ss_res / ss_tot
+    (ss_tot > 0.0).then(|| 1.0 - ss_res / ss_tot)
 }
 
 /// The local policy following the encoded witness route of the first
@@ -408,10 +439,11 @@ fn row_sq_dists(a: &[f32], b: &[f32], dim: usize) -> Vec<f64> {
 }
 
 /// Whether the world cut transition `t` short, replayed in `env` (its
-/// context set); `None` where the recorded state cannot be restored.
-fn replay_blocked(env: &mut dyn elast_sim::Env, data: &Dataset, t: usize) -> Option<bool> {
-    env.set_state(data.state(t)).ok()?;
-    env.step(data.action(t)).ok().map(|info| info.blocked)
+/// context set). A recorded state the env refuses is an error: the dataset
+/// and the env disagree, and every blocked-step number would be wrong.
+fn replay_blocked(env: &mut dyn elast_sim::Env, data: &Dataset, t: usize) -> Result<bool> {
+    env.set_state(data.state(t))?;
+    Ok(env.step(data.action(t))?.blocked)
 }
 
 /// Measures one context's samples into `acc`.
@@ -499,7 +531,7 @@ fn measure(model: &mut LearnedModel, data: &Dataset, stream: u64) -> Result<Heal
         if dctx > 0 {
             probe_env.set_context(&data.contexts[s.context * dctx..(s.context + 1) * dctx])?;
         }
-        blocked.push(replay_blocked(probe_env.as_mut(), data, s.t).unwrap_or(false));
+        blocked.push(replay_blocked(probe_env.as_mut(), data, s.t)?);
     }
     let blocked_rows: Vec<usize> = (0..samples.len()).filter(|&i| blocked[i]).collect();
     let blocked_mean = |v: &[f64]| {
@@ -553,7 +585,7 @@ fn measure(model: &mut LearnedModel, data: &Dataset, stream: u64) -> Result<Heal
         zero_action_mse: mean(&actions, &|x| x * x),
         policy_mean_abs_action: mean(&acc.policy, &f32::abs),
         data_mean_abs_action: mean(&actions, &f32::abs),
-        blocked_share: blocked_rows.len() as f64 / n,
+        blocked_share: Some(blocked_rows.len() as f64 / n),
         ensemble_mse_blocked: blocked_mean(&acc.sq_ensemble),
         mean_sq_step_blocked: blocked_mean(&acc.sq_step),
     })
@@ -732,9 +764,12 @@ mod tests {
             .collect();
         let y: Vec<f64> = angles.iter().map(|t| (3.0 * t).sin()).collect();
         assert!(probe_r2(&x, 2, &y) < 0.2);
-        assert!(knn_r2(&x, 2, &y, 5) > 0.98);
+        assert!(knn_r2(&x, 2, &y, 5).expect("scored") > 0.98);
         let noise: Vec<f64> = (0..2000).map(|_| rng.random_range(-1.0f64..1.0)).collect();
-        assert!(knn_r2(&x, 2, &noise, 5) < 0.1);
+        assert!(knn_r2(&x, 2, &noise, 5).expect("scored") < 0.1);
+        // Nothing to explain, or no neighbours asked for: no score, no NaN.
+        assert_eq!(knn_r2(&x, 2, &vec![0.5; 2000], 5), None);
+        assert_eq!(knn_r2(&x, 2, &y, 0), None);
     }
 
     #[test]

@@ -59,28 +59,47 @@ pub fn suites_of(env: &str) -> Vec<SuiteId> {
 /// medium and hard; the others: their one paper suite).
 pub const PAPER_FAMILY: &str = "paper";
 
-/// The suites a command addresses: every suite (`all`), one level of
-/// `env`, its paper-literal ones ([`PAPER_FAMILY`]), or every level of it.
+/// The suites a command addresses: every suite (`all`; with the level
+/// [`PAPER_FAMILY`], every paper-literal one), one level of `env`, its
+/// paper-literal ones ([`PAPER_FAMILY`]), or every level of it.
 pub fn select(env: &str, level: Option<&str>, all: bool) -> Result<Vec<SuiteId>> {
     if all {
-        return Ok(SUITES
-            .iter()
-            .map(|d| SuiteId::new(d.env, d.level))
-            .collect());
+        return match level {
+            None => Ok(SUITES
+                .iter()
+                .map(|d| SuiteId::new(d.env, d.level))
+                .collect()),
+            Some(PAPER_FAMILY) => Ok(SUITES
+                .iter()
+                .filter(|d| d.family == Family::Paper)
+                .map(|d| SuiteId::new(d.env, d.level))
+                .collect()),
+            Some(l) => Err(RunError::Invalid(format!(
+                "--all with --level {l}: a level belongs to one env; with --all give no \
+                 level or --level {PAPER_FAMILY}"
+            ))),
+        };
     }
     match level {
         None => Ok(suites_of(env)),
-        // The paper-literal family alone: Table 1's columns of the env.
+        // The paper-literal family alone: Table 1's columns of the env (a
+        // world without levels, as a custom layout, has its one suite).
         Some(PAPER_FAMILY) => {
             let defs = suites_of_env(env);
             if defs.is_empty() {
                 return Ok(vec![SuiteId::new(env, None)]);
             }
-            Ok(defs
+            let paper: Vec<SuiteId> = defs
                 .iter()
                 .filter(|d| d.family == Family::Paper)
                 .map(|d| SuiteId::new(env, d.level))
-                .collect())
+                .collect();
+            if paper.is_empty() {
+                return Err(RunError::Invalid(format!(
+                    "--level {PAPER_FAMILY}: {env} has no paper-literal suite"
+                )));
+            }
+            Ok(paper)
         }
         Some(l) => {
             check_level(env, Some(l))?;
@@ -168,4 +187,35 @@ pub fn load(dir: &Path, id: &SuiteId) -> Result<TestSuite> {
         });
     }
     Ok(s)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn names(ids: &[SuiteId]) -> Vec<String> {
+        ids.iter().map(SuiteId::name).collect()
+    }
+
+    #[test]
+    fn the_paper_level_names_the_paper_literal_suites_alone() {
+        let bs = names(&select("block-s", Some(PAPER_FAMILY), false).expect("block-s"));
+        assert_eq!(bs, ["block-s-medium", "block-s-hard"]);
+        let pr = select("planar-robot", Some(PAPER_FAMILY), false).expect("planar-robot");
+        assert_eq!(pr, [SuiteId::new("planar-robot", None)]);
+        // Every paper suite of every env, and no strict one.
+        let all = select("block-s", Some(PAPER_FAMILY), true).expect("all");
+        let paper = SUITES.iter().filter(|d| d.family == Family::Paper).count();
+        assert_eq!(all.len(), paper);
+        assert!(all.len() < SUITES.len());
+        assert!(names(&all).iter().all(|n| !n.contains("strict")), "{all:?}");
+    }
+
+    #[test]
+    fn a_level_with_all_or_of_another_env_is_refused_by_name() {
+        let e = select("block-s", Some("hard"), true).expect_err("--all --level hard");
+        assert!(e.to_string().contains("--level hard"), "{e}");
+        let e = select("planar-robot", Some("hard"), false).expect_err("no such level");
+        assert!(e.to_string().contains("'hard'"), "{e}");
+    }
 }

@@ -123,7 +123,8 @@ fn quick_grid_produces_records_table_and_resumes() {
     // replayed blocked steps are some, not most, of the transitions, enough
     // to score the ensemble on them; block-s has no context to probe.
     for m in [&health.training, &health.held_out] {
-        assert!(m.blocked_share > 0.01 && m.blocked_share < 0.5, "{m:?}");
+        let share = m.blocked_share.expect("measured");
+        assert!(share > 0.01 && share < 0.5, "{m:?}");
         assert!(m.ensemble_mse_blocked.is_some() && m.mean_sq_step_blocked.is_some());
     }
     assert!(health.context_probe.is_none());

@@ -96,8 +96,9 @@ impl PlanarRobotEnv {
     }
 
     /// The joint motion of one step: the full step if free, else the step cut
-    /// at first contact (or at the elbow's limit); and whether it was cut. Sampling the path before bisecting keeps a thin
-    /// obstacle from being jumped over (the tip moves at most ~0.14 a step).
+    /// at first contact; and whether contact cut it. Sampling the path
+    /// before bisecting keeps a thin obstacle from being jumped over (the
+    /// tip moves at most ~0.14 a step).
     fn move_from(&self, q: [f32; 2], a: [f32; 2]) -> ([f32; 2], bool) {
         let dq = [JOINT_STEP * a[0], JOINT_STEP * a[1]];
         const SAMPLES: usize = 4;
@@ -118,10 +119,10 @@ impl PlanarRobotEnv {
             }
             free_t = t;
         }
-        // The elbow's limit cuts a motion short as an obstacle does: a
-        // model that predicts the full step there plans through the limit.
-        let clamped = (q[1] + dq[1]).abs() > ELBOW_LIMIT;
-        (Self::along(q, dq, 1.0), clamped)
+        // The elbow's limit clamps the motion (`along`) but is not contact:
+        // `blocked` means the world's geometry, so that the health report's
+        // blocked rows show the obstacle alone (README, "Design choices").
+        (Self::along(q, dq, 1.0), false)
     }
 
     fn joint_errors(a: &[f32], b: &[f32]) -> [f32; 2] {

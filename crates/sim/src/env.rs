@@ -20,7 +20,8 @@ pub type ContextParams = Vec<f32>;
 pub struct StepInfo {
     /// The action was outside `[-1, 1]` in some component and was clipped.
     pub clipped: bool,
-    /// The motion was cut short by a wall, obstacle or the pole.
+    /// The motion was cut short by a wall, obstacle or the pole (contact
+    /// with the world's geometry; a joint limit's clamp is not contact).
     pub blocked: bool,
 }
 

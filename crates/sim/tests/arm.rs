@@ -120,14 +120,14 @@ fn rendering_draws_the_tip_where_the_state_says() {
 }
 
 #[test]
-fn the_elbow_limit_cuts_a_step_short_and_says_so() {
+fn the_elbow_limit_clamps_a_step_without_counting_as_contact() {
     let mut env = PlanarRobotEnv::new(64).unwrap();
     env.set_context(&[0.1, 0.0, -0.6]).unwrap();
     env.set_state(&[0.0, ELBOW_LIMIT - 0.05]).unwrap();
     let info = env.step(&[0.0, 1.0]).unwrap();
-    assert!(info.blocked);
+    // Clamped at the limit, 0.05 of the 0.12 commanded...
     assert!((env.state()[1] - ELBOW_LIMIT).abs() < 1e-6);
-    // Moving away from the limit is free.
-    let info = env.step(&[0.0, -1.0]).unwrap();
+    // ...but `blocked` is the obstacle's alone (the health report's rows;
+    // contact is tested above).
     assert!(!info.blocked);
 }

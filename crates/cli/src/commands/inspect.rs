@@ -97,12 +97,8 @@ pub fn run(a: &Args) -> Result<()> {
     row("ensemble MSE / mean squared step", &|m| {
         format!("{:.4} / {:.4}", m.ensemble_mse, m.mean_sq_step)
     });
-    row("blocked steps: share; ensemble MSE / step²", &|m| match (
-        m.ensemble_mse_blocked,
-        m.mean_sq_step_blocked,
-    ) {
-        (Some(e), Some(st)) => format!("{:.3}; {e:.3} / {st:.3}", m.blocked_share),
-        _ => format!("{:.3}; –", m.blocked_share),
+    row("blocked steps: share; ensemble MSE / step²", &|m| {
+        m.blocked_summary()
     });
     row("forward model h_f MSE", &|m| {
         format!("{:.4}", m.forward_mse)
@@ -117,17 +113,10 @@ pub fn run(a: &Args) -> Result<()> {
         )
     });
     if let Some(p) = &r.context_probe {
-        let list = |v: &[f64]| {
-            v.iter()
-                .map(|x| format!("{x:.2}"))
-                .collect::<Vec<_>>()
-                .join(", ")
-        };
         println!(
-            "  R² of the true context parameters from c (fresh scenes): linear {}; {}-nearest neighbours {}",
-            list(&p.linear_r2),
+            "  R² of the true context parameters from c (fresh scenes), linear ({}-nearest neighbours): {}",
             elast_runner::inspect::CONTEXT_PROBE_NEIGHBOURS,
-            list(&p.knn_r2)
+            p.summary()
         );
     }
     if let Some(w) = &r.witness {

@@ -52,7 +52,9 @@ pub struct EnsembleConfig {
     /// Train each member on a bootstrap resample of the training transitions.
     pub bootstrap: bool,
     /// Hidden width of each member; `None`: `mlp_width` (the paper's 64).
-    #[serde(default)]
+    /// Left out of the JSON when `None`, so that stage records written
+    /// before the field existed still match (no retraining on resume).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub width: Option<usize>,
 }
 
@@ -68,8 +70,9 @@ pub struct DensityConfig {
     pub noise_samples: usize,
     /// `tau_t` = this percentile of `psi` over the data transitions.
     pub percentile: f64,
-    /// Hidden width; `None`: `mlp_width` (the paper's 64).
-    #[serde(default)]
+    /// Hidden width; `None`: `mlp_width` (the paper's 64); left out of the
+    /// JSON when `None`, as `EnsembleConfig::width`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub width: Option<usize>,
 }
 
@@ -318,14 +321,22 @@ mod tests {
         c.ensemble.width = Some(0);
         let err = c.validate().unwrap_err().to_string();
         assert!(err.contains("ensemble.width = 0"), "{err}");
-        // Configs written before the fields existed read as the shared width.
-        let mut v = serde_json::to_value(TrainConfig::full()).expect("json");
-        v["ensemble"]
-            .as_object_mut()
-            .expect("object")
-            .remove("width");
+        // The default writes no width key, so configs (and the stage records
+        // holding them) written before the fields existed compare equal, and
+        // they read back as the shared width.
+        let v = serde_json::to_value(TrainConfig::full()).expect("json");
+        assert!(v["ensemble"].get("width").is_none(), "{}", v["ensemble"]);
+        assert!(v["density"].get("width").is_none(), "{}", v["density"]);
         let back: TrainConfig = serde_json::from_value(v).expect("parse");
         assert_eq!(back.ensemble.width, None);
+        assert_eq!(back, TrainConfig::full());
+        // A set width is written and read back.
+        let mut c = TrainConfig::full();
+        c.ensemble.width = Some(128);
+        let v = serde_json::to_value(&c).expect("json");
+        assert_eq!(v["ensemble"]["width"], 128);
+        let back: TrainConfig = serde_json::from_value(v).expect("parse");
+        assert_eq!(back.ensemble.width, Some(128));
     }
 
     #[test]

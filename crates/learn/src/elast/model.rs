@@ -156,7 +156,7 @@ impl ModelMeta {
         if !ok {
             return Err(bad(format!(
                 "implausible dims: latent {}, action {}, context {}, ensemble {}, frames {}, \
-                 image {}, MLPs {} x {}",
+                 image {}, MLPs {} x {} (ensemble width {:?}, density width {:?})",
                 meta.latent_dim,
                 meta.action_dim,
                 meta.context_dim,
@@ -164,7 +164,9 @@ impl ModelMeta {
                 meta.frames_per_observation,
                 meta.image_size,
                 c.mlp_layers,
-                c.mlp_width
+                c.mlp_width,
+                c.ensemble.width,
+                c.density.width
             )));
         }
         Ok(meta)

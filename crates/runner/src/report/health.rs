@@ -3,7 +3,7 @@
 
 use std::fmt::Write as _;
 
-use crate::inspect::{HEALTH_FILE, HealthMetrics, HealthReport};
+use crate::inspect::{ContextProbe, HEALTH_FILE, HealthMetrics, HealthReport};
 use crate::io::read_json;
 use crate::layout::{Results, RunLayout};
 
@@ -65,10 +65,7 @@ pub fn health_markdown(reports: &[(String, HealthReport)]) -> String {
                 m.density_pass_rate,
                 m.ensemble_mse,
                 m.mean_sq_step,
-                match (m.ensemble_mse_blocked, m.mean_sq_step_blocked) {
-                    (Some(e), Some(st)) => format!("{:.3}, {e:.3} / {st:.3}", m.blocked_share),
-                    _ => format!("{:.3}, –", m.blocked_share),
-                },
+                m.blocked_summary(),
                 m.forward_mse,
                 m.policy_mse,
                 m.zero_action_mse,
@@ -76,15 +73,9 @@ pub fn health_markdown(reports: &[(String, HealthReport)]) -> String {
                     "{} of {} {}",
                     w.successes, w.cases, w.suite
                 )),
-                r.context_probe.as_ref().map_or("–".to_string(), |p| {
-                    let list = |v: &[f64]| {
-                        v.iter()
-                            .map(|x| format!("{x:.2}"))
-                            .collect::<Vec<_>>()
-                            .join(", ")
-                    };
-                    format!("{} (kNN {})", list(&p.linear_r2), list(&p.knn_r2))
-                }),
+                r.context_probe
+                    .as_ref()
+                    .map_or("–".to_string(), ContextProbe::summary),
             );
         }
     }

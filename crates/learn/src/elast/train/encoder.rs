@@ -136,6 +136,9 @@ pub(super) fn train_encoder(
     let mut order = split.train.clone();
     let mut val_order = split.val.clone();
     val_order.shuffle(&mut stream(cfg.seed, ElastStream::EncoderVal));
+    if ec.context_batches && ds.meta.context_dim > 0 {
+        check_context_sizes(&ds.context_id, &order, st.batch_size)?;
+    }
     let steps = batches(&order, st.batch_size).len();
     let val_batch = st.batch_size.min(val_order.len());
     let mut last_val = (0.0, 0.0);
@@ -204,6 +207,27 @@ fn context_batches(
     out
 }
 
+/// One-context batches need a context with at least one batch of training
+/// transitions; without one every epoch would be empty and the encoder
+/// would never train. Say so before the first epoch.
+fn check_context_sizes(context_of: &[i64], train: &[usize], b: usize) -> Result<()> {
+    let mut count: std::collections::BTreeMap<i64, usize> = Default::default();
+    for &t in train {
+        *count.entry(context_of[t]).or_default() += 1;
+    }
+    let largest = count.values().copied().max().unwrap_or(0);
+    if largest < b {
+        return Err(LearnError::Data(format!(
+            "one-context InfoNCE batches (encoder.context_batches) need a context with at \
+             least encoder.stage.batch_size = {b} training transitions, and the largest of \
+             the {} contexts has {largest}: collect more episodes per context, lower the \
+             batch size, or set encoder.context_batches = false",
+            count.len()
+        )));
+    }
+    Ok(())
+}
+
 /// The collapsed solution maps every image to one point: InfoNCE then sits
 /// at `ln B` and top-1 at chance `1 / B`. Give it two epochs to leave that
 /// plateau; after that, or at the end, fail loudly.
@@ -248,6 +272,18 @@ mod tests {
                 "{b:?}"
             );
         }
+    }
+
+    #[test]
+    fn contexts_too_small_for_one_batch_are_refused_by_name() {
+        // 3 contexts of 3 frames each; a batch of 4 fits none of them.
+        let context_of: Vec<i64> = (0..9).map(|t| t / 3).collect();
+        let train: Vec<usize> = (0..9).collect();
+        let e = check_context_sizes(&context_of, &train, 4).expect_err("too small");
+        let msg = e.to_string();
+        assert!(msg.contains("batch_size = 4"), "{msg}");
+        assert!(msg.contains("has 3"), "{msg}");
+        assert!(check_context_sizes(&context_of, &train, 3).is_ok());
     }
 
     #[test]

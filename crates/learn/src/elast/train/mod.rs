@@ -115,9 +115,11 @@ pub fn retrain_heads(
     base.check_fits(&ds.meta)?;
     let t0 = Instant::now();
     let (meta, encoder, context_ae, nets, context_codes) = base.into_parts();
-    // Every network of a checkpoint is read back with one width and depth
-    // (the config's): a retraining that changed them would write a
-    // checkpoint whose kept forward model no longer loads.
+    // The kept networks (`h_f`, and the policy's shape with them) are read
+    // back with the config's shared width and depth: a retraining that
+    // changed those would write a checkpoint whose kept forward model no
+    // longer loads. The ensemble's and density's own widths may change,
+    // since both are retrained.
     let kept = &meta.config;
     for (field, was, asked) in [
         ("mlp_width", kept.mlp_width, cfg.mlp_width),
