@@ -797,3 +797,62 @@ fn retraining_the_heads_keeps_the_encoder_and_refits_the_rest() {
         .expect_err("wider networks on a kept forward model");
     assert!(err.to_string().contains("mlp_width"), "{err}");
 }
+
+/// The mean squared error of `model`'s ensemble chained `h` steps along the
+/// recorded actions, from every `stride`-th start of `ds` with `h` steps
+/// left in its episode (latents `z`, `d` wide).
+fn chained_error(model: &mut LearnedModel, ds: &Dataset, z: &[f32], d: usize, h: usize) -> f64 {
+    let ends: Vec<usize> = ds.episode_starts[1..].iter().map(|&e| e as usize).collect();
+    let (mut sum, mut n) = (0.0f64, 0usize);
+    let (mut next, mut unc) = (vec![0.0f32; d], vec![0.0f32; 1]);
+    for t in (0..ds.len()).step_by(7) {
+        let end = ends.iter().copied().find(|&e| e > t).unwrap_or(ds.len());
+        if t + h >= end {
+            continue;
+        }
+        let mut zc = row(z, t, d).to_vec();
+        for s in 0..h {
+            model
+                .expand(&zc, ds.action(t + s), &mut next, &mut unc)
+                .expect("expand");
+            zc.copy_from_slice(&next);
+        }
+        sum += f64::from(dist(&zc, row(z, t + h, d))).powi(2);
+        n += 1;
+    }
+    assert!(n > 50, "{n} starts");
+    sum / n as f64
+}
+
+#[test]
+fn a_rollout_loss_makes_chained_predictions_drift_less() {
+    let (bytes, ds) = {
+        let t = lock(&BLOCK_S);
+        let ds = dataset("block-s", CollectSize::quick(false), 1);
+        (t.model.to_bytes().expect("bytes"), ds)
+    };
+    let mut base = LearnedModel::from_bytes(&bytes).expect("base");
+    let d = base.meta().latent_dim;
+    let z = base.encode(&ds.frames).expect("encode");
+    let mut cfg = TrainConfig::quick();
+    cfg.ensemble.rollout_steps = 5;
+    let _guard = TRAINING.lock().unwrap_or_else(|e| e.into_inner());
+    let re = elast_learn::retrain_heads(
+        LearnedModel::from_bytes(&bytes).expect("base"),
+        &ds,
+        &cfg,
+        Progress::Lines,
+    )
+    .expect("retrain");
+    let mut rolled = re.model;
+    let one_step = chained_error(&mut base, &ds, &z, d, 5);
+    let rollout = chained_error(&mut rolled, &ds, &z, d, 5);
+    eprintln!("5-step chained MSE: one-step loss {one_step:.4}, rollout loss {rollout:.4}");
+    assert!(rollout < one_step, "{rollout} vs {one_step}");
+    // A horizon no episode holds is refused by name.
+    cfg.ensemble.rollout_steps = 30;
+    let base = LearnedModel::from_bytes(&bytes).expect("base");
+    let err = elast_learn::retrain_heads(base, &ds, &cfg, Progress::Lines)
+        .expect_err("30 steps in episodes of 25 frames");
+    assert!(err.to_string().contains("rollout_steps = 30"), "{err}");
+}

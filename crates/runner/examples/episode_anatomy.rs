@@ -8,10 +8,13 @@
 //! closest approach to the goal.
 //!
 //! `cargo run --release -p elast-runner --example episode_anatomy -- ENV
-//! MODEL SUITE [N] [--train-contexts DATA] [--full-speed] [--no-keep] [--deep K]`
+//! MODEL SUITE [N] [--train-contexts DATA] [--full-speed] [--no-keep] [--deep K]
+//! [--goal-radius K] [--no-oracle] [--discard F]`
 //! (`--full-speed`: actions stretched to the bound, `ElastAgent::full_speed`;
 //! `--no-keep`: follow every replan; `--deep K`: K x `n_iter` iterations
-//! while no exact plan is held). Also a per-case witness-following
+//! while no exact plan is held; `--goal-radius K`: the planner's goal region
+//! K x `r_neigh`; `--no-oracle`: skip the oracle's episodes; `--discard F`:
+//! `r_discard` = F x `r_neigh`, also in the reach probe). Also a per-case witness-following
 //! column (the policy on the encoded witness route, no planner), and
 //! `... ENV MODEL --limit-probe [N]`: the elbow's joint limit in the latent
 //! space (planar-robot); `... ENV MODEL --blocked-probe [N] [--train-contexts
@@ -19,7 +22,11 @@
 //! contexts, or on the dataset's); `... ENV MODEL SUITE N --reach-probe
 //! [K]`: whether one query of K x `n_iter` iterations from each case's start
 //! reaches its goal, with the model's density and uncertainty tests, without
-//! each, and without both (which test cuts the start off from the goal).
+//! each, and without both (which test cuts the start off from the goal);
+//! `... ENV MODEL SUITE N --drift-probe`: the ensemble chained along each
+//! witness route against the encoded true latents (how far a tree's
+//! predicted path drifts), and the witness's own steps under the density
+//! and uncertainty tests.
 //!
 //! With `--train-contexts DATA`, each case's context is replaced by one of
 //! the dataset's training contexts (start and goal kept; cases whose start
@@ -179,9 +186,13 @@ fn main() {
         .and_then(|s| s.parse().ok())
         .unwrap_or(suite.cases.len());
     suite.cases.truncate(n);
+    if args.iter().any(|a| a == "--drift-probe") {
+        drift_probe(&env_name, &bytes, &suite);
+        return;
+    }
     if let Some(i) = args.iter().position(|a| a == "--reach-probe") {
         let depth = args.get(i + 1).and_then(|s| s.parse().ok()).unwrap_or(16);
-        reach_probe(&env_name, &bytes, &suite, depth);
+        reach_probe(&env_name, &bytes, &suite, depth, discard_factor(&args));
         return;
     }
     if let Some(i) = args.iter().position(|a| a == "--train-contexts") {
@@ -212,6 +223,13 @@ fn main() {
         .position(|a| a == "--deep")
         .and_then(|i| args.get(i + 1))
         .and_then(|s| s.parse().ok());
+    let goal_radius: Option<f32> = args
+        .iter()
+        .position(|a| a == "--goal-radius")
+        .and_then(|i| args.get(i + 1))
+        .and_then(|s| s.parse().ok());
+    let skip_oracle = args.iter().any(|a| a == "--no-oracle");
+    let discard = discard_factor(&args);
     tch::set_num_threads(1);
     let rows: Vec<(usize, usize, Anatomy, Anatomy, bool)> = suite
         .cases
@@ -225,6 +243,13 @@ fn main() {
             if let Some(k) = deep {
                 agent.unsolved_iterations = Some(k * agent.planner.n_iter);
             }
+            if let Some(f) = discard {
+                agent.planner.r_discard_factor = Some(f);
+            }
+            if let Some(k) = goal_radius {
+                let r = elast_plan::LatentModel::thresholds(&agent.model).r_neigh;
+                agent.planner.goal_radius = Some(k * r);
+            }
             let e = run(world.as_mut(), &mut agent, case, seed, |a| {
                 Some(a.holds_exact_plan())
             });
@@ -232,7 +257,11 @@ fn main() {
             let mut oracle = Method::Oracle
                 .agent(&elast_sim::World::builtin(&env_name).expect("env"), None)
                 .expect("oracle");
-            let o = run(world.as_mut(), oracle.as_mut(), case, seed, |_| None);
+            let o = if skip_oracle {
+                Anatomy::default()
+            } else {
+                run(world.as_mut(), oracle.as_mut(), case, seed, |_| None)
+            };
             (case.id, case.witness_steps, e, o, w)
         })
         .collect();
@@ -462,7 +491,13 @@ pub fn blocked_probe(
 /// the model's, without the uncertainty test, without the density test, and
 /// without both. Prints how many reach the goal region, and the mean closest
 /// approach (in `r_neigh`) and rejection shares.
-fn reach_probe(env_name: &str, bytes: &[u8], suite: &TestSuite, depth: usize) {
+fn reach_probe(
+    env_name: &str,
+    bytes: &[u8],
+    suite: &TestSuite,
+    depth: usize,
+    discard: Option<f32>,
+) {
     const OFF: f32 = 1e30;
     let variants: [(&str, Option<f32>, Option<f32>); 4] = [
         ("model thresholds", None, None),
@@ -471,7 +506,8 @@ fn reach_probe(env_name: &str, bytes: &[u8], suite: &TestSuite, depth: usize) {
         ("neither", Some(-OFF), Some(OFF)),
     ];
     tch::set_num_threads(1);
-    let rows: Vec<Vec<(bool, f32, f32, f32)>> = suite
+    type Row = (bool, f32, f32, f32, f32, f32);
+    let rows: Vec<Vec<Row>> = suite
         .cases
         .par_iter()
         .map(|case| {
@@ -484,7 +520,10 @@ fn reach_probe(env_name: &str, bytes: &[u8], suite: &TestSuite, depth: usize) {
             let mut image = vec![0u8; env.resolution() * env.resolution() * 3];
             env.render(&mut image).expect("render");
             let z0 = m.encode(&image, 1).expect("start");
-            let base = elast::planner_config(env_name);
+            let mut base = elast::planner_config(env_name);
+            if discard.is_some() {
+                base.r_discard_factor = discard;
+            }
             let r_neigh = elast_plan::LatentModel::thresholds(&m).r_neigh;
             variants
                 .iter()
@@ -511,6 +550,8 @@ fn reach_probe(env_name: &str, bytes: &[u8], suite: &TestSuite, depth: usize) {
                         r.goal_distance / r_neigh,
                         r.stats.rejected_density as f32 / tried,
                         r.stats.rejected_uncertainty as f32 / tried,
+                        r.stats.discarded as f32 / tried,
+                        r.stats.nodes as f32,
                     )
                 })
                 .collect()
@@ -521,17 +562,20 @@ fn reach_probe(env_name: &str, bytes: &[u8], suite: &TestSuite, depth: usize) {
         "{} cases, one query of {depth} x n_iter iterations each (stop at the goal)",
         rows.len()
     );
-    println!("setting               reached  closest/r_neigh  rej.density  rej.uncertainty");
+    println!(
+        "setting               reached  closest/r_neigh  rej.density  rej.uncertainty  discarded  nodes"
+    );
     for (k, (name, _, _)) in variants.iter().enumerate() {
         let reached = rows.iter().filter(|r| r[k].0).count();
-        let mean = |f: &dyn Fn(&(bool, f32, f32, f32)) -> f32| -> f32 {
-            rows.iter().map(|r| f(&r[k])).sum::<f32>() / n
-        };
+        let mean =
+            |f: &dyn Fn(&Row) -> f32| -> f32 { rows.iter().map(|r| f(&r[k])).sum::<f32>() / n };
         println!(
-            "{name:<21} {reached:>7}  {:>15.2}  {:>11.3}  {:>15.3}",
+            "{name:<21} {reached:>7}  {:>15.2}  {:>11.3}  {:>15.3}  {:>9.3}  {:>5.0}",
             mean(&|x| x.1),
             mean(&|x| x.2),
-            mean(&|x| x.3)
+            mean(&|x| x.3),
+            mean(&|x| x.4),
+            mean(&|x| x.5)
         );
     }
     println!("per case (reached under each setting):");
@@ -539,4 +583,103 @@ fn reach_probe(env_name: &str, bytes: &[u8], suite: &TestSuite, depth: usize) {
         let marks: String = r.iter().map(|x| if x.0 { 'y' } else { '.' }).collect();
         println!("  case {:3}: {marks}  closest {:.2}", case.id, r[0].1);
     }
+}
+
+/// The ensemble's prediction chained along each case's witness actions,
+/// against the encoded true latents: the error (in `r_neigh`) after 1, 5,
+/// 10 and 20 steps, the one-step error from true latents, the share of the
+/// witness's true transitions that pass `tau_t` and `tau_e`, and how far the
+/// witness's last latent lies from the encoded goal.
+fn drift_probe(env_name: &str, bytes: &[u8], suite: &TestSuite) {
+    const AT: [usize; 4] = [1, 5, 10, 20];
+    tch::set_num_threads(1);
+    // Per case: chained error at AT (None past the witness), mean one-step
+    // error, passes of tau_t and tau_e, steps, end-to-goal distance.
+    type Row = ([Option<f32>; 4], f32, usize, usize, usize, f32);
+    let rows: Vec<Row> = suite
+        .cases
+        .par_iter()
+        .map(|case| {
+            let mut env = make_env(env_name, None, DEFAULT_RESOLUTION).expect("env");
+            let start = EpisodeStart::prepare(env.as_mut(), case).expect("prepare");
+            let mut m = elast::shared(bytes).expect("model");
+            use elast_control::Encoder as _;
+            use elast_plan::LatentModel as _;
+            m.set_scene(&start.scene).expect("scene");
+            let zg = m.encode(&start.goal_image, 1).expect("goal");
+            let th = m.thresholds();
+            let mut image = vec![0u8; env.resolution() * env.resolution() * 3];
+            env.render(&mut image).expect("render");
+            let mut z = m.encode(&image, 1).expect("start");
+            let mut chained = z.clone();
+            let dim = z.len();
+            let (mut next, mut unc, mut psi) = (vec![0.0f32; dim], [0.0f32], [0.0f32]);
+            let mut at = [None; 4];
+            let (mut one_step, mut pass_t, mut pass_e) = (0.0f32, 0usize, 0usize);
+            let steps = case.draft.witness.len();
+            for (t, a) in case.draft.witness.iter().enumerate() {
+                env.step(a).expect("step");
+                env.render(&mut image).expect("render");
+                let z1 = m.encode(&image, 1).expect("encode");
+                m.expand(&z, a, &mut next, &mut unc).expect("expand");
+                one_step += elast_plan::dist(&next, &z1) / th.r_neigh;
+                pass_e += usize::from(unc[0] <= th.tau_e);
+                m.log_density(&z, &z1, &mut psi).expect("density");
+                pass_t += usize::from(psi[0] >= th.tau_t);
+                let c = chained.clone();
+                m.expand(&c, a, &mut chained, &mut unc).expect("expand");
+                if let Some(k) = AT.iter().position(|&n| n == t + 1) {
+                    at[k] = Some(elast_plan::dist(&chained, &z1) / th.r_neigh);
+                }
+                z = z1;
+            }
+            let end = elast_plan::dist(&z, &zg) / th.r_neigh;
+            (
+                at,
+                one_step / steps.max(1) as f32,
+                pass_t,
+                pass_e,
+                steps,
+                end,
+            )
+        })
+        .collect();
+    let n = rows.len().max(1) as f32;
+    println!(
+        "{} cases: the ensemble chained along the witness (errors in r_neigh)",
+        rows.len()
+    );
+    for (k, t) in AT.iter().enumerate() {
+        let v: Vec<f32> = rows.iter().filter_map(|r| r.0[k]).collect();
+        let mut sorted = v.clone();
+        sorted.sort_by(f32::total_cmp);
+        println!(
+            "  after {t:2} steps: mean {:.2}, median {:.2} ({} cases)",
+            v.iter().sum::<f32>() / v.len().max(1) as f32,
+            sorted.get(sorted.len() / 2).copied().unwrap_or(f32::NAN),
+            v.len()
+        );
+    }
+    let total: usize = rows.iter().map(|r| r.4).sum();
+    println!(
+        "  one-step error from true latents: {:.2}; witness transitions passing tau_t {:.3}, tau_e {:.3}",
+        rows.iter().map(|r| r.1).sum::<f32>() / n,
+        rows.iter().map(|r| r.2).sum::<usize>() as f32 / total.max(1) as f32,
+        rows.iter().map(|r| r.3).sum::<usize>() as f32 / total.max(1) as f32,
+    );
+    let ends: Vec<f32> = rows.iter().map(|r| r.5).collect();
+    println!(
+        "  witness end to encoded goal: mean {:.2} r_neigh; within the goal radius (1 r_neigh) in {} of {}",
+        ends.iter().sum::<f32>() / n,
+        ends.iter().filter(|&&e| e <= 1.0).count(),
+        rows.len()
+    );
+}
+
+/// `--discard F`: the planner's `r_discard` as F x `r_neigh`.
+fn discard_factor(args: &[String]) -> Option<f32> {
+    args.iter()
+        .position(|a| a == "--discard")
+        .and_then(|i| args.get(i + 1))
+        .and_then(|s| s.parse().ok())
 }

@@ -176,6 +176,17 @@ pub fn ensure_cell(
         serde_json::json!({ "method": method, "seed": seed, "suite": name, "cases": suite.cases.len() }),
     )
     .input("suite", &provenance::file_id(suite_file)?);
+    // ELAST's results depend on its planner settings, which differ by env.
+    let variant = match method {
+        Method::Elast => Some(crate::method::elast::Variant::Tuned),
+        Method::ElastPaper => Some(crate::method::elast::Variant::Paper),
+        _ => None,
+    };
+    if let Some(v) = variant {
+        let planner = crate::method::elast::variant_planner(world.name(), v);
+        record.settings["planner"] = serde_json::to_value(&planner)
+            .map_err(|source| RunError::Invalid(format!("planner settings: {source}")))?;
+    }
     if let Some(m) = model.filter(|_| method.needs_model()) {
         record = record.input("model", &provenance::id_of(m)?);
     }

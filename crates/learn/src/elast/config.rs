@@ -56,6 +56,21 @@ pub struct EnsembleConfig {
     /// before the field existed still match (no retraining on resume).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub width: Option<usize>,
+    /// Steps each member's prediction is chained over in the loss: 1 is
+    /// the paper's one-step MSE; `H > 1` rolls each member out on its own
+    /// predictions along `H` recorded actions of an episode and averages
+    /// the squared error of every step, so that the tree's chained
+    /// predictions drift less. Left out of the JSON when 1.
+    #[serde(default = "one", skip_serializing_if = "is_one")]
+    pub rollout_steps: usize,
+}
+
+fn one() -> usize {
+    1
+}
+
+fn is_one(n: &usize) -> bool {
+    *n == 1
 }
 
 /// Transition density `psi` (NCE).
@@ -178,6 +193,7 @@ impl TrainConfig {
                 members: 5,
                 bootstrap: true,
                 width: None,
+                rollout_steps: 1,
             },
             density: DensityConfig {
                 stage: small_net_stage(),
@@ -271,6 +287,12 @@ impl TrainConfig {
             ("bc_policy", &self.bc_policy),
         ] {
             s.check(name)?;
+        }
+        if !(1..=64).contains(&self.ensemble.rollout_steps) {
+            return bad(format!(
+                "ensemble.rollout_steps = {} outside 1..=64",
+                self.ensemble.rollout_steps
+            ));
         }
         if self.ensemble.members < 2 {
             return bad("the ensemble needs at least 2 members for an uncertainty".into());

@@ -25,8 +25,14 @@ pub const PAPER: [(f64, f64); 6] = [
     (0.93, 0.01),
 ];
 
-/// `r_discard / r_neigh` of the runner's ELAST (the paper's is 0.25).
+/// `r_discard / r_neigh` of the runner's ELAST on the block worlds (the
+/// paper's is 0.25).
 pub const ELAST_DISCARD_FACTOR: f32 = 0.75;
+
+/// `r_discard / r_neigh` on planar-robot: the paper's 0.25. With 0.75 the
+/// arm's tree saturates at a few hundred nodes (0.89 of its samples
+/// discarded) short of the goal (README, "Design choices").
+pub const ELAST_ARM_DISCARD_FACTOR: f32 = 0.25;
 
 /// While ELAST-MPC follows no exact plan, a query may grow its tree up to
 /// this many times `n_iter` iterations, stopping at the first node in the
@@ -38,16 +44,20 @@ pub const ELAST_UNSOLVED_ITERATIONS_FACTOR: usize = 4;
 /// `r_neigh` instead of Table 4's 0.25: on the learned block-s latents the
 /// paper's value fills the lanes with nodes that differ only off the data
 /// manifold, and the tree rarely reaches a goal past a wall (README,
-/// "Design choices", has the measurements).
+/// "Design choices", has the measurements). planar-robot keeps the paper's
+/// 0.25 ([`ELAST_ARM_DISCARD_FACTOR`]).
 pub fn planner_config(env: &str) -> PlannerConfig {
     use elast_sim::EnvKind::{BlockParam, Cable, PlanarRobot};
-    let short = matches!(
-        elast_sim::EnvKind::from_name(env),
-        Some(BlockParam | PlanarRobot | Cable)
-    );
+    let kind = elast_sim::EnvKind::from_name(env);
+    let short = matches!(kind, Some(BlockParam | PlanarRobot | Cable));
+    let discard = if kind == Some(PlanarRobot) {
+        ELAST_ARM_DISCARD_FACTOR
+    } else {
+        ELAST_DISCARD_FACTOR
+    };
     PlannerConfig {
         n_iter: if short { 2500 } else { 5000 },
-        r_discard_factor: Some(ELAST_DISCARD_FACTOR),
+        r_discard_factor: Some(discard),
         ..PlannerConfig::default()
     }
 }
@@ -142,10 +152,7 @@ pub fn agent(m: Shared, env: &str) -> ElastAgent<Shared, Shared, Shared> {
 
 /// An ELAST-MPC agent with the given settings.
 pub fn agent_with(m: Shared, env: &str, variant: Variant) -> ElastAgent<Shared, Shared, Shared> {
-    let mut cfg = planner_config(env);
-    if variant == Variant::Paper {
-        cfg.r_discard_factor = None;
-    }
+    let cfg = variant_planner(env, variant);
     let mut agent = ElastAgent::new(m.clone(), m.clone(), m, cfg.clone());
     match variant {
         Variant::Tuned => {
@@ -157,4 +164,14 @@ pub fn agent_with(m: Shared, env: &str, variant: Variant) -> ElastAgent<Shared, 
         }
     }
     agent
+}
+
+/// The planner settings of a variant's agent on `env` (recorded with each
+/// evaluated cell, so that a change of them re-evaluates it).
+pub fn variant_planner(env: &str, variant: Variant) -> PlannerConfig {
+    let mut cfg = planner_config(env);
+    if variant == Variant::Paper {
+        cfg.r_discard_factor = None;
+    }
+    cfg
 }

@@ -12,7 +12,7 @@ use crate::common::seed::{ElastStream, stream, torch_seed};
 use crate::common::stage::{Restore, Stage, StageReport, run_stage, train_batches};
 use crate::elast::config::TrainConfig;
 use crate::elast::latents::Latents;
-use crate::error::Result;
+use crate::error::{LearnError, Result};
 use crate::progress::Progress;
 
 pub(super) fn train_ensemble(
@@ -50,8 +50,14 @@ pub(super) fn train_ensemble(
         &in_std,
         Some((&out_mean, &out_std.clamp_min(1e-6))),
     );
-    let n = lat.train.len();
-    // Member m trains on its own bootstrap resample (indices into x_tr).
+    let h = ec.rollout_steps;
+    // The transitions a member's rollout may start from: every training one
+    // for the one-step loss, else those with `h` more steps in the episode.
+    let starts = rollout_starts(lat, &lat.train, h)?;
+    let val_starts = rollout_starts(lat, &lat.val, h).ok();
+    let n = starts.len();
+    // Member m trains on its own bootstrap resample (positions in `starts`,
+    // which for one step are the rows of x_tr).
     let mut member_idx: Vec<Vec<usize>> = (0..k)
         .map(|_| {
             if ec.bootstrap {
@@ -74,6 +80,12 @@ pub(super) fn train_ensemble(
                     .iter()
                     .flat_map(|m| m[s * b..(s + 1) * b].iter().copied())
                     .collect();
+                if h > 1 {
+                    let abs: Vec<usize> = idx.iter().map(|&i| starts[i]).collect();
+                    let loss = rollout_sq_error(&net, lat, &abs, k, h) * k as f64;
+                    let l = scalar(&loss) / k as f64;
+                    return Ok((loss, vec![("loss", l)]));
+                }
                 let it = data::index_tensor(&idx);
                 let x = x_tr.index_select(0, &it).view([k as i64, b as i64, -1]);
                 let y = y_tr.index_select(0, &it).view([k as i64, b as i64, -1]);
@@ -98,13 +110,65 @@ pub(super) fn train_ensemble(
                 .sum_dim_intlist(-1, false, Kind::Float)
                 .mean(Kind::Float);
             let unc = out.var_dim(0, false, false).mean(Kind::Float);
-            Ok(metrics(&[
+            let mut m = vec![
                 ("loss", scalar(&member)),
                 ("mean_mse", scalar(&ens)),
                 ("uncertainty", scalar(&unc)),
-            ]))
+            ];
+            // With a rollout loss, the kept epoch is the one whose members
+            // roll out best on the validation episodes (the one-step MSE
+            // stays beside it).
+            if let (true, Some(vs)) = (h > 1, val_starts.as_ref()) {
+                let all: Vec<usize> = (0..k).flat_map(|_| vs.iter().copied()).collect();
+                let roll = tch::no_grad(|| rollout_sq_error(&net, lat, &all, k, h));
+                m[0] = ("loss", scalar(&roll));
+                m.push(("one_step_loss", scalar(&member)));
+            }
+            Ok(metrics(&m))
         },
     )?;
     net.fold();
     Ok((net, report))
+}
+
+/// The transitions of `idx` a rollout of `h` steps can start from: those
+/// whose episode records `h` more actions (all of them for one step).
+fn rollout_starts(lat: &Latents, idx: &[usize], h: usize) -> Result<Vec<usize>> {
+    let starts: Vec<usize> = idx
+        .iter()
+        .copied()
+        .filter(|&t| t + h <= lat.last[t])
+        .collect();
+    if starts.is_empty() {
+        return Err(LearnError::Data(format!(
+            "ensemble.rollout_steps = {h}: no episode has {h} transitions after a start; \
+             lower it below the episode length"
+        )));
+    }
+    Ok(starts)
+}
+
+/// Each member rolled out on its own predictions from the latents of its
+/// rows of `idx` (`k` member-major blocks of start transitions) along the
+/// `h` recorded actions: the mean over members, rows and steps of the
+/// squared latent error.
+fn rollout_sq_error(net: &MlpNet, lat: &Latents, idx: &[usize], k: usize, h: usize) -> Tensor {
+    let rows = (idx.len() / k) as i64;
+    // Explicit widths: a context-free env's `c` has none, and -1 cannot be
+    // inferred for an empty tensor.
+    let shape = |t: &Tensor| [k as i64, rows, t.size()[1]];
+    let shifted = |s: usize| -> Vec<usize> { idx.iter().map(|t| t + s).collect() };
+    let c = lat.rows(&lat.c, idx).view(shape(&lat.c));
+    let mut z = lat.rows(&lat.z, idx).view(shape(&lat.z));
+    let mut total = Tensor::zeros([], (Kind::Float, Device::Cpu));
+    for s in 0..h {
+        let a = lat.rows(&lat.a, &shifted(s)).view(shape(&lat.a));
+        z = &z + net.forward(&Tensor::cat(&[&z, &a, &c], -1));
+        let target = lat.rows(&lat.z, &shifted(s + 1)).view(shape(&lat.z));
+        total += (&z - target)
+            .square()
+            .sum_dim_intlist(-1, false, Kind::Float)
+            .mean(Kind::Float);
+    }
+    total / h as f64
 }
