@@ -511,15 +511,7 @@ fn reach_probe(
         .cases
         .par_iter()
         .map(|case| {
-            let mut env = make_env(env_name, None, DEFAULT_RESOLUTION).expect("env");
-            let start = EpisodeStart::prepare(env.as_mut(), case).expect("prepare");
-            let mut m = elast::shared(bytes).expect("model");
-            use elast_control::Encoder as _;
-            m.set_scene(&start.scene).expect("scene");
-            let zg = m.encode(&start.goal_image, 1).expect("goal");
-            let mut image = vec![0u8; env.resolution() * env.resolution() * 3];
-            env.render(&mut image).expect("render");
-            let z0 = m.encode(&image, 1).expect("start");
+            let (_, mut m, z0, zg) = encoded_case(env_name, bytes, case);
             let mut base = elast::planner_config(env_name);
             if discard.is_some() {
                 base.r_discard_factor = discard;
@@ -600,17 +592,11 @@ fn drift_probe(env_name: &str, bytes: &[u8], suite: &TestSuite) {
         .cases
         .par_iter()
         .map(|case| {
-            let mut env = make_env(env_name, None, DEFAULT_RESOLUTION).expect("env");
-            let start = EpisodeStart::prepare(env.as_mut(), case).expect("prepare");
-            let mut m = elast::shared(bytes).expect("model");
             use elast_control::Encoder as _;
             use elast_plan::LatentModel as _;
-            m.set_scene(&start.scene).expect("scene");
-            let zg = m.encode(&start.goal_image, 1).expect("goal");
+            let (mut env, mut m, mut z, zg) = encoded_case(env_name, bytes, case);
             let th = m.thresholds();
             let mut image = vec![0u8; env.resolution() * env.resolution() * 3];
-            env.render(&mut image).expect("render");
-            let mut z = m.encode(&image, 1).expect("start");
             let mut chained = z.clone();
             let dim = z.len();
             let (mut next, mut unc, mut psi) = (vec![0.0f32; dim], [0.0f32], [0.0f32]);
@@ -682,4 +668,23 @@ fn discard_factor(args: &[String]) -> Option<f32> {
         .position(|a| a == "--discard")
         .and_then(|i| args.get(i + 1))
         .and_then(|s| s.parse().ok())
+}
+
+/// A case's env (at its start state, in its context) and the model with
+/// the case's scene set, with the encoded start and goal.
+fn encoded_case(
+    env_name: &str,
+    bytes: &[u8],
+    case: &TestCase,
+) -> (Box<dyn Env>, elast::Shared, Vec<f32>, Vec<f32>) {
+    use elast_control::Encoder as _;
+    let mut env = make_env(env_name, None, DEFAULT_RESOLUTION).expect("env");
+    let start = EpisodeStart::prepare(env.as_mut(), case).expect("prepare");
+    let mut m = elast::shared(bytes).expect("model");
+    m.set_scene(&start.scene).expect("scene");
+    let zg = m.encode(&start.goal_image, 1).expect("goal");
+    let mut image = vec![0u8; env.resolution() * env.resolution() * 3];
+    env.render(&mut image).expect("render");
+    let z0 = m.encode(&image, 1).expect("start");
+    (env, m, z0, zg)
 }

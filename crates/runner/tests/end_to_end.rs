@@ -119,12 +119,14 @@ fn quick_grid_produces_records_table_and_resumes() {
     assert!(health.held_out.transitions > 0 && health.training.transitions > 0);
     // On block-s even a quick model tells real successors from shuffled ones.
     assert!(health.training.density_auc_shuffled > 0.8, "{health:?}");
-    // Random walks in the S corridor run into its walls now and then: the
-    // replayed blocked steps are some, not most, of the transitions, enough
-    // to score the ensemble on them; block-s has no context to probe.
+    // The paper's random walk keeps its direction for several steps, so in
+    // the S corridor's narrow lanes it slides along a wall much of the time
+    // (0.63 of the training transitions of this quick run): the replayed
+    // blocked steps are many but not all, and the rest are free; enough of
+    // both to score the ensemble on them. block-s has no context to probe.
     for m in [&health.training, &health.held_out] {
         let share = m.blocked_share.expect("measured");
-        assert!(share > 0.01 && share < 0.5, "{m:?}");
+        assert!(share > 0.05 && share < 0.95, "{m:?}");
         assert!(m.ensemble_mse_blocked.is_some() && m.mean_sq_step_blocked.is_some());
     }
     assert!(health.context_probe.is_none());
