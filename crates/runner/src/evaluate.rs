@@ -177,12 +177,7 @@ pub fn ensure_cell(
     )
     .input("suite", &provenance::file_id(suite_file)?);
     // ELAST's results depend on its planner settings, which differ by env.
-    let variant = match method {
-        Method::Elast => Some(crate::method::elast::Variant::Tuned),
-        Method::ElastPaper => Some(crate::method::elast::Variant::Paper),
-        _ => None,
-    };
-    if let Some(v) = variant {
+    if let Some(v) = method.elast_variant() {
         let planner = crate::method::elast::variant_planner(world.name(), v);
         record.settings["planner"] = serde_json::to_value(&planner)
             .map_err(|source| RunError::Invalid(format!("planner settings: {source}")))?;

@@ -53,6 +53,15 @@ impl Method {
         }
     }
 
+    /// Which ELAST-MPC variant the method is, if it is one.
+    pub fn elast_variant(self) -> Option<elast::Variant> {
+        match self {
+            Method::Elast => Some(elast::Variant::Tuned),
+            Method::ElastPaper => Some(elast::Variant::Paper),
+            _ => None,
+        }
+    }
+
     /// The method's agent in `world` (only the oracle looks at the world
     /// itself; ELAST takes its env's settings by name).
     /// `model` is its checkpoint's bytes (each worker thread decodes its own
@@ -61,11 +70,10 @@ impl Method {
         let env = world.name();
         let bytes = || model.ok_or(RunError::MissingModel { method: self });
         Ok(match self {
-            Method::Elast => Box::new(elast::agent(elast::shared(bytes()?)?, env)),
-            Method::ElastPaper => Box::new(elast::agent_with(
+            Method::Elast | Method::ElastPaper => Box::new(elast::agent_with(
                 elast::shared(bytes()?)?,
                 env,
-                elast::Variant::Paper,
+                self.elast_variant().unwrap_or(elast::Variant::Tuned),
             )),
             Method::CpcCem => cpc_cem::agent(bytes()?)?,
             Method::CpcBc => cpc_bc::agent(bytes()?)?,
