@@ -113,3 +113,78 @@ fn context_pipeline_learns_the_scene() {
     assert!(back.set_context(&[0.0; 3]).is_err());
     std::fs::remove_file(&path).ok();
 }
+
+/// The per-context offset of the latents, against their spread within a
+/// context: mean over contexts of `|mean_c z|^2`, divided by the mean
+/// within-context variance (summed over dimensions).
+fn context_offset_ratio(model: &mut LearnedModel, ds: &elast_sim::dataset::Dataset) -> f64 {
+    let dc = model.meta().context_dim;
+    let px = ds.meta.image_size * ds.meta.image_size * 3;
+    let codes = model.context_codes().to_vec();
+    let (mut offset, mut spread, mut n) = (0.0, 0.0, 0.0);
+    for (c, code) in codes.chunks(dc).enumerate() {
+        let frames: Vec<u8> = (0..ds.context_id.len())
+            .filter(|&t| ds.context_id[t] == c as i64)
+            .flat_map(|t| ds.frames[t * px..(t + 1) * px].iter().copied())
+            .collect();
+        model.set_context(code).expect("context");
+        let z = model.encode(&frames).expect("encode");
+        let d = model.meta().latent_dim;
+        let rows = z.len() / d;
+        let mean: Vec<f64> = (0..d)
+            .map(|j| (0..rows).map(|r| f64::from(z[r * d + j])).sum::<f64>() / rows as f64)
+            .collect();
+        offset += mean.iter().map(|m| m * m).sum::<f64>();
+        spread += (0..rows)
+            .map(|r| {
+                (0..d)
+                    .map(|j| (f64::from(z[r * d + j]) - mean[j]).powi(2))
+                    .sum::<f64>()
+            })
+            .sum::<f64>()
+            / rows as f64;
+        n += 1.0;
+    }
+    (offset / n) / (spread / n)
+}
+
+#[test]
+fn centring_pulls_every_contexts_latents_to_the_origin() {
+    elast_learn::tune_malloc();
+    let ds = collect(
+        &CollectSpec {
+            world: &elast_sim::World::builtin("block-param").unwrap(),
+            resolution: 64,
+            size: CollectSize {
+                contexts: 6,
+                episodes_per_context: 4,
+                episode_len: 20,
+            },
+            seed: 5,
+        },
+        &|_| {},
+    )
+    .expect("collect");
+    let mut ratios = Vec::new();
+    for weight in [0.0, 1.0] {
+        let mut cfg = TrainConfig::quick();
+        cfg.encoder.stage.max_epochs = 4;
+        cfg.encoder.stage.batch_size = 32;
+        cfg.encoder.centre_weight = weight;
+        cfg.ensemble.stage.max_epochs = 1;
+        cfg.density.stage.max_epochs = 1;
+        cfg.policy.stage.max_epochs = 1;
+        cfg.bc_policy.max_epochs = 1;
+        cfg.context.extra_scenes = 100;
+        cfg.context.stage.max_epochs = 5;
+        let mut model = elast_learn::train(&ds, &cfg, Progress::Lines)
+            .expect("train")
+            .model;
+        ratios.push(context_offset_ratio(&mut model, &ds));
+    }
+    eprintln!(
+        "context offset / within-context variance: {:.3} without centring, {:.3} with",
+        ratios[0], ratios[1]
+    );
+    assert!(ratios[1] < 0.5 * ratios[0], "{ratios:?}");
+}

@@ -40,9 +40,15 @@ pub struct Args {
     precision: Option<Precision>,
     /// Draw InfoNCE batches from all contexts, as the paper does, instead of
     /// each batch from one context (the default, on context envs; README,
-    /// "Design choices").
+    /// "Design choices"); `--centre-weight`, which needs one-context
+    /// batches, is then off too.
     #[arg(long)]
     paper_batches: bool,
+    /// Weight of the encoder's centring penalty (the squared norm of each
+    /// one-context InfoNCE batch's context offset; default 0, the paper's
+    /// loss; context envs only).
+    #[arg(long, value_name = "W")]
+    centre_weight: Option<f64>,
     /// libtorch threads (default: the cores).
     #[arg(long)]
     threads: Option<usize>,
@@ -83,6 +89,9 @@ pub fn run(a: &Args) -> Result<()> {
     }
     if a.paper_batches {
         cfg.encoder.context_batches = false;
+    }
+    if let Some(w) = a.centre_weight {
+        cfg.encoder.centre_weight = w;
     }
     if a.threads.is_some() {
         cfg.threads = a.threads;

@@ -40,6 +40,22 @@ pub struct EncoderConfig {
     /// `false`, which is how they were trained.
     #[serde(default)]
     pub context_batches: bool,
+    /// Weight of a centring penalty on each one-context InfoNCE batch: the
+    /// squared norm of the context's mean latent (estimated without the
+    /// batch's sampling noise), which pulls every context's latents to the
+    /// origin, so that no context can offset the whole latent space.
+    /// InfoNCE and the critic only see differences within a batch, so with
+    /// one-context batches nothing else stops the encoder from writing the
+    /// scene into `z`. Applies only with `context_batches` on a context env;
+    /// 0 (the default) is the paper's loss (README, "Design choices", has
+    /// what it did). Left out of the JSON when 0, so configs written before
+    /// it read as 0.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub centre_weight: f64,
+}
+
+fn is_zero(w: &f64) -> bool {
+    *w == 0.0
 }
 
 /// Dynamics ensemble `H_f`.
@@ -185,6 +201,9 @@ impl TrainConfig {
                 mse_weight: 1.0,
                 precision: Precision::Fp32,
                 context_batches: true,
+                // Off, the paper's loss: the plain penalty lowered ELAST on
+                // planar-robot (README, "Design choices").
+                centre_weight: 0.0,
             },
             // Still improving at 100 epochs on block-s (validation MSE
             // 0.075 -> 0.065 by 400); an epoch costs about 0.1 s.
@@ -294,6 +313,12 @@ impl TrainConfig {
                 self.ensemble.rollout_steps
             ));
         }
+        let w = self.encoder.centre_weight;
+        if !(w.is_finite() && w >= 0.0) {
+            return bad(format!(
+                "encoder.centre_weight = {w}: must be finite and >= 0"
+            ));
+        }
         if self.ensemble.members < 2 {
             return bad("the ensemble needs at least 2 members for an uncertainty".into());
         }
@@ -359,6 +384,34 @@ mod tests {
         assert_eq!(v["ensemble"]["width"], 128);
         let back: TrainConfig = serde_json::from_value(v).expect("parse");
         assert_eq!(back.ensemble.width, Some(128));
+    }
+
+    #[test]
+    fn centre_weight_is_checked_and_configs_without_it_read_as_the_papers_loss() {
+        let mut c = TrainConfig::full();
+        assert_eq!(c.encoder.centre_weight, 0.0);
+        for bad in [-1.0, f64::NAN, f64::INFINITY] {
+            c.encoder.centre_weight = bad;
+            let err = c.validate().unwrap_err().to_string();
+            assert!(err.contains("encoder.centre_weight"), "{err}");
+        }
+        // A config written before the field existed trained without it.
+        let mut v = serde_json::to_value(TrainConfig::full()).expect("json");
+        v["encoder"]
+            .as_object_mut()
+            .expect("object")
+            .remove("centre_weight");
+        let back: TrainConfig = serde_json::from_value(v).expect("parse");
+        assert_eq!(back.encoder.centre_weight, 0.0);
+        // 0 is left out of the JSON, so those configs' records still match.
+        let mut c = TrainConfig::full();
+        c.encoder.centre_weight = 0.0;
+        let v = serde_json::to_value(&c).expect("json");
+        assert!(
+            v["encoder"].get("centre_weight").is_none(),
+            "{}",
+            v["encoder"]
+        );
     }
 
     #[test]

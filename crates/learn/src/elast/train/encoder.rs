@@ -44,12 +44,16 @@ struct EncoderData<'a> {
     frame_c: Option<Tensor>,
     precision: Precision,
     mse_weight: f64,
+    centre_weight: f64,
 }
 
 impl EncoderData<'_> {
     /// Loss of one batch of transitions, with its metrics (loss, InfoNCE,
-    /// MSE, top-1).
-    fn batch(&self, enc: &Encoder, hf: &MlpNet, idx: &[usize]) -> Result<BatchOut> {
+    /// MSE, top-1, and the centring penalty where `centre` asks for it).
+    /// Validation passes `centre = false`: its batches mix contexts, so
+    /// their mean latent is no context's offset, and the kept epoch is
+    /// chosen on Eq. 1 alone.
+    fn batch(&self, enc: &Encoder, hf: &MlpNet, idx: &[usize], centre: bool) -> Result<BatchOut> {
         let b = idx.len() as i64;
         let mut all = idx.to_vec();
         all.extend(idx.iter().map(|t| t + 1));
@@ -75,13 +79,29 @@ impl EncoderData<'_> {
             .square()
             .sum_dim_intlist(-1, false, Kind::Float)
             .mean(Kind::Float);
-        let loss = &nce + &mse * self.mse_weight;
-        let metrics = vec![
-            ("loss", scalar(&loss)),
+        let mut loss = &nce + &mse * self.mse_weight;
+        let mut metrics = vec![
             ("infonce", scalar(&nce)),
             ("mse", scalar(&mse)),
             ("top1", scalar(&top1)),
         ];
+        if centre && self.centre_weight > 0.0 {
+            // The squared norm of the context's mean latent, estimated
+            // without bias from the batch's first frames: `|mean|^2` minus
+            // the sampling noise `tr(cov) / b` it carries, so that the
+            // penalty does not also shrink the spread. Either way it bends
+            // the arm's embedding on planar-robot (README, "Design
+            // choices"), which is why it is off by default.
+            let mean = z0.mean_dim(0, false, Kind::Float);
+            let noise = z0
+                .var_dim(0, true, false)
+                .sum(Kind::Float)
+                .divide_scalar(b as f64);
+            let centre = mean.square().sum(Kind::Float) - noise;
+            metrics.push(("centre", scalar(&centre)));
+            loss += centre * self.centre_weight;
+        }
+        metrics.insert(0, ("loss", scalar(&loss)));
         Ok((loss, metrics))
     }
 }
@@ -131,6 +151,14 @@ pub(super) fn train_encoder(
         frame_c: frame_c.map(Tensor::shallow_clone),
         precision: ec.precision,
         mse_weight: ec.mse_weight,
+        // The penalty is a context's offset only when a batch is one
+        // context; on mixed batches (no context, or the paper's batches)
+        // it stays off.
+        centre_weight: if ec.context_batches && ds.meta.context_dim > 0 {
+            ec.centre_weight
+        } else {
+            0.0
+        },
     };
     let mut rng = stream(cfg.seed, ElastStream::Encoder);
     let mut order = split.train.clone();
@@ -157,7 +185,7 @@ pub(super) fn train_encoder(
             };
             let mut m = train_batches(opt, bar, epoch_batches, |b| {
                 pairs += b.len();
-                ed.batch(&enc, &hf, b)
+                ed.batch(&enc, &hf, b, true)
             })?;
             m.insert(
                 "pairs_per_s".into(),
@@ -168,7 +196,7 @@ pub(super) fn train_encoder(
         |epoch| {
             let mut mean = Mean::default();
             for b in batches(&val_order, val_batch) {
-                mean.add(&ed.batch(&enc, &hf, b)?.1);
+                mean.add(&ed.batch(&enc, &hf, b, false)?.1);
             }
             let m = mean.finish();
             let (nce, top1) = (m["infonce"], m["top1"]);
