@@ -8,23 +8,28 @@ use elast_sim::make_env;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
-#[test]
-fn context_pipeline_learns_the_scene() {
-    elast_learn::tune_malloc();
-    let ds = collect(
+/// A small block-param dataset: `contexts` contexts of 4 episodes of 20 steps.
+fn block_param_data(contexts: usize, seed: u64) -> elast_sim::dataset::Dataset {
+    collect(
         &CollectSpec {
             world: &elast_sim::World::builtin("block-param").unwrap(),
             resolution: 64,
             size: CollectSize {
-                contexts: 10,
+                contexts,
                 episodes_per_context: 4,
                 episode_len: 20,
             },
-            seed: 2,
+            seed,
         },
         &|_| {},
     )
-    .expect("collect");
+    .expect("collect")
+}
+
+#[test]
+fn context_pipeline_learns_the_scene() {
+    elast_learn::tune_malloc();
+    let ds = block_param_data(10, 2);
     let mut cfg = TrainConfig::quick();
     // The encoder's learning is tested on block-s; here it only has to run.
     cfg.encoder.stage.max_epochs = 2;
@@ -151,20 +156,7 @@ fn context_offset_ratio(model: &mut LearnedModel, ds: &elast_sim::dataset::Datas
 #[test]
 fn centring_pulls_every_contexts_latents_to_the_origin() {
     elast_learn::tune_malloc();
-    let ds = collect(
-        &CollectSpec {
-            world: &elast_sim::World::builtin("block-param").unwrap(),
-            resolution: 64,
-            size: CollectSize {
-                contexts: 6,
-                episodes_per_context: 4,
-                episode_len: 20,
-            },
-            seed: 5,
-        },
-        &|_| {},
-    )
-    .expect("collect");
+    let ds = block_param_data(6, 5);
     let mut ratios = Vec::new();
     for weight in [0.0, 1.0] {
         let mut cfg = TrainConfig::quick();
@@ -186,5 +178,6 @@ fn centring_pulls_every_contexts_latents_to_the_origin() {
         "context offset / within-context variance: {:.3} without centring, {:.3} with",
         ratios[0], ratios[1]
     );
+    // Measured: 7.9 without, 0.075 with (this VM, AMD EPYC).
     assert!(ratios[1] < 0.5 * ratios[0], "{ratios:?}");
 }
