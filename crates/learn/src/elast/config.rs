@@ -403,15 +403,20 @@ mod tests {
             .remove("centre_weight");
         let back: TrainConfig = serde_json::from_value(v).expect("parse");
         assert_eq!(back.encoder.centre_weight, 0.0);
-        // 0 is left out of the JSON, so those configs' records still match.
-        let mut c = TrainConfig::full();
-        c.encoder.centre_weight = 0.0;
-        let v = serde_json::to_value(&c).expect("json");
+        // 0 is left out of the JSON, so those configs' records still match;
+        // a set weight is written and read back.
+        let v = serde_json::to_value(TrainConfig::full()).expect("json");
         assert!(
             v["encoder"].get("centre_weight").is_none(),
             "{}",
             v["encoder"]
         );
+        let mut c = TrainConfig::full();
+        c.encoder.centre_weight = 1.0;
+        let v = serde_json::to_value(&c).expect("json");
+        assert_eq!(v["encoder"]["centre_weight"], 1.0);
+        let back: TrainConfig = serde_json::from_value(v).expect("parse");
+        assert_eq!(back.encoder.centre_weight, 1.0);
     }
 
     #[test]
