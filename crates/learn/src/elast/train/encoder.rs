@@ -145,6 +145,9 @@ pub(super) fn train_encoder(
         let c = frame_c.map(|fc| fc.index_select(0, &data::index_tensor(&probe)));
         enc.spread_latents(&x, c.as_ref());
     }
+    // Every InfoNCE batch from one context (context envs with
+    // `context_batches`).
+    let one_context = ec.context_batches && ds.meta.context_dim > 0;
     let ed = EncoderData {
         ds,
         actions: actions.shallow_clone(),
@@ -154,17 +157,13 @@ pub(super) fn train_encoder(
         // The penalty is a context's offset only when a batch is one
         // context; on mixed batches (no context, or the paper's batches)
         // it stays off.
-        centre_weight: if ec.context_batches && ds.meta.context_dim > 0 {
-            ec.centre_weight
-        } else {
-            0.0
-        },
+        centre_weight: if one_context { ec.centre_weight } else { 0.0 },
     };
     let mut rng = stream(cfg.seed, ElastStream::Encoder);
     let mut order = split.train.clone();
     let mut val_order = split.val.clone();
     val_order.shuffle(&mut stream(cfg.seed, ElastStream::EncoderVal));
-    if ec.context_batches && ds.meta.context_dim > 0 {
+    if one_context {
         check_context_sizes(&ds.context_id, &order, st.batch_size)?;
     }
     let steps = batches(&order, st.batch_size).len();
@@ -177,7 +176,7 @@ pub(super) fn train_encoder(
             let t = Instant::now();
             let mut pairs = 0usize;
             let grouped;
-            let epoch_batches = if ec.context_batches && ds.meta.context_dim > 0 {
+            let epoch_batches = if one_context {
                 grouped = context_batches(&ds.context_id, order, st.batch_size, rng);
                 grouped.iter().map(Vec::as_slice).collect()
             } else {
