@@ -38,17 +38,22 @@ pub struct Args {
     /// Encoder convolutions: fp32 or bf16.
     #[arg(long)]
     precision: Option<Precision>,
-    /// Draw InfoNCE batches from all contexts, as the paper does, instead of
-    /// each batch from one context (the default, on context envs; README,
-    /// "Design choices"); `--centre-weight`, which needs one-context
-    /// batches, is then off too.
-    #[arg(long)]
+    /// Draw InfoNCE batches from all the data, as the paper does, instead of
+    /// each batch from one context (the default, on context envs) or from
+    /// episode chunks (`--episode-chunk`; README, "Design choices");
+    /// `--centre-weight`, which needs one-context batches, is then off too.
+    #[arg(long, conflicts_with = "episode_chunk")]
     paper_batches: bool,
     /// Weight of the encoder's centring penalty (the squared norm of each
     /// one-context InfoNCE batch's context offset; default 0, the paper's
     /// loss; context envs only).
     #[arg(long, value_name = "W")]
     centre_weight: Option<f64>,
+    /// Build each InfoNCE batch from chunks of N transitions of one episode
+    /// each, so that some negatives are frames of the positive's own
+    /// trajectory (envs without contexts; default 0, the paper's batches).
+    #[arg(long, value_name = "N")]
+    episode_chunk: Option<usize>,
     /// libtorch threads (default: the cores).
     #[arg(long)]
     threads: Option<usize>,
@@ -89,9 +94,13 @@ pub fn run(a: &Args) -> Result<()> {
     }
     if a.paper_batches {
         cfg.encoder.context_batches = false;
+        cfg.encoder.episode_chunk = 0;
     }
     if let Some(w) = a.centre_weight {
         cfg.encoder.centre_weight = w;
+    }
+    if let Some(n) = a.episode_chunk {
+        cfg.encoder.episode_chunk = n;
     }
     if a.threads.is_some() {
         cfg.threads = a.threads;

@@ -52,6 +52,21 @@ pub struct EncoderConfig {
     /// it read as 0.
     #[serde(default, skip_serializing_if = "is_zero")]
     pub centre_weight: f64,
+    /// Build each InfoNCE batch from chunks of this many transitions of one
+    /// episode each (`batch_size / episode_chunk` episodes a batch), so that
+    /// some negatives are the same trajectory's other frames, a few steps
+    /// from the positive: the encoder must then tell one step from the
+    /// next, not only one region of the state space from another. For envs
+    /// without contexts (on context envs one-context batches already hold
+    /// hard negatives; asking for both is refused). 0 (the default) is the
+    /// paper's batches, drawn from all the data; left out of the JSON when
+    /// 0, so configs written before it read as 0.
+    #[serde(default, skip_serializing_if = "is_zero_usize")]
+    pub episode_chunk: usize,
+}
+
+fn is_zero_usize(n: &usize) -> bool {
+    *n == 0
 }
 
 fn is_zero(w: &f64) -> bool {
@@ -204,6 +219,7 @@ impl TrainConfig {
                 // Off, the paper's loss: the plain penalty lowered ELAST on
                 // planar-robot (README, "Design choices").
                 centre_weight: 0.0,
+                episode_chunk: 0,
             },
             // Still improving at 100 epochs on block-s (validation MSE
             // 0.075 -> 0.065 by 400); an epoch costs about 0.1 s.
@@ -319,6 +335,12 @@ impl TrainConfig {
                 "encoder.centre_weight = {w}: must be finite and >= 0"
             ));
         }
+        let (chunk, b) = (self.encoder.episode_chunk, self.encoder.stage.batch_size);
+        if chunk > 0 && (b % chunk != 0 || chunk > b) {
+            return bad(format!(
+                "encoder.episode_chunk = {chunk} must divide encoder.stage.batch_size = {b}"
+            ));
+        }
         if self.ensemble.members < 2 {
             return bad("the ensemble needs at least 2 members for an uncertainty".into());
         }
@@ -417,6 +439,29 @@ mod tests {
         assert_eq!(v["encoder"]["centre_weight"], 1.0);
         let back: TrainConfig = serde_json::from_value(v).expect("parse");
         assert_eq!(back.encoder.centre_weight, 1.0);
+    }
+
+    #[test]
+    fn episode_chunk_must_divide_the_batch_and_is_left_out_when_off() {
+        let mut c = TrainConfig::full();
+        assert_eq!(c.encoder.episode_chunk, 0);
+        let v = serde_json::to_value(&c).expect("json");
+        assert!(
+            v["encoder"].get("episode_chunk").is_none(),
+            "{}",
+            v["encoder"]
+        );
+        for bad in [3, 256] {
+            c.encoder.episode_chunk = bad;
+            let err = c.validate().unwrap_err().to_string();
+            assert!(err.contains("encoder.episode_chunk"), "{err}");
+        }
+        c.encoder.episode_chunk = 8;
+        c.validate().expect("8 divides 128");
+        let v = serde_json::to_value(&c).expect("json");
+        assert_eq!(v["encoder"]["episode_chunk"], 8);
+        let back: TrainConfig = serde_json::from_value(v).expect("parse");
+        assert_eq!(back.encoder.episode_chunk, 8);
     }
 
     #[test]

@@ -678,3 +678,39 @@ fn short_route_sweep() {
         }
     }
 }
+
+/// The cable's dynamics have no preferred side: mirroring a state and the
+/// actions in x (or in y) mirrors the run. A learned model that solves one
+/// side's test cases and not the other's has learned the asymmetry itself.
+#[test]
+fn mirrored_runs_stay_mirrored() {
+    let mirror = |n: &Nodes, m: [f32; 2]| -> Nodes {
+        let mut out = *n;
+        for p in out.iter_mut() {
+            *p = [m[0] * p[0], m[1] * p[1]];
+        }
+        out
+    };
+    let mut worst = 0.0f32;
+    for (seed, m) in [(3u64, [-1.0f32, 1.0]), (4, [1.0, -1.0]), (5, [-1.0, -1.0])] {
+        let (mut a, mut rng) = seeded(seed);
+        let mut b = env();
+        b.nodes = mirror(&a.nodes, m);
+        let mut act = random_action(&mut rng);
+        for _ in 0..40 {
+            a.step_clipped(act);
+            b.step_clipped([m[0] * act[0], m[1] * act[1]]);
+            let want = mirror(&a.nodes, m);
+            let d = want
+                .iter()
+                .zip(&b.nodes)
+                .map(|(p, q)| norm(sub(*p, *q)))
+                .fold(0.0f32, f32::max);
+            worst = worst.max(d);
+            act = walk_action(&mut rng, act);
+        }
+    }
+    // A node is a segment length (0.0625) long; a thousandth of it is
+    // round-off, a visible asymmetry is far more.
+    assert!(worst < 1e-3, "mirrored runs drift apart by {worst}");
+}

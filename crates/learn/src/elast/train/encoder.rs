@@ -163,8 +163,23 @@ pub(super) fn train_encoder(
     let mut order = split.train.clone();
     let mut val_order = split.val.clone();
     val_order.shuffle(&mut stream(cfg.seed, ElastStream::EncoderVal));
-    if one_context {
-        check_context_sizes(&ds.context_id, &order, st.batch_size)?;
+    // Hard negatives from the batch's own groups: one context a batch
+    // (context envs with `context_batches`), or chunks of single episodes
+    // (`episode_chunk`); otherwise the paper's batches over all the data.
+    let groups = match (one_context, ec.episode_chunk) {
+        (true, 0) => Some(Grouping::contexts(&ds.context_id, st.batch_size)),
+        (false, 0) => None,
+        (false, chunk) => Some(Grouping::episodes(&ds.episode, chunk)),
+        (true, _) => {
+            return Err(LearnError::Config(format!(
+                "encoder.episode_chunk = {} with one-context batches on {}: pick one \
+                 (set encoder.episode_chunk = 0, or encoder.context_batches = false)",
+                ec.episode_chunk, ds.meta.env
+            )));
+        }
+    };
+    if let Some(g) = &groups {
+        g.check(&order, st.batch_size)?;
     }
     let steps = batches(&order, st.batch_size).len();
     let val_batch = st.batch_size.min(val_order.len());
@@ -176,11 +191,12 @@ pub(super) fn train_encoder(
             let t = Instant::now();
             let mut pairs = 0usize;
             let grouped;
-            let epoch_batches = if one_context {
-                grouped = context_batches(&ds.context_id, order, st.batch_size, rng);
-                grouped.iter().map(Vec::as_slice).collect()
-            } else {
-                batches(order, st.batch_size)
+            let epoch_batches = match &groups {
+                Some(g) => {
+                    grouped = g.batches(order, st.batch_size, rng);
+                    grouped.iter().map(Vec::as_slice).collect()
+                }
+                None => batches(order, st.batch_size),
             };
             let mut m = train_batches(opt, bar, epoch_batches, |b| {
                 pairs += b.len();
@@ -212,47 +228,93 @@ pub(super) fn train_encoder(
     Ok((enc, hf, report, (top1, nce, 1.0 / val_batch as f64)))
 }
 
-/// Batches of `b` transitions of one context each, from the (shuffled)
-/// `order`: each context's transitions in their shuffled order, cut into
-/// whole batches (a context's remainder sits this epoch out), the batches
-/// then shuffled.
-fn context_batches(
-    context_of: &[i64],
-    order: &[usize],
-    b: usize,
-    rng: &mut ChaCha8Rng,
-) -> Vec<Vec<usize>> {
-    let mut by_context: std::collections::BTreeMap<i64, Vec<usize>> = Default::default();
-    for &t in order {
-        by_context.entry(context_of[t]).or_default().push(t);
-    }
-    let mut out: Vec<Vec<usize>> = by_context
-        .values()
-        .flat_map(|ts| ts.chunks_exact(b.max(1)).map(<[usize]>::to_vec))
-        .collect();
-    out.shuffle(rng);
-    out
+/// How InfoNCE batches are grouped: transitions sharing a key (their
+/// context, or their episode) are cut into chunks of `chunk`, and a batch
+/// is `b / chunk` whole chunks.
+struct Grouping<'a> {
+    key_of: &'a [i64],
+    chunk: usize,
+    /// What a key is, for the error message.
+    kind: GroupKind,
 }
 
-/// One-context batches need a context with at least one batch of training
-/// transitions; without one every epoch would be empty and the encoder
-/// would never train. Say so before the first epoch.
-fn check_context_sizes(context_of: &[i64], train: &[usize], b: usize) -> Result<()> {
-    let mut count: std::collections::BTreeMap<i64, usize> = Default::default();
-    for &t in train {
-        *count.entry(context_of[t]).or_default() += 1;
+#[derive(Clone, Copy)]
+enum GroupKind {
+    Context,
+    Episode,
+}
+
+impl<'a> Grouping<'a> {
+    /// One context a batch: a batch is one chunk.
+    fn contexts(context_of: &'a [i64], b: usize) -> Self {
+        Grouping {
+            key_of: context_of,
+            chunk: b.max(1),
+            kind: GroupKind::Context,
+        }
     }
-    let largest = count.values().copied().max().unwrap_or(0);
-    if largest < b {
-        return Err(LearnError::Data(format!(
-            "one-context InfoNCE batches (encoder.context_batches) need a context with at \
-             least encoder.stage.batch_size = {b} training transitions, and the largest of \
-             the {} contexts has {largest}: collect more episodes per context, lower the \
-             batch size, or set encoder.context_batches = false",
-            count.len()
-        )));
+
+    /// Chunks of `chunk` transitions of one episode each.
+    fn episodes(episode_of: &'a [i64], chunk: usize) -> Self {
+        Grouping {
+            key_of: episode_of,
+            chunk: chunk.max(1),
+            kind: GroupKind::Episode,
+        }
     }
-    Ok(())
+
+    /// This epoch's batches from the (shuffled) `order`: each key's
+    /// transitions in their shuffled order, cut into whole chunks (a key's
+    /// remainder sits this epoch out), the chunks shuffled and joined
+    /// `b / chunk` at a time (a remainder of chunks sits out too). With
+    /// `chunk = b` these are one-context batches exactly as before episode
+    /// chunks existed (the same draws of `rng`).
+    fn batches(&self, order: &[usize], b: usize, rng: &mut ChaCha8Rng) -> Vec<Vec<usize>> {
+        let mut by_key: std::collections::BTreeMap<i64, Vec<usize>> = Default::default();
+        for &t in order {
+            by_key.entry(self.key_of[t]).or_default().push(t);
+        }
+        let mut chunks: Vec<&[usize]> = by_key
+            .values()
+            .flat_map(|ts| ts.chunks_exact(self.chunk))
+            .collect();
+        chunks.shuffle(rng);
+        let per_batch = (b / self.chunk).max(1);
+        chunks
+            .chunks_exact(per_batch)
+            .map(<[&[usize]]>::concat)
+            .collect()
+    }
+
+    /// Refuses, before the first epoch, a grouping that leaves every epoch
+    /// without a batch (the encoder would never train).
+    fn check(&self, train: &[usize], b: usize) -> Result<()> {
+        let mut count: std::collections::BTreeMap<i64, usize> = Default::default();
+        for &t in train {
+            *count.entry(self.key_of[t]).or_default() += 1;
+        }
+        let chunks: usize = count.values().map(|n| n / self.chunk).sum();
+        if chunks >= (b / self.chunk).max(1) {
+            return Ok(());
+        }
+        let largest = count.values().copied().max().unwrap_or(0);
+        Err(LearnError::Data(match self.kind {
+            GroupKind::Context => format!(
+                "one-context InfoNCE batches (encoder.context_batches) need a context with at \
+                 least encoder.stage.batch_size = {b} training transitions, and the largest of \
+                 the {} contexts has {largest}: collect more episodes per context, lower the \
+                 batch size, or set encoder.context_batches = false",
+                count.len()
+            ),
+            GroupKind::Episode => format!(
+                "episode-chunk InfoNCE batches (encoder.episode_chunk = {}) leave no batch of \
+                 encoder.stage.batch_size = {b}: the {} training episodes hold at most {largest} \
+                 transitions each; lower encoder.episode_chunk or set it to 0",
+                self.chunk,
+                count.len()
+            ),
+        }))
+    }
 }
 
 /// The collapsed solution maps every image to one point: InfoNCE then sits
@@ -290,7 +352,7 @@ mod tests {
             .collect();
         let order: Vec<usize> = (0..21).rev().collect();
         let mut rng = ChaCha8Rng::seed_from_u64(1);
-        let bs = context_batches(&context_of, &order, 4, &mut rng);
+        let bs = Grouping::contexts(&context_of, 4).batches(&order, 4, &mut rng);
         assert_eq!(bs.len(), 2 + 1 + 1);
         for b in &bs {
             assert_eq!(b.len(), 4);
@@ -306,11 +368,44 @@ mod tests {
         // 3 contexts of 3 frames each; a batch of 4 fits none of them.
         let context_of: Vec<i64> = (0..9).map(|t| t / 3).collect();
         let train: Vec<usize> = (0..9).collect();
-        let e = check_context_sizes(&context_of, &train, 4).expect_err("too small");
+        let e = Grouping::contexts(&context_of, 4)
+            .check(&train, 4)
+            .expect_err("too small");
         let msg = e.to_string();
         assert!(msg.contains("batch_size = 4"), "{msg}");
         assert!(msg.contains("has 3"), "{msg}");
-        assert!(check_context_sizes(&context_of, &train, 3).is_ok());
+        assert!(Grouping::contexts(&context_of, 3).check(&train, 3).is_ok());
+    }
+
+    #[test]
+    fn episode_chunks_are_whole_runs_of_one_episode_joined_into_full_batches() {
+        use rand::SeedableRng;
+        // 5 episodes of 7 transitions; chunks of 3, batches of 6 (2 chunks).
+        let episode_of: Vec<i64> = (0..35).map(|t| t / 7).collect();
+        let order: Vec<usize> = (0..35).collect();
+        let g = Grouping::episodes(&episode_of, 3);
+        let bs = g.batches(&order, 6, &mut ChaCha8Rng::seed_from_u64(2));
+        // 2 chunks an episode (the 7th transition sits out): 10 chunks, 5 batches.
+        assert_eq!(bs.len(), 5);
+        let mut seen = std::collections::BTreeSet::new();
+        for b in &bs {
+            assert_eq!(b.len(), 6);
+            for c in b.chunks(3) {
+                assert!(
+                    c.iter().all(|&t| episode_of[t] == episode_of[c[0]]),
+                    "{b:?}"
+                );
+            }
+            for &t in b {
+                assert!(seen.insert(t), "transition {t} twice");
+            }
+        }
+        // Episodes shorter than a chunk give no batch, and that is refused.
+        let e = Grouping::episodes(&episode_of, 8)
+            .check(&order, 8)
+            .expect_err("too short");
+        assert!(e.to_string().contains("encoder.episode_chunk = 8"), "{e}");
+        assert!(g.check(&order, 6).is_ok());
     }
 
     #[test]
