@@ -461,7 +461,7 @@ mod tests {
         let v = serde_json::to_value(&c).expect("json");
         assert_eq!(v["encoder"]["episode_chunk"], 8);
         let back: TrainConfig = serde_json::from_value(v).expect("parse");
-        assert_eq!(back.encoder.episode_chunk, 8);
+        assert_eq!(back, c);
     }
 
     #[test]

@@ -29,10 +29,11 @@ pub const PAPER: [(f64, f64); 6] = [
 /// paper's is 0.25).
 pub const ELAST_DISCARD_FACTOR: f32 = 0.75;
 
-/// `r_discard / r_neigh` on planar-robot: the paper's 0.25. With 0.75 the
-/// arm's tree saturates at a few hundred nodes (0.89 of its samples
-/// discarded) short of the goal (README, "Design choices").
-pub const ELAST_ARM_DISCARD_FACTOR: f32 = 0.25;
+/// `r_discard / r_neigh` on planar-robot and the cable: the paper's 0.25.
+/// With 0.75 the arm's tree saturates at a few hundred nodes (0.89 of its
+/// samples discarded) short of the goal, and the cable solves 38 of 50
+/// cases against 46 (README, "Design choices").
+pub const ELAST_PAPER_DISCARD_FACTOR: f32 = 0.25;
 
 /// While ELAST-MPC follows no exact plan, a query may grow its tree up to
 /// this many times `n_iter` iterations, stopping at the first node in the
@@ -44,14 +45,14 @@ pub const ELAST_UNSOLVED_ITERATIONS_FACTOR: usize = 4;
 /// `r_neigh` instead of Table 4's 0.25: on the learned block-s latents the
 /// paper's value fills the lanes with nodes that differ only off the data
 /// manifold, and the tree rarely reaches a goal past a wall (README,
-/// "Design choices", has the measurements). planar-robot keeps the paper's
-/// 0.25 ([`ELAST_ARM_DISCARD_FACTOR`]).
+/// "Design choices", has the measurements). planar-robot and the cable keep
+/// the paper's 0.25 ([`ELAST_PAPER_DISCARD_FACTOR`]).
 pub fn planner_config(env: &str) -> PlannerConfig {
     use elast_sim::EnvKind::{BlockParam, Cable, PlanarRobot};
     let kind = elast_sim::EnvKind::from_name(env);
     let short = matches!(kind, Some(BlockParam | PlanarRobot | Cable));
-    let discard = if kind == Some(PlanarRobot) {
-        ELAST_ARM_DISCARD_FACTOR
+    let discard = if matches!(kind, Some(PlanarRobot | Cable)) {
+        ELAST_PAPER_DISCARD_FACTOR
     } else {
         ELAST_DISCARD_FACTOR
     };
