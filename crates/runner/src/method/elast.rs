@@ -135,7 +135,9 @@ delegate_latent_model!(impl for Shared => |s| *s.0.borrow_mut());
 /// Which ELAST-MPC settings an agent uses.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Variant {
-    /// The runner's: `r_discard` = [`ELAST_DISCARD_FACTOR`] `r_neigh`, deeper
+    /// The runner's: `r_discard` = [`ELAST_DISCARD_FACTOR`] `r_neigh` on the
+    /// block worlds ([`ELAST_PAPER_DISCARD_FACTOR`] on planar-robot and the
+    /// cable, [`planner_config`]), deeper
     /// queries while no exact plan is held
     /// ([`ELAST_UNSOLVED_ITERATIONS_FACTOR`]), an exact plan kept over an
     /// approximate replan (README, "Design choices", has the measurements).
