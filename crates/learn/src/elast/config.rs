@@ -336,7 +336,7 @@ impl TrainConfig {
             ));
         }
         let (chunk, b) = (self.encoder.episode_chunk, self.encoder.stage.batch_size);
-        if chunk > 0 && (b % chunk != 0 || chunk > b) {
+        if chunk > 0 && b % chunk != 0 {
             return bad(format!(
                 "encoder.episode_chunk = {chunk} must divide encoder.stage.batch_size = {b}"
             ));
