@@ -32,8 +32,8 @@ pub fn train(
     let mut cfg = match &config {
         Some(text) => serde_json::from_str::<TrainConfig>(text)
             .map_err(|e| err(format!("config: not a training config: {e}")))?,
-        None if quick => TrainConfig::quick(),
-        None => TrainConfig::full(),
+        None if quick => TrainConfig::quick().for_env(&ds.meta.env),
+        None => TrainConfig::full().for_env(&ds.meta.env),
     };
     if let Some(s) = seed {
         cfg.seed = s;

@@ -178,6 +178,7 @@ pub fn reproduce(grid: &Grid, on: &dyn Fn(Event)) -> Result<()> {
         // Training's per-epoch lines go to the run's log, not the terminal.
         elast_learn::set_log(Some(run.dir().join(TRAIN_LOG)));
         let plan = TrainPlan {
+            env: world.name(),
             run: &run,
             data: &data,
             data_id: &data_id,

@@ -45,6 +45,7 @@ fn htm_trains_resumably_runs_an_episode_and_draws_its_graph() {
     .expect("save");
     let run = RunLayout::new(&dir);
     let plan = TrainPlan {
+        env: "block-s",
         run: &run,
         data: &data,
         data_id: "test-data",

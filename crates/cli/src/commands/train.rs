@@ -54,6 +54,10 @@ pub struct Args {
     /// trajectory (envs without contexts; default 0, the paper's batches).
     #[arg(long, value_name = "N")]
     episode_chunk: Option<usize>,
+    /// Weight of an inverse-dynamics term in the encoder's loss (predict the
+    /// action from the pair of latents; default 0, the paper's loss).
+    #[arg(long, value_name = "W")]
+    inverse_weight: Option<f64>,
     /// libtorch threads (default: the cores).
     #[arg(long)]
     threads: Option<usize>,
@@ -83,8 +87,8 @@ pub fn run(a: &Args) -> Result<()> {
             serde_json::from_str::<TrainConfig>(&text)
                 .with_context(|| format!("{}: not a training config", path.display()))?
         }
-        None if a.quick => TrainConfig::quick(),
-        None => TrainConfig::full(),
+        None if a.quick => TrainConfig::quick().for_env(&ds.meta.env),
+        None => TrainConfig::full().for_env(&ds.meta.env),
     };
     if let Some(seed) = a.seed {
         cfg.seed = seed;
@@ -101,6 +105,9 @@ pub fn run(a: &Args) -> Result<()> {
     }
     if let Some(n) = a.episode_chunk {
         cfg.encoder.episode_chunk = n;
+    }
+    if let Some(w) = a.inverse_weight {
+        cfg.encoder.inverse_weight = w;
     }
     if a.threads.is_some() {
         cfg.threads = a.threads;

@@ -63,6 +63,41 @@ pub struct EncoderConfig {
     /// 0, so configs written before it read as 0.
     #[serde(default, skip_serializing_if = "is_zero_usize")]
     pub episode_chunk: usize,
+    /// How `h_f` starts. The paper does not say; `no-change` (the default)
+    /// zeroes its last layer, so that it first predicts `z_{t+1} = z_t`.
+    /// Left out of the JSON when `no-change`, so configs written before it
+    /// read as what they were trained with.
+    #[serde(default, skip_serializing_if = "ForwardInit::is_no_change")]
+    pub forward_init: ForwardInit,
+    /// Weight of an inverse-dynamics term beside Eq. 1: a small MLP
+    /// predicts `a_t` from `(z_t, z_{t+1})` and its squared error joins the
+    /// loss, so that the encoder must write into `z` what the action moves
+    /// (the gripper, the arm), which InfoNCE alone may leave out when the
+    /// rest of the scene tells frames apart. The MLP is discarded after
+    /// training. 0 (the default) is the paper's loss; left out of the JSON
+    /// when 0, so configs written before it read as 0.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub inverse_weight: f64,
+}
+
+/// The starting point of the forward model `h_f` (Eq. 1).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ForwardInit {
+    /// The last layer zeroed: `h_f` predicts no change, and consecutive
+    /// frames, near each other in any encoder, are the positives from the
+    /// first batch on.
+    #[default]
+    NoChange,
+    /// libtorch's default initialisation, as every other network: `h_f`
+    /// starts with a random dependence on the action.
+    Random,
+}
+
+impl ForwardInit {
+    fn is_no_change(&self) -> bool {
+        *self == ForwardInit::NoChange
+    }
 }
 
 fn is_zero_usize(n: &usize) -> bool {
@@ -72,6 +107,15 @@ fn is_zero_usize(n: &usize) -> bool {
 fn is_zero(w: &f64) -> bool {
     *w == 0.0
 }
+
+/// `encoder.episode_chunk` of both presets on the cable
+/// ([`TrainConfig::for_env`]): a cable episode holds 24 transitions, so a
+/// batch of 128 joins chunks of 16 episodes.
+pub const CABLE_EPISODE_CHUNK: usize = 8;
+
+/// `encoder.inverse_weight` of both presets on the cable
+/// ([`TrainConfig::for_env`]).
+pub const CABLE_INVERSE_WEIGHT: f64 = 1.0;
 
 /// Dynamics ensemble `H_f`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -220,6 +264,8 @@ impl TrainConfig {
                 // planar-robot (README, "Design choices").
                 centre_weight: 0.0,
                 episode_chunk: 0,
+                forward_init: ForwardInit::NoChange,
+                inverse_weight: 0.0,
             },
             // Still improving at 100 epochs on block-s (validation MSE
             // 0.075 -> 0.065 by 400); an epoch costs about 0.1 s.
@@ -291,6 +337,23 @@ impl TrainConfig {
             .fold(self.mlp_width, usize::min)
     }
 
+    /// The preset as it trains `env` (a dataset's env name): the cable's
+    /// encoder learns from episode-chunk InfoNCE batches
+    /// ([`CABLE_EPISODE_CHUNK`]) with the inverse-dynamics term
+    /// ([`CABLE_INVERSE_WEIGHT`]); without them its forward model can end
+    /// predicting no change (README, "Design choices"). Every other env,
+    /// and any custom world, keeps the preset as it is.
+    pub fn for_env(mut self, env: &str) -> Self {
+        if matches!(
+            elast_sim::EnvKind::from_name(env),
+            Some(elast_sim::EnvKind::Cable)
+        ) {
+            self.encoder.episode_chunk = CABLE_EPISODE_CHUNK;
+            self.encoder.inverse_weight = CABLE_INVERSE_WEIGHT;
+        }
+        self
+    }
+
     /// A preset by name (`quick` | `full`).
     pub fn preset(name: &str) -> Result<Self> {
         crate::common::config::preset_by_name("", name, TrainConfig::quick, TrainConfig::full)
@@ -333,6 +396,12 @@ impl TrainConfig {
         if !(w.is_finite() && w >= 0.0) {
             return bad(format!(
                 "encoder.centre_weight = {w}: must be finite and >= 0"
+            ));
+        }
+        let w = self.encoder.inverse_weight;
+        if !(w.is_finite() && w >= 0.0) {
+            return bad(format!(
+                "encoder.inverse_weight = {w}: must be finite and >= 0"
             ));
         }
         let (chunk, b) = (self.encoder.episode_chunk, self.encoder.stage.batch_size);
@@ -462,6 +531,73 @@ mod tests {
         assert_eq!(v["encoder"]["episode_chunk"], 8);
         let back: TrainConfig = serde_json::from_value(v).expect("parse");
         assert_eq!(back, c);
+    }
+
+    #[test]
+    fn forward_init_reads_as_no_change_when_absent_and_names_its_values() {
+        let mut c = TrainConfig::full();
+        let v = serde_json::to_value(&c).expect("json");
+        assert!(
+            v["encoder"].get("forward_init").is_none(),
+            "{}",
+            v["encoder"]
+        );
+        let back: TrainConfig = serde_json::from_value(v.clone()).expect("parse");
+        assert_eq!(back.encoder.forward_init, ForwardInit::NoChange);
+        c.encoder.forward_init = ForwardInit::Random;
+        let v = serde_json::to_value(&c).expect("json");
+        assert_eq!(v["encoder"]["forward_init"], "random");
+        assert_eq!(serde_json::from_value::<TrainConfig>(v).expect("parse"), c);
+        let mut bad = serde_json::to_value(&c).expect("json");
+        bad["encoder"]["forward_init"] = "zero".into();
+        let err = serde_json::from_value::<TrainConfig>(bad)
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("no-change") && err.contains("random"), "{err}");
+    }
+
+    #[test]
+    fn inverse_weight_is_checked_and_left_out_when_off() {
+        let mut c = TrainConfig::full();
+        let v = serde_json::to_value(&c).expect("json");
+        assert!(
+            v["encoder"].get("inverse_weight").is_none(),
+            "{}",
+            v["encoder"]
+        );
+        for bad in [-0.5, f64::NAN, f64::INFINITY] {
+            c.encoder.inverse_weight = bad;
+            let err = c.validate().unwrap_err().to_string();
+            assert!(err.contains("encoder.inverse_weight"), "{err}");
+        }
+        c.encoder.inverse_weight = 1.0;
+        c.validate().expect("1 is a weight");
+        let v = serde_json::to_value(&c).expect("json");
+        assert_eq!(v["encoder"]["inverse_weight"], 1.0);
+        assert_eq!(serde_json::from_value::<TrainConfig>(v).expect("parse"), c);
+    }
+
+    #[test]
+    fn only_the_cable_changes_the_presets() {
+        for preset in [TrainConfig::full(), TrainConfig::quick()] {
+            let cable = preset.clone().for_env("cable");
+            assert_eq!(cable.encoder.episode_chunk, CABLE_EPISODE_CHUNK);
+            assert_eq!(cable.encoder.inverse_weight, CABLE_INVERSE_WEIGHT);
+            cable.validate().expect("the cable's preset is valid");
+            let mut back = cable.clone();
+            back.encoder.episode_chunk = 0;
+            back.encoder.inverse_weight = 0.0;
+            assert_eq!(back, preset, "nothing else changes");
+            for env in [
+                "block-s",
+                "block-asym",
+                "block-param",
+                "planar-robot",
+                "my-maze",
+            ] {
+                assert_eq!(preset.clone().for_env(env), preset, "{env}");
+            }
+        }
     }
 
     #[test]

@@ -63,11 +63,12 @@ pub fn planner_config(env: &str) -> PlannerConfig {
     }
 }
 
-/// Stage: the run's ELAST checkpoint (quick or full preset, the run seed).
+/// Stage: the run's ELAST checkpoint (quick or full preset as it trains the
+/// env, [`TrainConfig::for_env`]; the run seed).
 pub fn ensure_model(plan: &TrainPlan) -> Result<(std::path::PathBuf, Status)> {
     let path = plan.run.elast_model();
     let dir = plan.run.elast_dir();
-    let cfg = plan.config::<TrainConfig>();
+    let cfg = plan.config::<TrainConfig>().for_env(plan.env);
     let record = plan.record(Stage::Elast, &cfg)?;
     let status = plan.ensure(&path, &timing_file(&dir), &record, |ds| {
         train_to_dir(&ds, &cfg, &dir, plan.progress)?;

@@ -88,6 +88,8 @@ impl Method {
 /// What a run trains, and how.
 #[derive(Clone, Copy)]
 pub struct TrainPlan<'a> {
+    /// The world's name (what env-specific presets key on).
+    pub env: &'a str,
     pub run: &'a RunLayout,
     pub data: &'a Path,
     /// The id of the dataset's record ([`crate::provenance`]).

@@ -15,7 +15,7 @@ use crate::common::seed::{ElastStream, stream, torch_seed};
 use crate::common::stage::{
     BatchOut, Restore, Stage, StageReport, batches, run_shuffled, train_batches,
 };
-use crate::elast::config::{Precision, TrainConfig};
+use crate::elast::config::{ForwardInit, Precision, TrainConfig};
 use crate::error::{LearnError, Result};
 use crate::progress::Progress;
 
@@ -45,6 +45,8 @@ struct EncoderData<'a> {
     precision: Precision,
     mse_weight: f64,
     centre_weight: f64,
+    /// The inverse-dynamics head and its weight (`encoder.inverse_weight`).
+    inverse: Option<(MlpNet, f64)>,
 }
 
 impl EncoderData<'_> {
@@ -68,7 +70,7 @@ impl EncoderData<'_> {
         let z = enc.forward(&x, c.as_ref(), self.precision);
         let (z0, z1) = (z.narrow(0, 0, b), z.narrow(0, b, b));
         let a = self.actions.index_select(0, &data::index_tensor(idx));
-        let mut parts = vec![z0.shallow_clone(), a];
+        let mut parts = vec![z0.shallow_clone(), a.shallow_clone()];
         if let Some(c) = &c {
             parts.push(c.narrow(0, 0, b));
         }
@@ -85,6 +87,17 @@ impl EncoderData<'_> {
             ("mse", scalar(&mse)),
             ("top1", scalar(&top1)),
         ];
+        if let Some((inv, w)) = &self.inverse {
+            // The action from the pair of latents; its error reaches the
+            // encoder through both frames.
+            let a_hat = inv.forward1(&Tensor::cat(&[&z0, &z1], 1));
+            let inverse = (a_hat - &a)
+                .square()
+                .sum_dim_intlist(-1, false, Kind::Float)
+                .mean(Kind::Float);
+            metrics.push(("inverse", scalar(&inverse)));
+            loss += inverse * *w;
+        }
         if centre && self.centre_weight > 0.0 {
             // The squared norm of the context's mean latent, estimated
             // without bias from the batch's first frames: `|mean|^2` minus
@@ -133,9 +146,12 @@ pub(super) fn train_encoder(
     );
     let mut enc = enc;
     let mut hf = hf;
-    // h_f starts as "no change" (pred = z_t): consecutive frames are near
-    // each other in any encoder, so the positives are right from the start.
-    hf.scale_last_layer(0.0);
+    // h_f starts as "no change" (pred = z_t) unless asked otherwise:
+    // consecutive frames are near each other in any encoder, so the
+    // positives are right from the start.
+    if ec.forward_init == ForwardInit::NoChange {
+        hf.scale_last_layer(0.0);
+    }
     {
         let probe = data::probe(
             &split.train,
@@ -158,6 +174,15 @@ pub(super) fn train_encoder(
         // context; on mixed batches (no context, or the paper's batches)
         // it stays off.
         centre_weight: if one_context { ec.centre_weight } else { 0.0 },
+        inverse: (ec.inverse_weight > 0.0).then(|| {
+            let inv = MlpNet::new(
+                &(vs.root() / "inverse"),
+                1,
+                &cfg.mlp_dims(2 * latent_dim, ds.meta.action_dim),
+                OutAct::Identity,
+            );
+            (inv, ec.inverse_weight)
+        }),
     };
     let mut rng = stream(cfg.seed, ElastStream::Encoder);
     let mut order = split.train.clone();
