@@ -173,6 +173,10 @@ const CORPUS: &[(&str, &str)] = &[
         "threads",
     ),
     (
+        "train --env block-s --quick --inverse-weight nan --data good.npz --out m",
+        "encoder.inverse_weight",
+    ),
+    (
         "train --env block-s --quick --data missing.npz --out m",
         "missing.npz",
     ),

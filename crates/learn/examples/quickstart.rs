@@ -23,7 +23,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         &|_| {},
     )?;
     let out = std::path::PathBuf::from(args.get(1).map_or("/tmp/elast-quickstart", String::as_str));
-    let trained = elast_learn::train_to_dir(&ds, &TrainConfig::quick(), &out, Progress::Lines)?;
+    let trained = elast_learn::train_to_dir(
+        &ds,
+        &TrainConfig::quick().for_env(env),
+        &out,
+        Progress::Lines,
+    )?;
     let r = &trained.report;
     println!("{}", serde_json::to_string_pretty(&r.final_metrics)?);
     println!(

@@ -14,7 +14,8 @@ use crate::error::err;
 /// Trains ELAST's models (encoder, forward model, ensemble, density,
 /// policies, thresholds) on the dataset `data` into `run_dir/model/`;
 /// returns the training report (metrics.json's text). `quick`: the quick
-/// preset; `config`: a full TrainConfig as JSON text instead of a preset.
+/// preset; `config`: a full TrainConfig as JSON text instead of a preset
+/// (used as given; a preset gets its per-env settings, `TrainConfig::for_env`).
 #[pyfunction]
 #[pyo3(signature = (data, run_dir, quick=false, seed=None, threads=None, config=None, verbose=true))]
 #[allow(clippy::too_many_arguments)]

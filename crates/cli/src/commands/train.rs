@@ -29,7 +29,8 @@ pub struct Args {
     /// The quick preset (about a minute on a `collect --quick` dataset).
     #[arg(long)]
     quick: bool,
-    /// Training config as JSON (a full elast_learn::TrainConfig; replaces the preset).
+    /// Training config as JSON (a full elast_learn::TrainConfig; replaces the
+    /// preset, with no per-env setting added).
     #[arg(long)]
     config: Option<PathBuf>,
     /// Seed of every random choice (default: the config's, 0).
@@ -40,8 +41,10 @@ pub struct Args {
     precision: Option<Precision>,
     /// Draw InfoNCE batches from all the data, as the paper does, instead of
     /// each batch from one context (the default, on context envs) or from
-    /// episode chunks (`--episode-chunk`; README, "Design choices");
-    /// `--centre-weight`, which needs one-context batches, is then off too.
+    /// episode chunks (`--episode-chunk`, the cable's default; README,
+    /// "Design choices"); `--centre-weight`, which needs one-context
+    /// batches, is then off too. The cable's inverse-dynamics term stays:
+    /// add `--inverse-weight 0` for the paper's loss.
     #[arg(long, conflicts_with = "episode_chunk")]
     paper_batches: bool,
     /// Weight of the encoder's centring penalty (the squared norm of each
@@ -51,11 +54,13 @@ pub struct Args {
     centre_weight: Option<f64>,
     /// Build each InfoNCE batch from chunks of N transitions of one episode
     /// each, so that some negatives are frames of the positive's own
-    /// trajectory (envs without contexts; default 0, the paper's batches).
+    /// trajectory (envs without contexts; default 0, the paper's batches;
+    /// 8 on the cable).
     #[arg(long, value_name = "N")]
     episode_chunk: Option<usize>,
     /// Weight of an inverse-dynamics term in the encoder's loss (predict the
-    /// action from the pair of latents; default 0, the paper's loss).
+    /// action from the pair of latents; default 0, the paper's loss; 1 on
+    /// the cable).
     #[arg(long, value_name = "W")]
     inverse_weight: Option<f64>,
     /// libtorch threads (default: the cores).

@@ -58,9 +58,10 @@ pub struct EncoderConfig {
     /// from the positive: the encoder must then tell one step from the
     /// next, not only one region of the state space from another. For envs
     /// without contexts (on context envs one-context batches already hold
-    /// hard negatives; asking for both is refused). 0 (the default) is the
-    /// paper's batches, drawn from all the data; left out of the JSON when
-    /// 0, so configs written before it read as 0.
+    /// hard negatives; asking for both is refused). 0 (the presets', but
+    /// 8 on the cable, [`TrainConfig::for_env`]) is the paper's batches,
+    /// drawn from all the data; left out of the JSON when 0, so configs
+    /// written before it read as 0.
     #[serde(default, skip_serializing_if = "is_zero_usize")]
     pub episode_chunk: usize,
     /// How `h_f` starts. The paper does not say; `no-change` (the default)
@@ -74,7 +75,8 @@ pub struct EncoderConfig {
     /// loss, so that the encoder must write into `z` what the action moves
     /// (the gripper, the arm), which InfoNCE alone may leave out when the
     /// rest of the scene tells frames apart. The MLP is discarded after
-    /// training. 0 (the default) is the paper's loss; left out of the JSON
+    /// training. 0 (the presets', but 1 on the cable,
+    /// [`TrainConfig::for_env`]) is the paper's loss; left out of the JSON
     /// when 0, so configs written before it read as 0.
     #[serde(default, skip_serializing_if = "is_zero")]
     pub inverse_weight: f64,
@@ -245,7 +247,8 @@ fn default_bc_policy() -> StageConfig {
 }
 
 impl TrainConfig {
-    /// The full preset: what `elast train` uses and Table 1 is made with.
+    /// The full preset: what `elast train` uses and Table 1 is made with,
+    /// with the per-env settings of [`TrainConfig::for_env`].
     pub fn full() -> Self {
         TrainConfig {
             preset: "full".into(),

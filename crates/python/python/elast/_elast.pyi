@@ -114,4 +114,8 @@ def train(
     config: Optional[str] = None,
     verbose: bool = True,
 ) -> str:
-    """Trains ELAST's models into ``run_dir/model/``; returns metrics JSON."""
+    """Trains ELAST's models into ``run_dir/model/``; returns metrics JSON.
+
+    Without ``config`` (a full TrainConfig as JSON, used as given) it trains
+    the quick or full preset with its per-env settings: on the cable, episode
+    chunks of 8 and the encoder's inverse-dynamics term."""

@@ -68,13 +68,19 @@ pub fn planner_config(env: &str) -> PlannerConfig {
 pub fn ensure_model(plan: &TrainPlan) -> Result<(std::path::PathBuf, Status)> {
     let path = plan.run.elast_model();
     let dir = plan.run.elast_dir();
-    let cfg = plan.config::<TrainConfig>().for_env(plan.env);
+    let cfg = train_config(plan);
     let record = plan.record(Stage::Elast, &cfg)?;
     let status = plan.ensure(&path, &timing_file(&dir), &record, |ds| {
         train_to_dir(&ds, &cfg, &dir, plan.progress)?;
         Ok(())
     })?;
     Ok((path, status))
+}
+
+/// The config the run's ELAST checkpoint trains with: the plan's preset
+/// and seed, with the env's own settings ([`TrainConfig::for_env`]).
+fn train_config(plan: &TrainPlan) -> TrainConfig {
+    plan.config::<TrainConfig>().for_env(plan.env)
 }
 
 /// One trained model shared by an agent's encoder, latent model and policy
@@ -178,4 +184,41 @@ pub fn variant_planner(env: &str, variant: Variant) -> PlannerConfig {
         cfg.r_discard_factor = None;
     }
     cfg
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::layout::RunLayout;
+    use elast_learn::Progress;
+
+    #[test]
+    fn the_cable_trains_with_its_own_encoder_settings_and_the_run_seed() {
+        let run = RunLayout::new(std::path::Path::new("unused"));
+        for (env, chunk, inverse) in [("cable", 8, 1.0), ("block-s", 0, 0.0)] {
+            for quick in [false, true] {
+                let plan = TrainPlan {
+                    env,
+                    run: &run,
+                    data: std::path::Path::new("unused.npz"),
+                    data_id: "unused",
+                    seed: 7,
+                    quick,
+                    progress: Progress::Quiet,
+                };
+                let cfg = train_config(&plan);
+                assert_eq!(cfg.seed, 7);
+                assert_eq!(cfg.encoder.episode_chunk, chunk, "{env}");
+                assert_eq!(cfg.encoder.inverse_weight, inverse, "{env}");
+                // The record names the settings, so a run trained before
+                // they existed trains again on resume.
+                let record = serde_json::to_value(&cfg).expect("json");
+                assert_eq!(
+                    record["encoder"].get("inverse_weight").is_some(),
+                    inverse > 0.0,
+                    "{env}"
+                );
+            }
+        }
+    }
 }

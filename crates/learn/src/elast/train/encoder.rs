@@ -51,10 +51,11 @@ struct EncoderData<'a> {
 
 impl EncoderData<'_> {
     /// Loss of one batch of transitions, with its metrics (loss, InfoNCE,
-    /// MSE, top-1, and the centring penalty where `centre` asks for it).
-    /// Validation passes `centre = false`: its batches mix contexts, so
-    /// their mean latent is no context's offset, and the kept epoch is
-    /// chosen on Eq. 1 alone.
+    /// MSE, top-1, the inverse-dynamics error where it is on, and the
+    /// centring penalty where `centre` asks for it). Validation passes
+    /// `centre = false`: its batches mix contexts, so their mean latent is
+    /// no context's offset, and the kept epoch is chosen on Eq. 1 (with the
+    /// inverse term, which means the same on any batch).
     fn batch(&self, enc: &Encoder, hf: &MlpNet, idx: &[usize], centre: bool) -> Result<BatchOut> {
         let b = idx.len() as i64;
         let mut all = idx.to_vec();
@@ -332,9 +333,11 @@ impl<'a> Grouping<'a> {
                 count.len()
             ),
             GroupKind::Episode => format!(
-                "episode-chunk InfoNCE batches (encoder.episode_chunk = {}) leave no batch of \
-                 encoder.stage.batch_size = {b}: the {} training episodes hold at most {largest} \
-                 transitions each; lower encoder.episode_chunk or set it to 0",
+                "episode-chunk InfoNCE batches (encoder.episode_chunk = {}; the cable's preset \
+                 uses 8) leave no batch of encoder.stage.batch_size = {b}: the {} training \
+                 episodes hold at most {largest} transitions each and give {chunks} chunks; \
+                 collect more or longer episodes, lower the chunk, or train on the paper's \
+                 batches (elast train --episode-chunk 0, or --paper-batches)",
                 self.chunk,
                 count.len()
             ),

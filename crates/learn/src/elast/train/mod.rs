@@ -132,6 +132,14 @@ pub fn retrain_heads(
             )));
         }
     }
+    // The checkpoint records the encoder and context autoencoder it keeps,
+    // not the ones `cfg` would have trained (`cfg` may be another env's
+    // preset, or lack the cable's encoder settings, `TrainConfig::for_env`).
+    let cfg = &TrainConfig {
+        encoder: kept.encoder.clone(),
+        context: kept.context.clone(),
+        ..cfg.clone()
+    };
     let codes = if meta.context_dim > 0 {
         let n_ctx = context_codes
             .len()
