@@ -60,7 +60,7 @@ pub struct Args {
     episode_chunk: Option<usize>,
     /// Weight of an inverse-dynamics term in the encoder's loss (predict the
     /// action from the pair of latents; default 0, the paper's loss; 1 on
-    /// the cable).
+    /// the cable and planar-robot).
     #[arg(long, value_name = "W")]
     inverse_weight: Option<f64>,
     /// libtorch threads (default: the cores).

@@ -75,7 +75,7 @@ pub struct EncoderConfig {
     /// loss, so that the encoder must write into `z` what the action moves
     /// (the gripper, the arm), which InfoNCE alone may leave out when the
     /// rest of the scene tells frames apart. The MLP is discarded after
-    /// training. 0 (the presets', but 1 on the cable,
+    /// training. 0 (the presets', but 1 on the cable and planar-robot,
     /// [`TrainConfig::for_env`]) is the paper's loss; left out of the JSON
     /// when 0, so configs written before it read as 0.
     #[serde(default, skip_serializing_if = "is_zero")]
@@ -115,9 +115,9 @@ fn is_zero(w: &f64) -> bool {
 /// batch of 128 joins chunks of 16 episodes.
 pub const CABLE_EPISODE_CHUNK: usize = 8;
 
-/// `encoder.inverse_weight` of both presets on the cable
+/// `encoder.inverse_weight` of both presets on the cable and planar-robot
 /// ([`TrainConfig::for_env`]).
-pub const CABLE_INVERSE_WEIGHT: f64 = 1.0;
+pub const TUNED_INVERSE_WEIGHT: f64 = 1.0;
 
 /// Dynamics ensemble `H_f`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -343,16 +343,20 @@ impl TrainConfig {
     /// The preset as it trains `env` (a dataset's env name): the cable's
     /// encoder learns from episode-chunk InfoNCE batches
     /// ([`CABLE_EPISODE_CHUNK`]) with the inverse-dynamics term
-    /// ([`CABLE_INVERSE_WEIGHT`]); without them its forward model can end
-    /// predicting no change (README, "Design choices"). Every other env,
-    /// and any custom world, keeps the preset as it is.
+    /// ([`TUNED_INVERSE_WEIGHT`]); without them its forward model can end
+    /// predicting no change. planar-robot's encoder gets the inverse term
+    /// beside its one-context batches (README, "Design choices", has both
+    /// measurements). Every other env, and any custom world, keeps the
+    /// preset as it is.
     pub fn for_env(mut self, env: &str) -> Self {
-        if matches!(
-            elast_sim::EnvKind::from_name(env),
-            Some(elast_sim::EnvKind::Cable)
-        ) {
-            self.encoder.episode_chunk = CABLE_EPISODE_CHUNK;
-            self.encoder.inverse_weight = CABLE_INVERSE_WEIGHT;
+        use elast_sim::EnvKind::{Cable, PlanarRobot};
+        match elast_sim::EnvKind::from_name(env) {
+            Some(Cable) => {
+                self.encoder.episode_chunk = CABLE_EPISODE_CHUNK;
+                self.encoder.inverse_weight = TUNED_INVERSE_WEIGHT;
+            }
+            Some(PlanarRobot) => self.encoder.inverse_weight = TUNED_INVERSE_WEIGHT,
+            _ => {}
         }
         self
     }
@@ -581,23 +585,26 @@ mod tests {
     }
 
     #[test]
-    fn only_the_cable_changes_the_presets() {
+    fn only_the_cable_and_planar_robot_change_the_presets() {
         for preset in [TrainConfig::full(), TrainConfig::quick()] {
             let cable = preset.clone().for_env("cable");
             assert_eq!(cable.encoder.episode_chunk, CABLE_EPISODE_CHUNK);
-            assert_eq!(cable.encoder.inverse_weight, CABLE_INVERSE_WEIGHT);
+            assert_eq!(cable.encoder.inverse_weight, TUNED_INVERSE_WEIGHT);
             cable.validate().expect("the cable's preset is valid");
-            let mut back = cable.clone();
-            back.encoder.episode_chunk = 0;
-            back.encoder.inverse_weight = 0.0;
-            assert_eq!(back, preset, "nothing else changes");
-            for env in [
-                "block-s",
-                "block-asym",
-                "block-param",
-                "planar-robot",
-                "my-maze",
-            ] {
+            let arm = preset.clone().for_env("planar-robot");
+            assert_eq!(
+                arm.encoder.episode_chunk, 0,
+                "the arm has one-context batches"
+            );
+            assert_eq!(arm.encoder.inverse_weight, TUNED_INVERSE_WEIGHT);
+            arm.validate().expect("planar-robot's preset is valid");
+            for tuned in [cable, arm] {
+                let mut back = tuned;
+                back.encoder.episode_chunk = 0;
+                back.encoder.inverse_weight = 0.0;
+                assert_eq!(back, preset, "nothing else changes");
+            }
+            for env in ["block-s", "block-asym", "block-param", "my-maze"] {
                 assert_eq!(preset.clone().for_env(env), preset, "{env}");
             }
         }

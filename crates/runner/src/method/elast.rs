@@ -195,7 +195,11 @@ mod tests {
     #[test]
     fn the_cable_trains_with_its_own_encoder_settings_and_the_run_seed() {
         let run = RunLayout::new(std::path::Path::new("unused"));
-        for (env, chunk, inverse) in [("cable", 8, 1.0), ("block-s", 0, 0.0)] {
+        for (env, chunk, inverse) in [
+            ("cable", 8, 1.0),
+            ("planar-robot", 0, 1.0),
+            ("block-s", 0, 0.0),
+        ] {
             for quick in [false, true] {
                 let plan = TrainPlan {
                     env,
