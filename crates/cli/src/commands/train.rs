@@ -43,8 +43,8 @@ pub struct Args {
     /// each batch from one context (the default, on context envs) or from
     /// episode chunks (`--episode-chunk`, the cable's default; README,
     /// "Design choices"); `--centre-weight`, which needs one-context
-    /// batches, is then off too. The cable's inverse-dynamics term stays:
-    /// add `--inverse-weight 0` for the paper's loss.
+    /// batches, is then off too. The inverse-dynamics term of the cable and
+    /// planar-robot stays: add `--inverse-weight 0` for the paper's loss.
     #[arg(long, conflicts_with = "episode_chunk")]
     paper_batches: bool,
     /// Weight of the encoder's centring penalty (the squared norm of each

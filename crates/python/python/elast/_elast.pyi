@@ -118,4 +118,5 @@ def train(
 
     Without ``config`` (a full TrainConfig as JSON, used as given) it trains
     the quick or full preset with its per-env settings: on the cable, episode
-    chunks of 8 and the encoder's inverse-dynamics term."""
+    chunks of 8 and the encoder's inverse-dynamics term; on planar-robot, the
+    inverse-dynamics term."""
