@@ -12,6 +12,8 @@
 //!   map from `z` recovers, fitted and scored within each context (half the
 //!   samples each), averaged over contexts. Near 1: the encoder represents
 //!   the agent.
+//!   The same probe of every component of the true state, averaged, tells
+//!   whether `z` holds the rest of the state too (the cable's body).
 //! - **context variance share**: the part of the latents' variance that the
 //!   context alone explains (between-context over total). Near 1: the
 //!   encoder encodes the scene, not the agent.
@@ -23,6 +25,11 @@
 //!   MSE of predicting "no change"): a ratio near 1 predicts nothing.
 //! - **policy MSE** of `pi(z_t, z_{t+k})` (k in 1..=3) against `a_t`, beside
 //!   the zero-action MSE `E[a^2]` of the data; and the mean |a| of both.
+//! - **goal region**: over pairs of sampled states of one context, the share
+//!   of latent pairs within `r_neigh` (the planner's goal region) that fail
+//!   the env's success test ("false arrivals": ELAST-MPC stops short where
+//!   the latent says it is there), and the share of successful pairs whose
+//!   latents lie beyond `r_neigh` ("missed arrivals").
 //! - **witness following**: on test cases, the encoded states of the case's
 //!   witness route are handed to the local policy as the path (ELAST-MPC's
 //!   control half without the planner): the share that reaches the goal.
@@ -64,6 +71,12 @@ pub struct HealthMetrics {
     pub contexts: usize,
     /// R² of a linear probe `z -> (x, y)` of the agent, within each context.
     pub probe_r2: [f64; 2],
+    /// The same probe of every component of the env's true state (the
+    /// cable's every node, the arm's joint angles), averaged over the
+    /// components: how much of the whole state, not only the agent, `z`
+    /// holds. `None` in reports written before it was measured.
+    #[serde(default)]
+    pub state_probe_r2: Option<f64>,
     /// Between-context share of the latent variance (`None`: one context).
     pub context_variance_share: Option<f64>,
     pub density_auc_shuffled: f64,
@@ -98,6 +111,42 @@ pub struct HealthMetrics {
     /// The mean squared latent step of the blocked transitions.
     #[serde(default)]
     pub mean_sq_step_blocked: Option<f64>,
+    /// The planner's goal region, seen on pairs of sampled states of one
+    /// context ([`GoalRegion`]). `None` in reports written before it was
+    /// measured.
+    #[serde(default)]
+    pub goal_region: Option<GoalRegion>,
+}
+
+/// Does a latent within `r_neigh` of the goal's (the planner's goal region)
+/// mean the env's success test is met? Measured on every pair of distinct
+/// sampled states of one context, the second taken as the goal.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct GoalRegion {
+    /// Pairs whose latents lie within `r_neigh` of each other.
+    pub pairs_within: usize,
+    /// Of those, the share that fail the success test: the latent says
+    /// "arrived" where the world says not, and ELAST-MPC settles short of
+    /// the goal (what a latent that resolves the agent but not the rest of
+    /// the state, e.g. the cable's body, gives).
+    pub false_arrival_share: f64,
+    /// Pairs that pass the success test.
+    pub pairs_successful: usize,
+    /// Of those, the share whose latents lie beyond `r_neigh`: the planner
+    /// would not know it has arrived.
+    pub missed_share: f64,
+}
+
+impl GoalRegion {
+    /// `false arrivals / pairs within; missed / successful pairs`, for tables.
+    pub fn summary(region: Option<&GoalRegion>) -> String {
+        region.map_or("–".into(), |g| {
+            format!(
+                "{:.3} of {}; {:.3} of {}",
+                g.false_arrival_share, g.pairs_within, g.missed_share, g.pairs_successful
+            )
+        })
+    }
 }
 
 impl HealthMetrics {
@@ -461,6 +510,8 @@ fn measure(model: &mut LearnedModel, data: &Dataset, stream: u64) -> Result<Heal
         .collect();
     // The probe, within each context large enough to fit it.
     let mut r2 = [0.0f64; 2];
+    let (mut state_r2, mut state_weight) = (0.0f64, 0.0f64);
+    let state_dim = data.meta.state_dim;
     let mut weight = 0.0;
     for &(a, b) in &groups {
         if b - a < 2 * (dz + 2) {
@@ -470,8 +521,33 @@ fn measure(model: &mut LearnedModel, data: &Dataset, stream: u64) -> Result<Heal
             let y: Vec<f64> = positions[a..b].iter().map(|p| f64::from(p[k])).collect();
             *r += probe_r2(&acc.z[a * dz..b * dz], dz, &y) * (b - a) as f64;
         }
+        // A component constant within the context (no variance to explain)
+        // has no R² and is left out of the mean.
+        let per_component: Vec<f64> = (0..state_dim)
+            .map(|k| {
+                let y: Vec<f64> = samples[a..b]
+                    .iter()
+                    .map(|s| f64::from(data.state(s.t)[k]))
+                    .collect();
+                probe_r2(&acc.z[a * dz..b * dz], dz, &y)
+            })
+            .filter(|r| r.is_finite())
+            .collect();
+        if !per_component.is_empty() {
+            let mean_r2 = per_component.iter().sum::<f64>() / per_component.len() as f64;
+            state_r2 += mean_r2 * (b - a) as f64;
+            state_weight += (b - a) as f64;
+        }
         weight += (b - a) as f64;
     }
+    let goal_region = goal_region(
+        probe_env.as_mut(),
+        data,
+        &samples,
+        &groups,
+        &acc.z,
+        model.thresholds().r_neigh,
+    )?;
     let tau_t = model.thresholds().tau_t;
     let mean = |v: &[f32], f: &dyn Fn(f32) -> f32| {
         v.iter().map(|&x| f64::from(f(x))).sum::<f64>() / v.len().max(1) as f64
@@ -486,6 +562,7 @@ fn measure(model: &mut LearnedModel, data: &Dataset, stream: u64) -> Result<Heal
         transitions: samples.len(),
         contexts: groups.len(),
         probe_r2: r2.map(|r| if weight > 0.0 { r / weight } else { f64::NAN }),
+        state_probe_r2: (state_weight > 0.0).then(|| state_r2 / state_weight),
         context_variance_share: (groups.len() > 1).then(|| between_share(&acc.z, dz, &groups)),
         density_auc_shuffled: auc(&acc.real, &acc.shuffled),
         density_auc_reversed: auc(&acc.real, &acc.reversed),
@@ -501,7 +578,51 @@ fn measure(model: &mut LearnedModel, data: &Dataset, stream: u64) -> Result<Heal
         blocked_share: Some(blocked_rows.len() as f64 / n),
         ensemble_mse_blocked: blocked_mean(&acc.sq_ensemble),
         mean_sq_step_blocked: blocked_mean(&acc.sq_step),
+        goal_region,
     })
+}
+
+/// [`GoalRegion`] over every pair of distinct sampled states within each
+/// context group (`z`: the samples' latents, in sample order).
+fn goal_region(
+    env: &mut dyn elast_sim::Env,
+    data: &Dataset,
+    samples: &[Sample],
+    groups: &[(usize, usize)],
+    z: &[f32],
+    r_neigh: f32,
+) -> Result<Option<GoalRegion>> {
+    let dz = z.len() / samples.len().max(1);
+    let r2 = f64::from(r_neigh) * f64::from(r_neigh);
+    let (mut within, mut false_arrivals, mut successful, mut missed) =
+        (0usize, 0usize, 0usize, 0usize);
+    let dctx = data.meta.context_dim;
+    for &(a, b) in groups {
+        if dctx > 0 {
+            let c = samples[a].context;
+            env.set_context(&data.contexts[c * dctx..(c + 1) * dctx])?;
+        }
+        for i in a..b {
+            for j in i + 1..b {
+                if samples[i].t == samples[j].t {
+                    continue;
+                }
+                let close = sum_sq_dist(&z[i * dz..(i + 1) * dz], &z[j * dz..(j + 1) * dz]) < r2;
+                let success = env.is_success(data.state(samples[i].t), data.state(samples[j].t));
+                within += usize::from(close);
+                false_arrivals += usize::from(close && !success);
+                successful += usize::from(success);
+                missed += usize::from(success && !close);
+            }
+        }
+    }
+    let share = |k: usize, n: usize| k as f64 / n.max(1) as f64;
+    Ok((within > 0 && successful > 0).then(|| GoalRegion {
+        pairs_within: within,
+        false_arrival_share: share(false_arrivals, within),
+        pairs_successful: successful,
+        missed_share: share(missed, successful),
+    }))
 }
 
 /// A standard normal draw (Box-Muller).
@@ -662,6 +783,58 @@ mod tests {
         assert!(probe_r2(&x, 3, &linear) > 0.999);
         let noise: Vec<f64> = (0..400).map(|_| rng.random_range(-1.0f64..1.0)).collect();
         assert!(probe_r2(&x, 3, &noise) < 0.1);
+    }
+
+    /// A latent that is the block's position scaled by 10 (goal region
+    /// `r_neigh` 0.5, i.e. 0.05 in the world, inside the success test's 0.1)
+    /// never arrives falsely and misses the pairs 0.05 to 0.1 apart; a
+    /// collapsed latent (every state at the origin) arrives falsely on every
+    /// unsuccessful pair and misses none.
+    #[test]
+    fn the_goal_region_tells_a_resolving_latent_from_a_collapsed_one() {
+        let world = elast_sim::World::from_record("block-s", None).expect("block-s exists");
+        let data = collect(
+            &CollectSpec {
+                world: &world,
+                resolution: 64,
+                size: CollectSize {
+                    contexts: 1,
+                    episodes_per_context: 20,
+                    episode_len: 25,
+                },
+                seed: 5,
+            },
+            &|_| {},
+        )
+        .expect("collects");
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let samples = sample(&data, &mut rng);
+        let groups = [(0, samples.len())];
+        let mut env = world.make(8).expect("makes block-s");
+        let scaled: Vec<f32> = samples
+            .iter()
+            .flat_map(|s| {
+                data.state(s.t)[..2]
+                    .iter()
+                    .map(|v| 10.0 * v)
+                    .collect::<Vec<_>>()
+            })
+            .collect();
+        let good = goal_region(env.as_mut(), &data, &samples, &groups, &scaled, 0.5)
+            .expect("measures")
+            .expect("has close and successful pairs");
+        assert_eq!(good.false_arrival_share, 0.0);
+        assert!(
+            good.missed_share > 0.2 && good.missed_share < 1.0,
+            "{good:?}"
+        );
+        let collapsed = vec![0.0f32; samples.len() * 2];
+        let bad = goal_region(env.as_mut(), &data, &samples, &groups, &collapsed, 0.5)
+            .expect("measures")
+            .expect("has close and successful pairs");
+        assert!(bad.false_arrival_share > 0.9, "{bad:?}");
+        assert_eq!(bad.missed_share, 0.0);
+        assert!(bad.pairs_within > good.pairs_within);
     }
 
     #[test]

@@ -128,6 +128,11 @@ fn quick_grid_produces_records_table_and_resumes() {
         let share = m.blocked_share.expect("measured");
         assert!(share > 0.05 && share < 0.95, "{m:?}");
         assert!(m.ensemble_mse_blocked.is_some() && m.mean_sq_step_blocked.is_some());
+        // block-s's state is the agent's position: the whole-state probe is
+        // the mean of the agent's two.
+        let whole = m.state_probe_r2.expect("measured");
+        assert!((whole - (m.probe_r2[0] + m.probe_r2[1]) / 2.0).abs() < 1e-9, "{m:?}");
+        assert!(m.goal_region.is_some(), "{m:?}");
     }
     assert!(health.context_probe.is_none());
     assert!(html.contains("Model health"));

@@ -6,7 +6,9 @@ use std::path::PathBuf;
 use anyhow::{Result, bail};
 
 use elast_runner::RunLayout;
-use elast_runner::inspect::{HEALTH_FILE, HealthMetrics, WITNESS_CASES, held_out_seed, inspect};
+use elast_runner::inspect::{
+    GoalRegion, HEALTH_FILE, HealthMetrics, WITNESS_CASES, held_out_seed, inspect,
+};
 use elast_runner::layout::suite_file;
 use elast_runner::suites::{load, suites_of};
 use elast_sim::dataset::Dataset;
@@ -79,6 +81,9 @@ pub fn run(a: &Args) -> Result<()> {
     row("linear probe R² of agent x, y (per context)", &|m| {
         format!("{:.2}, {:.2}", m.probe_r2[0], m.probe_r2[1])
     });
+    row("linear probe R² of the whole state (mean)", &|m| {
+        m.state_probe_r2.map_or("–".into(), num)
+    });
     row("latent variance explained by context", &|m| {
         m.context_variance_share.map_or("–".into(), num)
     });
@@ -99,6 +104,9 @@ pub fn run(a: &Args) -> Result<()> {
     });
     row("blocked steps: share; ensemble MSE / step²", &|m| {
         m.blocked_summary()
+    });
+    row("goal region: false arrivals; missed arrivals", &|m| {
+        GoalRegion::summary(m.goal_region.as_ref())
     });
     row("forward model h_f MSE", &|m| {
         format!("{:.4}", m.forward_mse)

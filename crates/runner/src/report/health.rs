@@ -3,7 +3,7 @@
 
 use std::fmt::Write as _;
 
-use crate::inspect::{ContextProbe, HEALTH_FILE, HealthMetrics, HealthReport};
+use crate::inspect::{ContextProbe, GoalRegion, HEALTH_FILE, HealthMetrics, HealthReport};
 use crate::io::read_json;
 use crate::layout::{Results, RunLayout};
 
@@ -47,14 +47,14 @@ pub fn health_markdown(reports: &[(String, HealthReport)]) -> String {
         let _ = writeln!(out, "\n## Model health ({split}; `elast inspect`)\n");
         let _ = writeln!(
             out,
-            "| run | probe R² x, y | context share | density AUC shuffled / reversed / noise | pass tau_t | ensemble MSE / step² | blocked: share, ensemble MSE / step² | h_f MSE | policy MSE / zero-action | witness followed | context probe R² |"
+            "| run | probe R² x, y | context share | density AUC shuffled / reversed / noise | pass tau_t | ensemble MSE / step² | blocked: share, ensemble MSE / step² | goal region: false arrivals; missed | h_f MSE | policy MSE / zero-action | witness followed | context probe R² |"
         );
-        let _ = writeln!(out, "|---|---|---|---|---|---|---|---|---|---|---|");
+        let _ = writeln!(out, "|---|---|---|---|---|---|---|---|---|---|---|---|");
         for (name, r) in reports {
             let m: &HealthMetrics = if held_out { &r.held_out } else { &r.training };
             let _ = writeln!(
                 out,
-                "| {name} | {:.2}, {:.2} | {} | {:.3} / {:.3} / {:.3} | {:.3} | {:.4} / {:.4} | {} | {:.4} | {:.3} / {:.3} | {} | {} |",
+                "| {name} | {:.2}, {:.2} | {} | {:.3} / {:.3} / {:.3} | {:.3} | {:.4} / {:.4} | {} | {} | {:.4} | {:.3} / {:.3} | {} | {} |",
                 m.probe_r2[0],
                 m.probe_r2[1],
                 m.context_variance_share
@@ -66,6 +66,7 @@ pub fn health_markdown(reports: &[(String, HealthReport)]) -> String {
                 m.ensemble_mse,
                 m.mean_sq_step,
                 m.blocked_summary(),
+                GoalRegion::summary(m.goal_region.as_ref()),
                 m.forward_mse,
                 m.policy_mse,
                 m.zero_action_mse,
