@@ -72,8 +72,8 @@ pub struct HealthMetrics {
     /// R² of a linear probe `z -> (x, y)` of the agent, within each context.
     pub probe_r2: [f64; 2],
     /// The same probe of every component of the env's true state (the
-    /// cable's every node, the arm's joint angles), averaged over the
-    /// components: how much of the whole state, not only the agent, `z`
+    /// cable's every node; the arm's elbow and its base angle as cos, sin),
+    /// averaged over the components: how much of the whole state, not only the agent, `z`
     /// holds. `None` in reports written before it was measured.
     #[serde(default)]
     pub state_probe_r2: Option<f64>,
@@ -511,7 +511,20 @@ fn measure(model: &mut LearnedModel, data: &Dataset, stream: u64) -> Result<Heal
     // The probe, within each context large enough to fit it.
     let mut r2 = [0.0f64; 2];
     let (mut state_r2, mut state_weight) = (0.0f64, 0.0f64);
-    let state_dim = data.meta.state_dim;
+    // The arm's base angle wraps, which no linear map follows: it is probed
+    // as (cos, sin), as the true model embeds it.
+    let embedding = elast_control::StateEmbedding::for_env(&data.meta.env);
+    let embedded: Vec<Vec<f32>> = samples
+        .iter()
+        .map(|s| {
+            let mut e = Vec::new();
+            if data.meta.state_dim > 0 {
+                embedding.to_latent(data.state(s.t), &mut e);
+            }
+            e
+        })
+        .collect();
+    let state_dim = embedded.first().map_or(0, Vec::len);
     let mut weight = 0.0;
     for &(a, b) in &groups {
         if b - a < 2 * (dz + 2) {
@@ -525,10 +538,7 @@ fn measure(model: &mut LearnedModel, data: &Dataset, stream: u64) -> Result<Heal
         // has no R² and is left out of the mean.
         let per_component: Vec<f64> = (0..state_dim)
             .map(|k| {
-                let y: Vec<f64> = samples[a..b]
-                    .iter()
-                    .map(|s| f64::from(data.state(s.t)[k]))
-                    .collect();
+                let y: Vec<f64> = embedded[a..b].iter().map(|e| f64::from(e[k])).collect();
                 probe_r2(&acc.z[a * dz..b * dz], dz, &y)
             })
             .filter(|r| r.is_finite())

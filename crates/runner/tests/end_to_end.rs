@@ -131,7 +131,10 @@ fn quick_grid_produces_records_table_and_resumes() {
         // block-s's state is the agent's position: the whole-state probe is
         // the mean of the agent's two.
         let whole = m.state_probe_r2.expect("measured");
-        assert!((whole - (m.probe_r2[0] + m.probe_r2[1]) / 2.0).abs() < 1e-9, "{m:?}");
+        assert!(
+            (whole - (m.probe_r2[0] + m.probe_r2[1]) / 2.0).abs() < 1e-9,
+            "{m:?}"
+        );
         assert!(m.goal_region.is_some(), "{m:?}");
     }
     assert!(health.context_probe.is_none());
