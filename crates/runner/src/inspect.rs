@@ -72,8 +72,8 @@ pub struct HealthMetrics {
     /// R² of a linear probe `z -> (x, y)` of the agent, within each context.
     pub probe_r2: [f64; 2],
     /// The same probe of every component of the env's true state (the
-    /// cable's every node; the arm's elbow and its base angle as cos, sin),
-    /// averaged over the components: how much of the whole state, not only the agent, `z`
+    /// cable's every node; the arm's elbow and its base angle as cos and
+    /// sin, so that the base counts twice), averaged over the components: how much of the whole state, not only the agent, `z`
     /// holds. `None` in reports written before it was measured.
     #[serde(default)]
     pub state_probe_r2: Option<f64>,
@@ -118,32 +118,37 @@ pub struct HealthMetrics {
     pub goal_region: Option<GoalRegion>,
 }
 
-/// Does a latent within `r_neigh` of the goal's (the planner's goal region)
-/// mean the env's success test is met? Measured on every pair of distinct
-/// sampled states of one context, the second taken as the goal.
+/// Does a latent within `r_neigh` of the goal's (the planner's default goal
+/// region) mean the env's success test is met? Measured on every pair of
+/// distinct sampled states of one context, the second taken as the goal.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct GoalRegion {
     /// Pairs whose latents lie within `r_neigh` of each other.
     pub pairs_within: usize,
-    /// Of those, the share that fail the success test: the latent says
-    /// "arrived" where the world says not, and ELAST-MPC settles short of
-    /// the goal (what a latent that resolves the agent but not the rest of
-    /// the state, e.g. the cable's body, gives).
-    pub false_arrival_share: f64,
+    /// Of those, the share that fail the success test (`None`: no such
+    /// pair): the planner counts the goal reached where the world says not,
+    /// and the policy is left to close a gap the latent barely shows (what
+    /// a latent that resolves the agent but not the rest of the state, e.g.
+    /// the cable's body, would give).
+    pub false_arrival_share: Option<f64>,
     /// Pairs that pass the success test.
     pub pairs_successful: usize,
-    /// Of those, the share whose latents lie beyond `r_neigh`: the planner
-    /// would not know it has arrived.
-    pub missed_share: f64,
+    /// Of those, the share whose latents lie beyond `r_neigh` (`None`: no
+    /// such pair): the planner would not count them arrived.
+    pub missed_share: Option<f64>,
 }
 
 impl GoalRegion {
-    /// `false arrivals / pairs within; missed / successful pairs`, for tables.
+    /// `false arrivals of pairs within; missed of successful pairs`, for tables.
     pub fn summary(region: Option<&GoalRegion>) -> String {
+        let share = |v: Option<f64>| v.map_or("–".to_string(), |v| format!("{v:.3}"));
         region.map_or("–".into(), |g| {
             format!(
-                "{:.3} of {}; {:.3} of {}",
-                g.false_arrival_share, g.pairs_within, g.missed_share, g.pairs_successful
+                "{} of {}; {} of {}",
+                share(g.false_arrival_share),
+                g.pairs_within,
+                share(g.missed_share),
+                g.pairs_successful
             )
         })
     }
@@ -550,14 +555,15 @@ fn measure(model: &mut LearnedModel, data: &Dataset, stream: u64) -> Result<Heal
         }
         weight += (b - a) as f64;
     }
-    let goal_region = goal_region(
+    let goal_region = Some(goal_region(
         probe_env.as_mut(),
         data,
         &samples,
         &groups,
         &acc.z,
+        dz,
         model.thresholds().r_neigh,
-    )?;
+    )?);
     let tau_t = model.thresholds().tau_t;
     let mean = |v: &[f32], f: &dyn Fn(f32) -> f32| {
         v.iter().map(|&x| f64::from(f(x))).sum::<f64>() / v.len().max(1) as f64
@@ -572,7 +578,7 @@ fn measure(model: &mut LearnedModel, data: &Dataset, stream: u64) -> Result<Heal
         transitions: samples.len(),
         contexts: groups.len(),
         probe_r2: r2.map(|r| if weight > 0.0 { r / weight } else { f64::NAN }),
-        state_probe_r2: (state_weight > 0.0).then(|| state_r2 / state_weight),
+        state_probe_r2: (state_weight > 0.0).then_some(state_r2 / state_weight),
         context_variance_share: (groups.len() > 1).then(|| between_share(&acc.z, dz, &groups)),
         density_auc_shuffled: auc(&acc.real, &acc.shuffled),
         density_auc_reversed: auc(&acc.real, &acc.reversed),
@@ -593,19 +599,20 @@ fn measure(model: &mut LearnedModel, data: &Dataset, stream: u64) -> Result<Heal
 }
 
 /// [`GoalRegion`] over every pair of distinct sampled states within each
-/// context group (`z`: the samples' latents, in sample order).
+/// context group (`z`: the samples' latents of `dz` values each, in sample
+/// order). Within means `|z_i - z_j| <= r_neigh`, the planner's own test.
 fn goal_region(
     env: &mut dyn elast_sim::Env,
     data: &Dataset,
     samples: &[Sample],
     groups: &[(usize, usize)],
     z: &[f32],
+    dz: usize,
     r_neigh: f32,
-) -> Result<Option<GoalRegion>> {
-    let dz = z.len() / samples.len().max(1);
+) -> Result<GoalRegion> {
+    debug_assert_eq!(z.len(), samples.len() * dz);
     let r2 = f64::from(r_neigh) * f64::from(r_neigh);
-    let (mut within, mut false_arrivals, mut successful, mut missed) =
-        (0usize, 0usize, 0usize, 0usize);
+    let (mut within, mut false_arrivals, mut successful, mut missed) = (0usize, 0, 0, 0);
     let dctx = data.meta.context_dim;
     for &(a, b) in groups {
         if dctx > 0 {
@@ -614,10 +621,11 @@ fn goal_region(
         }
         for i in a..b {
             for j in i + 1..b {
+                // The same transition drawn twice is no pair.
                 if samples[i].t == samples[j].t {
                     continue;
                 }
-                let close = sum_sq_dist(&z[i * dz..(i + 1) * dz], &z[j * dz..(j + 1) * dz]) < r2;
+                let close = sum_sq_dist(&z[i * dz..(i + 1) * dz], &z[j * dz..(j + 1) * dz]) <= r2;
                 let success = env.is_success(data.state(samples[i].t), data.state(samples[j].t));
                 within += usize::from(close);
                 false_arrivals += usize::from(close && !success);
@@ -626,13 +634,13 @@ fn goal_region(
             }
         }
     }
-    let share = |k: usize, n: usize| k as f64 / n.max(1) as f64;
-    Ok((within > 0 && successful > 0).then(|| GoalRegion {
+    let share = |k: usize, n: usize| (n > 0).then(|| k as f64 / n as f64);
+    Ok(GoalRegion {
         pairs_within: within,
         false_arrival_share: share(false_arrivals, within),
         pairs_successful: successful,
         missed_share: share(missed, successful),
-    }))
+    })
 }
 
 /// A standard normal draw (Box-Muller).
@@ -823,28 +831,31 @@ mod tests {
         let mut env = world.make(8).expect("makes block-s");
         let scaled: Vec<f32> = samples
             .iter()
-            .flat_map(|s| {
-                data.state(s.t)[..2]
-                    .iter()
-                    .map(|v| 10.0 * v)
-                    .collect::<Vec<_>>()
-            })
+            .flat_map(|s| data.state(s.t)[..2].iter().map(|v| 10.0 * v))
             .collect();
-        let good = goal_region(env.as_mut(), &data, &samples, &groups, &scaled, 0.5)
-            .expect("measures")
-            .expect("has close and successful pairs");
-        assert_eq!(good.false_arrival_share, 0.0);
-        assert!(
-            good.missed_share > 0.2 && good.missed_share < 1.0,
-            "{good:?}"
-        );
+        let good =
+            goal_region(env.as_mut(), &data, &samples, &groups, &scaled, 2, 0.5).expect("measures");
+        assert_eq!(good.false_arrival_share, Some(0.0), "{good:?}");
+        let missed = good.missed_share.expect("successful pairs");
+        assert!(missed > 0.2 && missed < 1.0, "{good:?}");
         let collapsed = vec![0.0f32; samples.len() * 2];
-        let bad = goal_region(env.as_mut(), &data, &samples, &groups, &collapsed, 0.5)
-            .expect("measures")
-            .expect("has close and successful pairs");
-        assert!(bad.false_arrival_share > 0.9, "{bad:?}");
-        assert_eq!(bad.missed_share, 0.0);
-        assert!(bad.pairs_within > good.pairs_within);
+        let bad = goal_region(env.as_mut(), &data, &samples, &groups, &collapsed, 2, 0.5)
+            .expect("measures");
+        assert!(
+            bad.false_arrival_share.expect("pairs within") > 0.9,
+            "{bad:?}"
+        );
+        assert_eq!(bad.missed_share, Some(0.0));
+        // Pairs across two groups (two contexts) are not compared: the
+        // collapsed latent's pairs within are those inside each half.
+        let n = samples.len();
+        let halves = [(0, n / 2), (n / 2, n)];
+        let split = goal_region(env.as_mut(), &data, &samples, &halves, &collapsed, 2, 0.5)
+            .expect("measures");
+        assert!(
+            split.pairs_within < bad.pairs_within * 2 / 3,
+            "{split:?} vs {bad:?}"
+        );
     }
 
     #[test]
