@@ -7,7 +7,7 @@
 //! | stage | full: epochs / patience / batch | quick |
 //! |---|---|---|
 //! | encoder + `h_f` (Eq. 1) | 30 / 4 / 128, at most 3000 steps (384k pairs) | 8 / 3 / 128 |
-//! | ensemble (k = 5, bootstrap) | 100 / 10 / 256 | 60 / 10 / 256 |
+//! | ensemble (k = 5, bootstrap) | 400 / 30 / 256 | 60 / 30 / 256 |
 //! | density (NCE, 4 noise samples, scale 2) | 100 / 10 / 256 | 60 / 10 / 256 |
 //! | policy (k in 1..=3) | 100 / 10 / 256 | 60 / 10 / 256 |
 //! | CPC-BC goal policy (hindsight goals) | 100 / 10 / 256 | 60 / 10 / 256 |
