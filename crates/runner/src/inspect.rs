@@ -26,10 +26,11 @@
 //! - **policy MSE** of `pi(z_t, z_{t+k})` (k in 1..=3) against `a_t`, beside
 //!   the zero-action MSE `E[a^2]` of the data; and the mean |a| of both.
 //! - **goal region**: over pairs of sampled states of one context, the share
-//!   of latent pairs within `r_neigh` (the planner's goal region) that fail
-//!   the env's success test ("false arrivals": ELAST-MPC stops short where
-//!   the latent says it is there), and the share of successful pairs whose
-//!   latents lie beyond `r_neigh` ("missed arrivals").
+//!   of latent pairs within `r_neigh` (the planner's default goal region)
+//!   that fail the env's success test ("false arrivals": the planner counts
+//!   the goal reached where the world does not), and the share of
+//!   successful pairs whose latents lie beyond `r_neigh` ("missed
+//!   arrivals").
 //! - **witness following**: on test cases, the encoded states of the case's
 //!   witness route are handed to the local policy as the path (ELAST-MPC's
 //!   control half without the planner): the share that reaches the goal.
@@ -76,8 +77,9 @@ pub struct HealthMetrics {
     pub probe_r2: [f64; 2],
     /// The same probe of every component of the env's true state (the
     /// cable's every node; the arm's elbow and its base angle as cos and
-    /// sin, so that the base counts twice), averaged over the components: how much of the whole state, not only the agent, `z`
-    /// holds. `None` in reports written before it was measured.
+    /// sin, so that the base counts twice), averaged over the components:
+    /// how much of the whole state, not only the agent, `z` holds. `None`
+    /// in reports written before it was measured.
     #[serde(default)]
     pub state_probe_r2: Option<f64>,
     /// Between-context share of the latent variance (`None`: one context).
