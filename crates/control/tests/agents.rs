@@ -269,3 +269,29 @@ fn elast_agent_searches_longer_while_it_has_no_exact_plan() {
         );
     }
 }
+
+/// With `reuse_tree`, a replan after a step along an exact plan re-roots
+/// the tree it came from and stays exact on 100 iterations; without it,
+/// 100 iterations from the new latent do not reach the goal.
+#[test]
+fn elast_agent_reusing_its_tree_replans_exactly_on_a_small_budget() {
+    for reuse in [None, Some(100)] {
+        let mut agent = toy_agent(elast_plan::toy::ToyModel::s_corridor(), 100);
+        agent.unsolved_iterations = Some(20_000);
+        agent.keep_exact_plan = false;
+        agent.reuse_tree = reuse;
+        let goal = [0.7, 0.7];
+        begin_toy(&mut agent, &latent_image(goal), goal, 5);
+        let first = act_at(&mut agent, [-0.7, -0.7], 0).plan.unwrap();
+        assert!(elast_plan::dist(first.last().unwrap(), &goal) <= 0.1);
+        let next: [f32; 2] = [first[1][0], first[1][1]];
+        let second = act_at(&mut agent, next, 1).plan.unwrap();
+        assert_eq!(
+            second[0],
+            next.to_vec(),
+            "the replan is rooted at the agent"
+        );
+        let reached = elast_plan::dist(second.last().unwrap(), &goal) <= 0.1;
+        assert_eq!(reached, reuse.is_some(), "reuse {reuse:?}");
+    }
+}

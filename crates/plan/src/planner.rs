@@ -11,6 +11,8 @@ use crate::grid::Grid;
 use crate::model::{LatentModel, dist, dist2};
 use crate::result::{MAX_SAMPLES_PER_ITER, PlanError, PlanResult, PlanStats, StopReason, Tree};
 
+mod reuse;
+
 const NO_PARENT: u32 = u32::MAX;
 /// Node ids are `u32` (half the memory of `usize` in the hot arrays); a
 /// time-budget query that would outgrow them discards further samples.
@@ -72,30 +74,77 @@ impl Planner {
         termination: Termination,
     ) -> Result<PlanResult, PlanError> {
         let t0 = Instant::now();
-        if termination.max_iterations.is_none() && termination.time_budget.is_none() {
-            return Err(PlanError::NoTermination);
-        }
-        let dim = model.latent_dim();
-        if dim == 0 {
-            return Err(PlanError::ZeroLatentDim);
-        }
-        for (what, v) in [("start", start), ("goal", goal)] {
-            if v.len() != dim {
-                return Err(PlanError::Dimension {
-                    what,
-                    expected: dim,
-                    got: v.len(),
-                });
-            }
-            if v.iter().any(|x| !x.is_finite()) {
-                return Err(PlanError::NonFinite(what));
-            }
-        }
+        check_query(model, start, goal, termination)?;
         let thresholds = self.config.effective(model.thresholds())?;
         let mut search = Search::new(&self.config, thresholds, model, start, goal);
         let stop_reason = search.run(&mut self.rng, termination, t0)?;
         Ok(search.finish(thresholds, stop_reason, t0))
     }
+
+    /// Real-time replanning (beyond the paper, which grows a new tree every
+    /// step; OMPL's planners likewise keep their data between `solve`
+    /// calls): re-roots `previous`, the tree of an earlier query toward the
+    /// same `goal` on the same model, at `start`, and grows it until
+    /// `termination`.
+    ///
+    /// The new root reaches, in one step, the old nodes within `r_neigh` of
+    /// it whose transition from `start` passes the density test; their
+    /// subtrees are kept with their edges (every one passed the tests when
+    /// it was made, and the model has not changed), the rest of the old tree
+    /// (behind the agent) is dropped, and every cost is recomputed from the
+    /// new root. So after a step along an exact plan the re-rooted tree
+    /// still holds the rest of the plan, and a few hundred iterations only
+    /// have to improve it. [`PlanStats::reused_nodes`] counts what was kept.
+    pub fn solve_reusing<M: LatentModel + ?Sized>(
+        &mut self,
+        model: &mut M,
+        previous: &Tree,
+        start: &[f32],
+        goal: &[f32],
+        termination: Termination,
+    ) -> Result<PlanResult, PlanError> {
+        let t0 = Instant::now();
+        check_query(model, start, goal, termination)?;
+        reuse::check_tree(previous, model.latent_dim())?;
+        let thresholds = self.config.effective(model.thresholds())?;
+        let mut search = Search::new(&self.config, thresholds, model, start, goal);
+        search.graft(previous, t0)?;
+        let stop_reason = if self.config.stop_at_goal && search.goal_reached {
+            StopReason::Goal
+        } else {
+            search.run(&mut self.rng, termination, t0)?
+        };
+        Ok(search.finish(thresholds, stop_reason, t0))
+    }
+}
+
+/// The checks every query makes before it starts.
+fn check_query<M: LatentModel + ?Sized>(
+    model: &M,
+    start: &[f32],
+    goal: &[f32],
+    termination: Termination,
+) -> Result<(), PlanError> {
+    if termination.max_iterations.is_none() && termination.time_budget.is_none() {
+        return Err(PlanError::NoTermination);
+    }
+    let dim = model.latent_dim();
+    if dim == 0 {
+        return Err(PlanError::ZeroLatentDim);
+    }
+    for (what, v) in [("start", start), ("goal", goal)] {
+        if v.len() != dim {
+            return Err(PlanError::Dimension {
+                what,
+                expected: dim,
+                got: v.len(),
+            });
+        }
+        if v.iter().any(|x| !x.is_finite()) {
+            return Err(PlanError::NonFinite(what));
+        }
+    }
+    Ok(())
 }
 
 /// Per-query state.
@@ -196,6 +245,7 @@ impl<'a, M: LatentModel + ?Sized> Search<'a, M> {
                 density_rows: 0,
                 first_solution_iteration: None,
                 first_solution_time: None,
+                reused_nodes: 0,
                 stop_reason: StopReason::Iterations,
                 elapsed: Duration::ZERO,
             },

@@ -36,6 +36,9 @@ pub enum PlanError {
     /// A model with latent dimension 0.
     #[error("the model's latent dimension is 0")]
     ZeroLatentDim,
+    /// A previous tree handed to `solve_reusing` that is not a tree.
+    #[error("previous tree: {0}")]
+    BadTree(String),
 }
 
 /// Why a query stopped.
@@ -84,6 +87,10 @@ pub struct PlanStats {
     pub first_solution_iteration: Option<usize>,
     /// Time when a node first reached the goal region.
     pub first_solution_time: Option<Duration>,
+    /// Nodes kept from the previous tree by [`crate::Planner::solve_reusing`]
+    /// (0 for a new tree).
+    #[serde(default)]
+    pub reused_nodes: usize,
     /// Why the query stopped.
     pub stop_reason: StopReason,
     /// Wall-clock time of the query.

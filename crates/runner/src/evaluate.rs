@@ -181,6 +181,10 @@ pub fn ensure_cell(
         let planner = crate::method::elast::variant_planner(world.name(), v);
         record.settings["planner"] = serde_json::to_value(&planner)
             .map_err(|source| RunError::Invalid(format!("planner settings: {source}")))?;
+        if v == crate::method::elast::Variant::RealTime {
+            record.settings["reuse_iterations"] =
+                crate::method::elast::reuse_iterations(&planner).into();
+        }
     }
     if let Some(m) = model.filter(|_| method.needs_model()) {
         record = record.input("model", &provenance::id_of(m)?);

@@ -21,7 +21,9 @@ pub struct Args {
     env: Option<Vec<String>>,
     /// Methods, comma-separated (default: every method of Table 1:
     /// elast,cpc-cem,cpc-bc,htm,visual-bc,random,oracle; also known:
-    /// elast-paper, ELAST with the paper's Table 4 settings unchanged).
+    /// elast-paper, ELAST with the paper's Table 4 settings unchanged;
+    /// elast-rt, ELAST with real-time replanning, each replan re-rooting
+    /// the previous tree).
     #[arg(long, value_delimiter = ',')]
     methods: Option<Vec<Method>>,
     /// Seeds, comma-separated: each is an independent run (data, training).

@@ -2,7 +2,7 @@
 
 use std::time::Instant;
 
-use elast_plan::{LatentModel, Planner, PlannerConfig, Termination};
+use elast_plan::{LatentModel, PlanResult, Planner, PlannerConfig, Termination, Tree};
 
 use super::path_follower::{act_toward, subgoal};
 
@@ -45,6 +45,13 @@ pub struct ElastAgent<E, M, P> {
     /// steps instead of 57.7, at the same success rate (README, "Design
     /// choices").
     pub full_speed: bool,
+    /// Real-time replanning (beyond the paper; `None`, the paper's, grows
+    /// a new tree every replan): while an exact plan is held, a replan
+    /// re-roots the tree that plan came from at the current latent
+    /// (`Planner::solve_reusing`) and grows it by this many iterations
+    /// only. When the re-rooted tree holds no exact plan, the agent queries
+    /// afresh as without it.
+    pub reuse_tree: Option<usize>,
     name: String,
     /// The planners of this episode, set up once in `begin` (OMPL style)
     /// and reseeded per query: the regular one, and the deeper one used
@@ -53,6 +60,8 @@ pub struct ElastAgent<E, M, P> {
     goal: Vec<f32>,
     path: Vec<Vec<f32>>,
     path_exact: bool,
+    /// The tree the followed path came from (kept only with `reuse_tree`).
+    tree: Option<Tree>,
     /// Index of the path node being pursued.
     cursor: usize,
     since_plan: usize,
@@ -73,11 +82,13 @@ impl<E: Encoder, M: LatentModel, P: TargetPolicy> ElastAgent<E, M, P> {
             keep_exact_plan: true,
             unsolved_iterations: None,
             full_speed: false,
+            reuse_tree: None,
             name: "elast".into(),
             planners: None,
             goal: Vec::new(),
             path: Vec::new(),
             path_exact: false,
+            tree: None,
             cursor: 0,
             since_plan: 0,
             episode_seed: 0,
@@ -99,6 +110,30 @@ impl<E: Encoder, M: LatentModel, P: TargetPolicy> ElastAgent<E, M, P> {
         self.reach_radius.unwrap_or(self.model.thresholds().r_neigh)
     }
 
+    /// With `reuse_tree`, while an exact plan is held: the tree it came
+    /// from, re-rooted at `z` and grown a little, if it still reaches the
+    /// goal region (else `None`: the caller queries afresh).
+    fn replan_reusing(&mut self, z: &[f32], seed: u64) -> Result<Option<PlanResult>, AgentError> {
+        let (Some(n), Some(tree), true) = (self.reuse_tree, self.tree.as_ref(), self.path_exact)
+        else {
+            return Ok(None);
+        };
+        let planners = self
+            .planners
+            .as_mut()
+            .ok_or_else(|| AgentError::model("elast: act before begin"))?;
+        let termination = Termination {
+            max_iterations: Some(n),
+            ..planners.termination
+        };
+        planners.regular.reseed(seed);
+        let r =
+            planners
+                .regular
+                .solve_reusing(&mut self.model, tree, z, &self.goal, termination)?;
+        Ok(r.exact.then_some(r))
+    }
+
     fn subgoal(&mut self, z: &[f32]) -> Vec<f32> {
         let reach = self.reach();
         subgoal(&self.path, &mut self.cursor, z, reach, &self.goal)
@@ -113,6 +148,7 @@ impl<E: Encoder, M: LatentModel, P: TargetPolicy> Agent for ElastAgent<E, M, P> 
         self.goal = encode_goal(&mut self.encoder, setup)?;
         self.path.clear();
         self.path_exact = false;
+        self.tree = None;
         self.since_plan = 0;
         self.episode_seed = setup.seed;
         // The settings may have changed since the last episode.
@@ -128,20 +164,29 @@ impl<E: Encoder, M: LatentModel, P: TargetPolicy> Agent for ElastAgent<E, M, P> 
         let mut planning_seconds = None;
         if self.path.is_empty() || self.since_plan >= self.replan_every {
             let began = Instant::now();
-            let planners = self
-                .planners
-                .as_mut()
-                .ok_or_else(|| AgentError::model("elast: act before begin"))?;
-            let (planner, termination) = match planners.deep.as_mut() {
-                Some((p, t)) if !self.path_exact => (p, *t),
-                _ => (&mut planners.regular, planners.termination),
+            let seed = elast_sim::seed::mix(self.episode_seed, obs.step as u64);
+            let result = match self.replan_reusing(&z, seed)? {
+                Some(r) => r,
+                None => {
+                    let planners = self
+                        .planners
+                        .as_mut()
+                        .ok_or_else(|| AgentError::model("elast: act before begin"))?;
+                    let (planner, termination) = match planners.deep.as_mut() {
+                        Some((p, t)) if !self.path_exact => (p, *t),
+                        _ => (&mut planners.regular, planners.termination),
+                    };
+                    planner.reseed(seed);
+                    planner.solve(&mut self.model, &z, &self.goal, termination)?
+                }
             };
-            planner.reseed(elast_sim::seed::mix(self.episode_seed, obs.step as u64));
-            let result = planner.solve(&mut self.model, &z, &self.goal, termination)?;
             let keep_old = self.keep_exact_plan && self.path_exact && !result.exact;
             if !keep_old {
                 self.path = result.path;
                 self.path_exact = result.exact;
+                if self.reuse_tree.is_some() {
+                    self.tree = Some(result.tree);
+                }
                 // The path starts at the tree's root, the current latent.
                 self.cursor = 1.min(self.path.len().saturating_sub(1));
             }

@@ -140,6 +140,15 @@ pub struct EnsembleConfig {
     /// predictions drift less. Left out of the JSON when 1.
     #[serde(default = "one", skip_serializing_if = "is_one")]
     pub rollout_steps: usize,
+    /// Std of Gaussian noise added to the context code `c` of every
+    /// training input, in units of each code dimension's std over the
+    /// training contexts (0, the paper's, adds none). A context env has
+    /// only 100 training contexts, so the members can learn each context's
+    /// contacts by its code alone; noise asks them to be smooth in `c`, so
+    /// that a new context's code lands among contacts they learned. Left
+    /// out of the JSON when 0.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub context_noise: f64,
 }
 
 fn one() -> usize {
@@ -278,6 +287,7 @@ impl TrainConfig {
                 bootstrap: true,
                 width: None,
                 rollout_steps: 1,
+                context_noise: 0.0,
             },
             density: DensityConfig {
                 stage: small_net_stage(),
@@ -397,6 +407,12 @@ impl TrainConfig {
             return bad(format!(
                 "ensemble.rollout_steps = {} outside 1..=64",
                 self.ensemble.rollout_steps
+            ));
+        }
+        let w = self.ensemble.context_noise;
+        if !(w.is_finite() && (0.0..=10.0).contains(&w)) {
+            return bad(format!(
+                "ensemble.context_noise = {w}: must be finite and within 0..=10"
             ));
         }
         let w = self.encoder.centre_weight;

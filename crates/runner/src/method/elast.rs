@@ -152,7 +152,16 @@ pub enum Variant {
     /// Paper Table 4 and Fig. 1c as written: `r_discard = 0.25 r_neigh`,
     /// every query `n_iter` iterations, every replan followed.
     Paper,
+    /// `Tuned` with real-time replanning: while an exact plan is held, each
+    /// replan re-roots the previous tree and grows it by `n_iter /`
+    /// [`ELAST_REUSE_DIVISOR`] iterations (`ElastAgent::reuse_tree`).
+    RealTime,
 }
+
+/// A re-rooted tree grows by `n_iter / ELAST_REUSE_DIVISOR` iterations per
+/// replan ([`Variant::RealTime`]): 500 on the block worlds, 250 on the
+/// context envs and the cable.
+pub const ELAST_REUSE_DIVISOR: usize = 10;
 
 /// The runner's ELAST-MPC agent on a shared learned model: the env's
 /// planner settings, searching longer while it holds no exact plan.
@@ -168,12 +177,22 @@ pub fn agent_with(m: Shared, env: &str, variant: Variant) -> ElastAgent<Shared, 
         Variant::Tuned => {
             agent.unsolved_iterations = Some(ELAST_UNSOLVED_ITERATIONS_FACTOR * cfg.n_iter);
         }
+        Variant::RealTime => {
+            agent.unsolved_iterations = Some(ELAST_UNSOLVED_ITERATIONS_FACTOR * cfg.n_iter);
+            agent.reuse_tree = Some(reuse_iterations(&cfg));
+            agent = agent.named(Method::ElastRt.name());
+        }
         Variant::Paper => {
             agent.keep_exact_plan = false;
             agent = agent.named(Method::ElastPaper.name());
         }
     }
     agent
+}
+
+/// The iterations a re-rooted tree grows by per replan ([`Variant::RealTime`]).
+pub fn reuse_iterations(cfg: &PlannerConfig) -> usize {
+    (cfg.n_iter / ELAST_REUSE_DIVISOR).max(1)
 }
 
 /// The planner settings of a variant's agent on `env` (recorded with each

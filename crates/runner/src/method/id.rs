@@ -14,6 +14,10 @@ pub enum Method {
     /// ELAST with Table 4's settings unchanged: the runner's deviations off
     /// ([`elast::Variant::Paper`]). Not a Table 1 row; for comparison.
     ElastPaper,
+    /// ELAST with real-time replanning: the runner's settings, each replan
+    /// re-rooting the previous tree ([`elast::Variant::RealTime`]). Not a
+    /// Table 1 row; beyond the paper.
+    ElastRt,
     CpcCem,
     CpcBc,
     Htm,
@@ -36,7 +40,7 @@ impl Method {
     ];
 
     /// The methods the runner knows besides Table 1's.
-    pub const EXTRA: [Method; 1] = [Method::ElastPaper];
+    pub const EXTRA: [Method; 2] = [Method::ElastPaper, Method::ElastRt];
 
     /// Every method the runner knows.
     pub fn all() -> impl Iterator<Item = Method> {
@@ -47,6 +51,7 @@ impl Method {
         match self {
             Method::Elast => "elast",
             Method::ElastPaper => "elast-paper",
+            Method::ElastRt => "elast-rt",
             Method::CpcCem => "cpc-cem",
             Method::CpcBc => "cpc-bc",
             Method::Htm => "htm",
@@ -65,7 +70,7 @@ impl Method {
     pub fn uses_elast_model(self) -> bool {
         matches!(
             self,
-            Method::Elast | Method::ElastPaper | Method::CpcCem | Method::CpcBc
+            Method::Elast | Method::ElastPaper | Method::ElastRt | Method::CpcCem | Method::CpcBc
         )
     }
 }

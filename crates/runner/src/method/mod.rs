@@ -31,7 +31,7 @@ impl Method {
     /// paper has one.
     pub fn paper_row(self) -> Option<[(f64, f64); 6]> {
         match self {
-            Method::Elast | Method::ElastPaper => Some(elast::PAPER),
+            Method::Elast | Method::ElastPaper | Method::ElastRt => Some(elast::PAPER),
             Method::CpcCem => Some(cpc_cem::PAPER),
             Method::CpcBc => Some(cpc_bc::PAPER),
             Method::Htm => Some(htm::PAPER),
@@ -44,9 +44,11 @@ impl Method {
     /// The checkpoint the method acts with in run folder `run`, if it needs one.
     pub fn model_file(self, run: &RunLayout) -> Option<PathBuf> {
         match self {
-            Method::Elast | Method::ElastPaper | Method::CpcCem | Method::CpcBc => {
-                Some(run.elast_model())
-            }
+            Method::Elast
+            | Method::ElastPaper
+            | Method::ElastRt
+            | Method::CpcCem
+            | Method::CpcBc => Some(run.elast_model()),
             Method::VisualBc => Some(run.visual_bc_model()),
             Method::Htm => Some(run.htm_model()),
             Method::Random | Method::Oracle => None,
@@ -58,6 +60,7 @@ impl Method {
         match self {
             Method::Elast => Some(elast::Variant::Tuned),
             Method::ElastPaper => Some(elast::Variant::Paper),
+            Method::ElastRt => Some(elast::Variant::RealTime),
             _ => None,
         }
     }
@@ -70,7 +73,7 @@ impl Method {
         let env = world.name();
         let bytes = || model.ok_or(RunError::MissingModel { method: self });
         Ok(match self {
-            Method::Elast | Method::ElastPaper => Box::new(elast::agent_with(
+            Method::Elast | Method::ElastPaper | Method::ElastRt => Box::new(elast::agent_with(
                 elast::shared(bytes()?)?,
                 env,
                 self.elast_variant().unwrap_or(elast::Variant::Tuned),

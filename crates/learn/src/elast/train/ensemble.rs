@@ -69,6 +69,8 @@ pub(super) fn train_ensemble(
         .collect();
     let b = st.batch_size.min(n);
     let steps = n / b;
+    // Per-dimension std of the training noise on `c` (none without it).
+    let c_noise = (ec.context_noise > 0.0 && dc > 0).then(|| &lat.c_std * ec.context_noise);
     let report = run_stage(
         Stage::new("ensemble", st, steps, Restore::Trainable, &vs, progress),
         |opt, bar| {
@@ -82,12 +84,22 @@ pub(super) fn train_ensemble(
                     .collect();
                 if h > 1 {
                     let abs: Vec<usize> = idx.iter().map(|&i| starts[i]).collect();
-                    let loss = rollout_sq_error(&net, lat, &abs, k, h) * k as f64;
+                    let loss = rollout_sq_error(&net, lat, &abs, k, h, c_noise.as_ref()) * k as f64;
                     let l = scalar(&loss) / k as f64;
                     return Ok((loss, vec![("loss", l)]));
                 }
                 let it = data::index_tensor(&idx);
-                let x = x_tr.index_select(0, &it).view([k as i64, b as i64, -1]);
+                let mut x = x_tr.index_select(0, &it).view([k as i64, b as i64, -1]);
+                if let Some(sd) = &c_noise {
+                    let noise =
+                        Tensor::randn([k as i64, b as i64, dc as i64], (Kind::Float, Device::Cpu))
+                            * sd;
+                    let zeros = Tensor::zeros(
+                        [k as i64, b as i64, (d + da) as i64],
+                        (Kind::Float, Device::Cpu),
+                    );
+                    x += Tensor::cat(&[zeros, noise], -1);
+                }
                 let y = y_tr.index_select(0, &it).view([k as i64, b as i64, -1]);
                 // Squared latent distance per row, mean over rows, summed over
                 // members: each member's gradient is its own.
@@ -120,7 +132,7 @@ pub(super) fn train_ensemble(
             // stays beside it).
             if let (true, Some(vs)) = (h > 1, val_starts.as_ref()) {
                 let all: Vec<usize> = (0..k).flat_map(|_| vs.iter().copied()).collect();
-                let roll = tch::no_grad(|| rollout_sq_error(&net, lat, &all, k, h));
+                let roll = tch::no_grad(|| rollout_sq_error(&net, lat, &all, k, h, None));
                 m[0] = ("loss", scalar(&roll));
                 m.push(("one_step_loss", scalar(&member)));
             }
@@ -151,14 +163,25 @@ fn rollout_starts(lat: &Latents, idx: &[usize], h: usize) -> Result<Vec<usize>> 
 /// Each member rolled out on its own predictions from the latents of its
 /// rows of `idx` (`k` member-major blocks of start transitions) along the
 /// `h` recorded actions: the mean over members, rows and steps of the
-/// squared latent error.
-fn rollout_sq_error(net: &MlpNet, lat: &Latents, idx: &[usize], k: usize, h: usize) -> Tensor {
+/// squared latent error. `c_noise`: per-dimension std of noise on each
+/// rollout's context code (one draw per rollout, training only).
+fn rollout_sq_error(
+    net: &MlpNet,
+    lat: &Latents,
+    idx: &[usize],
+    k: usize,
+    h: usize,
+    c_noise: Option<&Tensor>,
+) -> Tensor {
     let rows = (idx.len() / k) as i64;
     // Explicit widths: a context-free env's `c` has none, and -1 cannot be
     // inferred for an empty tensor.
     let shape = |t: &Tensor| [k as i64, rows, t.size()[1]];
     let shifted = |s: usize| -> Vec<usize> { idx.iter().map(|t| t + s).collect() };
-    let c = lat.rows(&lat.c, idx).view(shape(&lat.c));
+    let mut c = lat.rows(&lat.c, idx).view(shape(&lat.c));
+    if let Some(sd) = c_noise {
+        c = &c + c.randn_like() * sd;
+    }
     let mut z = lat.rows(&lat.z, idx).view(shape(&lat.z));
     let mut total = Tensor::zeros([], (Kind::Float, Device::Cpu));
     for s in 0..h {
