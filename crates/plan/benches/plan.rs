@@ -14,7 +14,7 @@ use elast_plan::mlp::{LayerWeights, Mlp};
 use elast_plan::toy::ToyModel;
 use elast_plan::{
     Cem, CemConfig, ForwardOutput, LatentModel, MlpLatentModel, ModelThresholds, PlanResult,
-    Planner, PlannerConfig, calibrate_thresholds,
+    Planner, PlannerConfig, Termination, calibrate_thresholds,
 };
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -167,6 +167,31 @@ fn elast_query_toy_s_corridor(b: Bencher) {
     b.bench_local(|| {
         seed += 1;
         query(&mut model, &[-0.8, -0.8], &[0.8, 0.8], seed)
+    });
+}
+
+/// Real-time replanning: one replan of 500 iterations that re-roots a
+/// 5000-iteration tree of the paper-sized model at its path's second node
+/// (the agent one step along its plan), against the full query above.
+#[divan::bench(sample_count = 30, sample_size = 1)]
+fn elast_replan_reusing_latent8_k5(b: Bencher) {
+    let mut model = paper_sized_model();
+    let (start, goal) = start_goal();
+    let first = query(&mut model, &start, &goal, 1);
+    let next = first.path.get(1).unwrap_or(&first.path[0]).clone();
+    let mut p = Planner::new(PlannerConfig::default()).expect("valid config");
+    let mut seed = 0;
+    b.bench_local(|| {
+        seed += 1;
+        p.reseed(seed);
+        p.solve_reusing(
+            &mut model,
+            &first.tree,
+            &next,
+            &goal,
+            Termination::iterations(500),
+        )
+        .expect("plans")
     });
 }
 

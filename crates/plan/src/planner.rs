@@ -73,12 +73,7 @@ impl Planner {
         goal: &[f32],
         termination: Termination,
     ) -> Result<PlanResult, PlanError> {
-        let t0 = Instant::now();
-        check_query(model, start, goal, termination)?;
-        let thresholds = self.config.effective(model.thresholds())?;
-        let mut search = Search::new(&self.config, thresholds, model, start, goal);
-        let stop_reason = search.run(&mut self.rng, termination, t0)?;
-        Ok(search.finish(thresholds, stop_reason, t0))
+        self.query(model, None, start, goal, termination)
     }
 
     /// Real-time replanning (beyond the paper, which grows a new tree every
@@ -103,12 +98,28 @@ impl Planner {
         goal: &[f32],
         termination: Termination,
     ) -> Result<PlanResult, PlanError> {
+        self.query(model, Some(previous), start, goal, termination)
+    }
+
+    fn query<M: LatentModel + ?Sized>(
+        &mut self,
+        model: &mut M,
+        previous: Option<&Tree>,
+        start: &[f32],
+        goal: &[f32],
+        termination: Termination,
+    ) -> Result<PlanResult, PlanError> {
         let t0 = Instant::now();
         check_query(model, start, goal, termination)?;
-        reuse::check_tree(previous, model.latent_dim())?;
+        if let Some(t) = previous {
+            reuse::check_tree(t, model.latent_dim())?;
+        }
         let thresholds = self.config.effective(model.thresholds())?;
         let mut search = Search::new(&self.config, thresholds, model, start, goal);
-        search.graft(previous, t0)?;
+        if let Some(t) = previous {
+            search.graft(t, t0)?;
+        }
+        // Only a graft can hold a goal node before the first iteration.
         let stop_reason = if self.config.stop_at_goal && search.goal_reached {
             StopReason::Goal
         } else {

@@ -15,15 +15,6 @@ const BOTTOM_LEFT: [f32; 2] = [-0.8, -0.8];
 const TOP_RIGHT: [f32; 2] = [0.8, 0.8];
 const Y_WALL: f32 = 1.0 / 3.0;
 
-fn planner(seed: u64, n_iter: usize) -> Planner {
-    Planner::new(PlannerConfig {
-        seed,
-        n_iter,
-        ..PlannerConfig::default()
-    })
-    .expect("valid config")
-}
-
 /// Bottom lane to top lane of the S: the tree must find the gap at the right
 /// end of the lower wall and the gap at the left end of the upper wall. With
 /// the paper's radii the tree fills the lanes densely and needs about 23 000

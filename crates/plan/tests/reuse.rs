@@ -11,15 +11,6 @@ const BOTTOM_LEFT: [f32; 2] = [-0.8, -0.8];
 /// Block-s medium: the next lane up, through the gap at the right.
 const MIDDLE_LEFT: [f32; 2] = [-0.8, 0.0];
 
-fn planner(seed: u64, n_iter: usize) -> Planner {
-    Planner::new(PlannerConfig {
-        seed,
-        n_iter,
-        ..PlannerConfig::default()
-    })
-    .expect("valid config")
-}
-
 fn exact_plan(model: &mut ToyModel, seed: u64) -> PlanResult {
     let r = planner(seed, 20_000)
         .solve_default(model, &BOTTOM_LEFT, &MIDDLE_LEFT)

@@ -3,7 +3,17 @@
 #![allow(dead_code)]
 
 use elast_plan::toy::{Rect, ToyModel};
-use elast_plan::{LatentModel, PlanResult, Tree, dist};
+use elast_plan::{LatentModel, PlanResult, Planner, PlannerConfig, Tree, dist};
+
+/// A planner with the paper's defaults, `seed` and `n_iter`.
+pub fn planner(seed: u64, n_iter: usize) -> Planner {
+    Planner::new(PlannerConfig {
+        seed,
+        n_iter,
+        ..PlannerConfig::default()
+    })
+    .expect("valid config")
+}
 
 /// Tree structure: one root (node 0), every node reaches it, no cycles.
 pub fn assert_is_tree(tree: &Tree) {
