@@ -295,3 +295,28 @@ fn elast_agent_reusing_its_tree_replans_exactly_on_a_small_budget() {
         assert_eq!(reached, reuse.is_some(), "reuse {reuse:?}");
     }
 }
+
+/// An agent that does not move (the world stops it where the model lets it
+/// go) makes no progress on its re-rooted plan: after `reuse_stall`
+/// replans it grows a new tree. Without the rule it never does.
+#[test]
+fn elast_agent_grows_a_new_tree_when_its_reused_plan_stalls() {
+    for (stall, want_more) in [(3, true), (usize::MAX, false)] {
+        let mut agent = toy_agent(elast_plan::toy::ToyModel::s_corridor(), 100);
+        agent.unsolved_iterations = Some(20_000);
+        agent.reuse_tree = Some(100);
+        agent.reuse_stall = stall;
+        let goal = [0.7, 0.7];
+        begin_toy(&mut agent, &latent_image(goal), goal, 5);
+        for step in 0..10 {
+            act_at(&mut agent, [-0.7, -0.7], step);
+        }
+        assert!(agent.holds_exact_plan());
+        assert_eq!(
+            agent.new_trees() > 1,
+            want_more,
+            "stall {stall}: {} new trees",
+            agent.new_trees()
+        );
+    }
+}

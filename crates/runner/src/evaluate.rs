@@ -184,6 +184,7 @@ pub fn ensure_cell(
         if v == crate::method::elast::Variant::RealTime {
             record.settings["reuse_iterations"] =
                 crate::method::elast::reuse_iterations(&planner).into();
+            record.settings["reuse_stall"] = crate::method::elast::ELAST_REUSE_STALL.into();
         }
     }
     if let Some(m) = model.filter(|_| method.needs_model()) {

@@ -52,6 +52,15 @@ pub struct ElastAgent<E, M, P> {
     /// only. When the re-rooted tree holds no exact plan, the agent queries
     /// afresh as without it.
     pub reuse_tree: Option<usize>,
+    /// With `reuse_tree`: when this many re-rooted replans in a row have
+    /// not shortened the plan's remaining cost by half a reach radius below
+    /// its best since the last new tree, the next replan grows a new tree.
+    /// A re-rooted tree keeps its routes, so an agent the world stops short
+    /// of a subgoal (a move the model allows and the world does not) would
+    /// follow the same plan for the rest of the episode; a new tree, as
+    /// every replan of the paper's, draws other routes (README, "Design
+    /// choices").
+    pub reuse_stall: usize,
     name: String,
     /// The planners of this episode, set up once in `begin` (OMPL style)
     /// and reseeded per query: the regular one, and the deeper one used
@@ -62,6 +71,12 @@ pub struct ElastAgent<E, M, P> {
     path_exact: bool,
     /// The tree the followed path came from (kept only with `reuse_tree`).
     tree: Option<Tree>,
+    /// The lowest remaining plan cost since the last new tree, and how
+    /// many re-rooted replans since it last fell (`reuse_stall`).
+    best_cost: f64,
+    since_progress: usize,
+    /// Replans of this episode that grew a new tree.
+    new_trees: usize,
     /// Index of the path node being pursued.
     cursor: usize,
     since_plan: usize,
@@ -83,12 +98,16 @@ impl<E: Encoder, M: LatentModel, P: TargetPolicy> ElastAgent<E, M, P> {
             unsolved_iterations: None,
             full_speed: false,
             reuse_tree: None,
+            reuse_stall: 8,
             name: "elast".into(),
             planners: None,
             goal: Vec::new(),
             path: Vec::new(),
             path_exact: false,
             tree: None,
+            best_cost: f64::INFINITY,
+            since_progress: 0,
+            new_trees: 0,
             cursor: 0,
             since_plan: 0,
             episode_seed: 0,
@@ -98,6 +117,13 @@ impl<E: Encoder, M: LatentModel, P: TargetPolicy> ElastAgent<E, M, P> {
     pub fn named(mut self, name: &str) -> Self {
         self.name = name.to_string();
         self
+    }
+
+    /// How many replans of this episode grew a new tree (all of them
+    /// without `reuse_tree`; with it, the first, those after a re-rooted
+    /// tree lost the goal region, and those after `reuse_stall`).
+    pub fn new_trees(&self) -> usize {
+        self.new_trees
     }
 
     /// Whether the plan being followed reached the goal region (false
@@ -134,6 +160,31 @@ impl<E: Encoder, M: LatentModel, P: TargetPolicy> ElastAgent<E, M, P> {
         Ok(r.exact.then_some(r))
     }
 
+    /// Counts re-rooted replans that did not shorten the plan; after
+    /// `reuse_stall` of them the tree is dropped, so that the next replan
+    /// grows a new one.
+    fn track_progress(&mut self, from_reuse: bool, exact: bool, cost: f64) {
+        if !from_reuse {
+            self.best_cost = if exact { cost } else { f64::INFINITY };
+            self.since_progress = 0;
+            return;
+        }
+        let reach = f64::from(self.reach());
+        // Within a reach of the goal region the policy aims at its last
+        // node or the goal itself, and there is no plan left to shorten.
+        if cost < self.best_cost - 0.5 * reach || cost <= reach {
+            self.best_cost = self.best_cost.min(cost);
+            self.since_progress = 0;
+        } else {
+            self.since_progress += 1;
+        }
+        if self.since_progress >= self.reuse_stall {
+            self.tree = None;
+            self.best_cost = f64::INFINITY;
+            self.since_progress = 0;
+        }
+    }
+
     fn subgoal(&mut self, z: &[f32]) -> Vec<f32> {
         let reach = self.reach();
         subgoal(&self.path, &mut self.cursor, z, reach, &self.goal)
@@ -149,6 +200,9 @@ impl<E: Encoder, M: LatentModel, P: TargetPolicy> Agent for ElastAgent<E, M, P> 
         self.path.clear();
         self.path_exact = false;
         self.tree = None;
+        self.best_cost = f64::INFINITY;
+        self.since_progress = 0;
+        self.new_trees = 0;
         self.since_plan = 0;
         self.episode_seed = setup.seed;
         // The settings may have changed since the last episode.
@@ -165,7 +219,9 @@ impl<E: Encoder, M: LatentModel, P: TargetPolicy> Agent for ElastAgent<E, M, P> 
         if self.path.is_empty() || self.since_plan >= self.replan_every {
             let began = Instant::now();
             let seed = elast_sim::seed::mix(self.episode_seed, obs.step as u64);
-            let result = match self.replan_reusing(&z, seed)? {
+            let reused = self.replan_reusing(&z, seed)?;
+            let from_reuse = reused.is_some();
+            let result = match reused {
                 Some(r) => r,
                 None => {
                     let planners = self
@@ -177,9 +233,11 @@ impl<E: Encoder, M: LatentModel, P: TargetPolicy> Agent for ElastAgent<E, M, P> 
                         _ => (&mut planners.regular, planners.termination),
                     };
                     planner.reseed(seed);
+                    self.new_trees += 1;
                     planner.solve(&mut self.model, &z, &self.goal, termination)?
                 }
             };
+            let (exact, cost) = (result.exact, result.cost);
             let keep_old = self.keep_exact_plan && self.path_exact && !result.exact;
             if !keep_old {
                 self.path = result.path;
@@ -190,11 +248,13 @@ impl<E: Encoder, M: LatentModel, P: TargetPolicy> Agent for ElastAgent<E, M, P> 
                 // The path starts at the tree's root, the current latent.
                 self.cursor = 1.min(self.path.len().saturating_sub(1));
             }
+            self.track_progress(from_reuse, exact, cost);
             self.since_plan = 0;
             planning_seconds = Some(began.elapsed().as_secs_f64());
         }
         self.since_plan += 1;
         let target = self.subgoal(&z);
+
         let reach = self.reach();
         let action = act_toward(&mut self.policy, &z, &target, reach, self.full_speed)?;
         Ok(Decision {

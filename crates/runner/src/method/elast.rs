@@ -163,6 +163,12 @@ pub enum Variant {
 /// context envs and the cable.
 pub const ELAST_REUSE_DIVISOR: usize = 10;
 
+/// [`Variant::RealTime`] grows a new tree after this many decisions aimed
+/// at one subgoal (`ElastAgent::reuse_stall`): without it a re-rooted plan
+/// the world does not allow is followed to the end of the episode (block-s
+/// seed 0: 0.95 of the hard cases against 1.00 with new trees, README).
+pub const ELAST_REUSE_STALL: usize = 8;
+
 /// The runner's ELAST-MPC agent on a shared learned model: the env's
 /// planner settings, searching longer while it holds no exact plan.
 pub fn agent(m: Shared, env: &str) -> ElastAgent<Shared, Shared, Shared> {
@@ -180,6 +186,7 @@ pub fn agent_with(m: Shared, env: &str, variant: Variant) -> ElastAgent<Shared, 
         Variant::RealTime => {
             agent.unsolved_iterations = Some(ELAST_UNSOLVED_ITERATIONS_FACTOR * cfg.n_iter);
             agent.reuse_tree = Some(reuse_iterations(&cfg));
+            agent.reuse_stall = ELAST_REUSE_STALL;
             agent = agent.named(Method::ElastRt.name());
         }
         Variant::Paper => {
