@@ -155,6 +155,8 @@ fn a_bad_previous_tree_is_an_error() {
     short.costs.pop();
     let mut nan = first.tree.clone();
     nan.latents[3] = f32::NAN;
+    let mut nan_unc = first.tree.clone();
+    nan_unc.uncertainty[1] = f32::NAN;
     let mut cyclic = first.tree.clone();
     // Nodes 1 and 2 point at each other: no root reaches them, and the
     // graft must not loop.
@@ -164,7 +166,8 @@ fn a_bad_previous_tree_is_an_error() {
         (&wide, "latent dimension"),
         (&parent_out, "out of range"),
         (&short, "costs"),
-        (&nan, "not finite"),
+        (&nan, "latent is not finite"),
+        (&nan_unc, "uncertainty is not finite"),
     ] {
         let e = planner(9, 10)
             .solve_reusing(

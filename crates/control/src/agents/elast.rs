@@ -157,6 +157,10 @@ impl<E: Encoder, M: LatentModel, P: TargetPolicy> ElastAgent<E, M, P> {
             planners
                 .regular
                 .solve_reusing(&mut self.model, tree, z, &self.goal, termination)?;
+        if !r.exact {
+            // Lost the goal region: a later replan would re-root it in vain.
+            self.tree = None;
+        }
         Ok(r.exact.then_some(r))
     }
 

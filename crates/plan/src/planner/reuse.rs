@@ -47,6 +47,9 @@ pub(super) fn check_tree(t: &Tree, dim: usize) -> Result<(), PlanError> {
     if t.latents.iter().any(|x| !x.is_finite()) {
         return Err(PlanError::BadTree("a latent is not finite".into()));
     }
+    if t.uncertainty.iter().any(|x| !x.is_finite()) {
+        return Err(PlanError::BadTree("an uncertainty is not finite".into()));
+    }
     Ok(())
 }
 

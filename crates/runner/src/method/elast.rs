@@ -163,8 +163,9 @@ pub enum Variant {
 /// context envs and the cable.
 pub const ELAST_REUSE_DIVISOR: usize = 10;
 
-/// [`Variant::RealTime`] grows a new tree after this many decisions aimed
-/// at one subgoal (`ElastAgent::reuse_stall`): without it a re-rooted plan
+/// [`Variant::RealTime`] grows a new tree after this many re-rooted
+/// replans in a row that did not shorten the plan by half a reach radius
+/// below its best (`ElastAgent::reuse_stall`): without it a re-rooted plan
 /// the world does not allow is followed to the end of the episode (block-s
 /// seed 0: 0.95 of the hard cases against 1.00 with new trees, README).
 pub const ELAST_REUSE_STALL: usize = 8;
