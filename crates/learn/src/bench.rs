@@ -1,5 +1,6 @@
 //! Throughput of the encoder's training step (SPEC §8: image pairs per
-//! second at batch 128, against PyTorch on the same CPU).
+//! second at batch 128, against PyTorch on the same CPU), and of HTM's CVAE
+//! step (the baseline's costliest stage).
 
 use std::time::Instant;
 
@@ -101,6 +102,54 @@ pub fn encoder_step_layout(
         precision,
         batch,
         latent_dim,
+        step_seconds: times,
+        pairs_per_second_median: if med > 0.0 { batch as f64 / med } else { 0.0 },
+        threads: tch::get_num_threads(),
+    })
+}
+
+/// Times `steps` CVAE training steps of HTM's full preset (batch `batch`,
+/// latent 100, channels 16-256, no context; images to tensors, encoder,
+/// decoder, BCE + KL, backward, Adam) after `warmup` untimed ones, on random
+/// 64x64 images, in f32. `pairs_per_second_median` counts images here.
+pub fn htm_cvae_step(batch: usize, warmup: usize, steps: usize) -> Result<StepBench> {
+    use crate::htm::HtmConfig;
+    use crate::htm::nets::{Cvae, ImageNetDims, unit_images};
+    let size = 64usize;
+    let cfg = HtmConfig::full();
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    let px = size * size * 3;
+    let frames: Vec<u8> = (0..2 * batch * px).map(|_| rng.random::<u8>()).collect();
+    tch::manual_seed(7);
+    let vs = VarStore::new(Device::Cpu);
+    let dims = ImageNetDims {
+        channels: &cfg.channels,
+        image_size: size,
+        latent: cfg.latent_dim,
+        context: false,
+    };
+    let cvae = Cvae::new(&(vs.root() / "cvae"), dims);
+    let mut opt = nn::Adam::default().build(&vs, 1e-3)?;
+    let mut times = Vec::with_capacity(steps);
+    for s in 0..warmup + steps {
+        let t = Instant::now();
+        let start = (s % 2) * batch;
+        let x = unit_images(&frames[start * px..(start + batch) * px], size)?;
+        let eps = Tensor::randn(
+            [batch as i64, cfg.latent_dim as i64],
+            (Kind::Float, Device::Cpu),
+        );
+        let loss = cvae.loss(&x, None, &eps, cfg.beta, true);
+        opt.backward_step(&loss.loss);
+        if s >= warmup {
+            times.push(t.elapsed().as_secs_f64());
+        }
+    }
+    let med = crate::stats::median(&times);
+    Ok(StepBench {
+        precision: Precision::Fp32,
+        batch,
+        latent_dim: cfg.latent_dim,
         step_seconds: times,
         pairs_per_second_median: if med > 0.0 { batch as f64 / med } else { 0.0 },
         threads: tch::get_num_threads(),

@@ -37,6 +37,9 @@ pub struct Grid {
     pub episodes: Option<usize>,
     /// Test cases per suite (100 in the paper).
     pub cases: usize,
+    /// The convolutions' arithmetic in training (ELAST's encoder and
+    /// Visual-BC's), replacing the presets'; `None`: the presets'.
+    pub precision: Option<elast_learn::Precision>,
     pub out: Results,
     /// `(i, n)`: run the pairs whose index is `i` modulo `n`.
     pub shard: (usize, usize),
@@ -184,6 +187,7 @@ pub fn reproduce(grid: &Grid, on: &dyn Fn(Event)) -> Result<()> {
             data_id: &data_id,
             seed,
             quick: grid.quick,
+            precision: grid.precision,
             progress: Progress::Bars,
         };
         for s in Stage::needed_by(&grid.methods) {

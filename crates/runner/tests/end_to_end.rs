@@ -23,6 +23,7 @@ fn quick_grid_produces_records_table_and_resumes() {
         quick: true,
         episodes: None,
         cases: 2,
+        precision: None,
         out: Results::new(&out),
         shard: (0, 1),
         layout: None,

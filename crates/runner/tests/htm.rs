@@ -51,6 +51,7 @@ fn htm_trains_resumably_runs_an_episode_and_draws_its_graph() {
         data_id: "test-data",
         seed: 0,
         quick: true,
+        precision: None,
         progress: Progress::Quiet,
     };
     let began = std::time::Instant::now();

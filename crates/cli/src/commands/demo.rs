@@ -48,6 +48,7 @@ pub fn run(a: &Args) -> Result<()> {
         quick: true,
         episodes: Some(DEMO_EPISODES),
         cases: a.cases,
+        precision: None,
         out: Results::new(&a.out),
         shard: (0, 1),
         layout: a.layout.clone(),

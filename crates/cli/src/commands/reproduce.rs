@@ -39,6 +39,11 @@ pub struct Args {
     /// Test cases per suite.
     #[arg(long, default_value_t = 100)]
     cases: usize,
+    /// Arithmetic of the convolutions in training, ELAST's encoder and
+    /// Visual-BC's: fp32 or bf16 (default: the presets'). A run trained
+    /// with the other trains again: the setting is part of its record.
+    #[arg(long)]
+    precision: Option<elast_learn::Precision>,
     /// Take share i of n of the (env, seed) grid, e.g. 0/4.
     #[arg(long, default_value = "0/1")]
     shard: String,
@@ -84,6 +89,7 @@ pub fn run(a: &Args) -> Result<()> {
         quick: a.quick,
         episodes: a.episodes,
         cases: a.cases,
+        precision: a.precision,
         out: Results::new(&a.out),
         shard,
         layout: a.layout.clone(),

@@ -235,6 +235,7 @@ mod tests {
                     data_id: "unused",
                     seed: 7,
                     quick,
+                    precision: None,
                     progress: Progress::Quiet,
                 };
                 let cfg = train_config(&plan);
@@ -251,5 +252,39 @@ mod tests {
                 );
             }
         }
+    }
+
+    #[test]
+    fn a_precision_replaces_the_presets_in_the_encoders_and_in_the_record() {
+        use elast_learn::{Precision, VisualBcConfig};
+        let run = RunLayout::new(std::path::Path::new("unused"));
+        let mut plan = TrainPlan {
+            env: "block-s",
+            run: &run,
+            data: std::path::Path::new("unused.npz"),
+            data_id: "unused",
+            seed: 0,
+            quick: false,
+            precision: None,
+            progress: Progress::Quiet,
+        };
+        let preset = train_config(&plan).encoder.precision;
+        let other = match preset {
+            Precision::Fp32 => Precision::Bf16,
+            Precision::Bf16 => Precision::Fp32,
+        };
+        plan.precision = Some(other);
+        assert_eq!(train_config(&plan).encoder.precision, other);
+        assert_eq!(plan.config::<VisualBcConfig>().precision, other);
+        // A run trained with the preset's arithmetic is not taken for one
+        // trained with the other: the record differs.
+        let with = plan
+            .record(Stage::Elast, &train_config(&plan))
+            .expect("record");
+        plan.precision = None;
+        let without = plan
+            .record(Stage::Elast, &train_config(&plan))
+            .expect("record");
+        assert_ne!(with.settings, without.settings);
     }
 }

@@ -99,6 +99,9 @@ pub struct TrainPlan<'a> {
     pub data_id: &'a str,
     pub seed: u64,
     pub quick: bool,
+    /// The convolutions' arithmetic in training (ELAST's encoder,
+    /// Visual-BC's), replacing the preset's; `None`: the preset's.
+    pub precision: Option<elast_learn::Precision>,
     pub progress: Progress,
 }
 
@@ -107,10 +110,13 @@ pub(crate) trait Presets: Sized {
     fn quick() -> Self;
     fn full() -> Self;
     fn seed(&mut self) -> &mut u64;
+    /// Sets the arithmetic of the config's convolutions (a no-op for a
+    /// config without a precision setting).
+    fn set_precision(&mut self, precision: elast_learn::Precision);
 }
 
 macro_rules! presets {
-    ($($t:ty),*) => {$(
+    ($($t:ty => |$c:ident, $p:ident| $set:expr),*) => {$(
         impl Presets for $t {
             fn quick() -> Self {
                 <$t>::quick()
@@ -121,13 +127,19 @@ macro_rules! presets {
             fn seed(&mut self) -> &mut u64 {
                 &mut self.seed
             }
+            fn set_precision(&mut self, $p: elast_learn::Precision) {
+                let $c = self;
+                $set
+            }
         }
     )*};
 }
 presets!(
-    elast_learn::TrainConfig,
-    elast_learn::VisualBcConfig,
-    elast_learn::htm::HtmConfig
+    elast_learn::TrainConfig => |c, p| c.encoder.precision = p,
+    elast_learn::VisualBcConfig => |c, p| c.precision = p,
+    // HTM's convolutions stay f32: bf16 was slower there (README, "Design
+    // choices").
+    elast_learn::htm::HtmConfig => |_c, _p| {}
 );
 
 impl TrainPlan<'_> {
@@ -135,6 +147,9 @@ impl TrainPlan<'_> {
     pub(crate) fn config<C: Presets>(&self) -> C {
         let mut cfg = if self.quick { C::quick() } else { C::full() };
         *cfg.seed() = self.seed;
+        if let Some(p) = self.precision {
+            cfg.set_precision(p);
+        }
         cfg
     }
 
