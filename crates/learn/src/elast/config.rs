@@ -6,7 +6,7 @@
 //!
 //! | stage | full: epochs / patience / batch | quick |
 //! |---|---|---|
-//! | encoder + `h_f` (Eq. 1) | 30 / 4 / 128, at most 3000 steps (384k pairs) | 8 / 3 / 128 |
+//! | encoder + `h_f` (Eq. 1) | 30 / 4 / 128, at most 3000 steps (384k pairs; 1500 on block-s) | 8 / 3 / 128 |
 //! | ensemble (k = 5, bootstrap) | 400 / 30 / 256 | 60 / 30 / 256 |
 //! | density (NCE, 4 noise samples, scale 2) | 100 / 10 / 256 | 60 / 10 / 256 |
 //! | policy (k in 1..=3) | 100 / 10 / 256 | 60 / 10 / 256 |
@@ -14,7 +14,8 @@
 //! | context AE (dim 8, + 3000 / 1000 rendered scenes) | 60 / 8 / 32 | 30 / 8 / 32 |
 //!
 //! The step cap bounds the encoder, which is nearly all of the time: on the
-//! paper's datasets it is about 18 epochs of block-s and 9 of a context env.
+//! paper's datasets it is about 9 epochs of block-s (1500 steps there,
+//! [`BLOCK_S_ENCODER_STEPS`]) and 9 of a context env.
 //! `quick` trains in about a minute on a `CollectSize::quick` dataset, for
 //! tests and demos.
 
@@ -109,6 +110,14 @@ fn is_zero_usize(n: &usize) -> bool {
 fn is_zero(w: &f64) -> bool {
     *w == 0.0
 }
+
+/// The encoder's step cap on block-s ([`TrainConfig::for_env`], where a
+/// preset has a cap): half the full preset's 3000, i.e. 9 epochs of the
+/// paper's 1000 x 25 frames instead of 18. Over seeds 0, 1 and 2 ELAST
+/// solved the same share of the three block-s suites with either cap
+/// (README, "Design choices"), and the encoder is most of a run's
+/// training time.
+pub const BLOCK_S_ENCODER_STEPS: usize = 1500;
 
 /// `encoder.episode_chunk` of both presets on the cable
 /// ([`TrainConfig::for_env`]): a cable episode holds 24 transitions, so a
@@ -356,16 +365,21 @@ impl TrainConfig {
     /// ([`TUNED_INVERSE_WEIGHT`]); without them its forward model can end
     /// predicting no change. planar-robot's encoder gets the inverse term
     /// beside its one-context batches (README, "Design choices", has both
-    /// measurements). Every other env, and any custom world, keeps the
-    /// preset as it is.
+    /// measurements). block-s's encoder stops at [`BLOCK_S_ENCODER_STEPS`]
+    /// where the preset caps it (the full one). Every other env, and any
+    /// custom world, keeps the preset as it is.
     pub fn for_env(mut self, env: &str) -> Self {
-        use elast_sim::EnvKind::{Cable, PlanarRobot};
+        use elast_sim::EnvKind::{BlockS, Cable, PlanarRobot};
         match elast_sim::EnvKind::from_name(env) {
             Some(Cable) => {
                 self.encoder.episode_chunk = CABLE_EPISODE_CHUNK;
                 self.encoder.inverse_weight = TUNED_INVERSE_WEIGHT;
             }
             Some(PlanarRobot) => self.encoder.inverse_weight = TUNED_INVERSE_WEIGHT,
+            Some(BlockS) => {
+                let cap = &mut self.encoder.stage.max_steps;
+                *cap = cap.map(|c| c.min(BLOCK_S_ENCODER_STEPS));
+            }
             _ => {}
         }
         self
@@ -601,7 +615,7 @@ mod tests {
     }
 
     #[test]
-    fn only_the_cable_and_planar_robot_change_the_presets() {
+    fn only_the_cable_planar_robot_and_block_s_change_the_presets() {
         for preset in [TrainConfig::full(), TrainConfig::quick()] {
             let cable = preset.clone().for_env("cable");
             assert_eq!(cable.encoder.episode_chunk, CABLE_EPISODE_CHUNK);
@@ -620,10 +634,28 @@ mod tests {
                 back.encoder.inverse_weight = 0.0;
                 assert_eq!(back, preset, "nothing else changes");
             }
-            for env in ["block-s", "block-asym", "block-param", "my-maze"] {
+            for env in ["block-asym", "block-param", "my-maze"] {
                 assert_eq!(preset.clone().for_env(env), preset, "{env}");
             }
+            // block-s: the encoder's cap halved where there is one (the
+            // quick preset has none), nothing else.
+            let mut block_s = preset.clone().for_env("block-s");
+            let cap = preset.encoder.stage.max_steps;
+            assert_eq!(
+                block_s.encoder.stage.max_steps,
+                cap.map(|c| c.min(BLOCK_S_ENCODER_STEPS))
+            );
+            block_s.encoder.stage.max_steps = cap;
+            assert_eq!(block_s, preset, "nothing else changes on block-s");
         }
+        assert_eq!(
+            TrainConfig::full()
+                .for_env("block-s")
+                .encoder
+                .stage
+                .max_steps,
+            Some(BLOCK_S_ENCODER_STEPS)
+        );
     }
 
     #[test]

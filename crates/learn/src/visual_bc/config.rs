@@ -9,7 +9,7 @@ use crate::error::{LearnError, Result};
 ///
 /// | preset | epochs / patience / batch | step cap | on block-s |
 /// |---|---|---|---|
-/// | full | 30 / 4 / 128 | 3000 (like `phi`'s) | 18 epochs of the paper's 1000 x 25 frames |
+/// | full | 30 / 4 / 128 | 3000 (`phi`'s full-preset cap; `phi` stops at 1500 on block-s) | 18 epochs of the paper's 1000 x 25 frames |
 /// | quick | 3 / 2 / 64 | none | 3 x 33 steps of `CollectSize::quick` data (100 x 25 frames) |
 ///
 /// Adam at lr 1e-3, early stopping on the validation action MSE (the best
