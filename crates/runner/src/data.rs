@@ -71,6 +71,19 @@ pub fn collect_to(
 /// Stage: the run's dataset at `path`, of the requested size, unless one
 /// collected with the same settings is there; returns how it stood.
 pub fn ensure_data(path: &Path, world: &World, seed: u64, size: &SizeRequest) -> Result<Status> {
+    let (spec, record) = collect_plan(world, seed, size)?;
+    provenance::ensure(path, &record, || {
+        collect_to(&spec, path, &|_| {})?;
+        Ok(())
+    })
+}
+
+/// What the collection stage collects and the record it writes.
+pub fn collect_plan<'w>(
+    world: &'w World,
+    seed: u64,
+    size: &SizeRequest,
+) -> Result<(CollectSpec<'w>, Record)> {
     let spec = CollectSpec {
         world,
         resolution: DEFAULT_RESOLUTION,
@@ -87,9 +100,5 @@ pub fn ensure_data(path: &Path, world: &World, seed: u64, size: &SizeRequest) ->
     if let Some(hash) = world.layout_hash() {
         settings["layout"] = hash.into();
     }
-    let record = Record::new("collect", settings);
-    provenance::ensure(path, &record, || {
-        collect_to(&spec, path, &|_| {})?;
-        Ok(())
-    })
+    Ok((spec, Record::new("collect", settings)))
 }

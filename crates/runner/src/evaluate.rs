@@ -168,6 +168,33 @@ pub fn ensure_cell(
     seed: u64,
     world: &World,
 ) -> Result<(PathBuf, Status)> {
+    let (path, record) = cell_record(run, suite, method, model, seed, world)?;
+    let suite = suite.0;
+    let status = provenance::ensure(&path, &record, || {
+        let spec = CellSpec {
+            suite,
+            method,
+            model,
+            seed,
+            world,
+        };
+        write_json(&path, &evaluate(&spec, &|_| {})?)
+    })?;
+    Ok((path, status))
+}
+
+/// An evaluated cell's file and the record it is written with: the
+/// method, seed and suite (by its bytes, in `suite.1`), the model's record
+/// (read beside `model`, which itself need not be there) and, for ELAST's
+/// variants, the env's planner settings.
+pub fn cell_record(
+    run: &RunLayout,
+    suite: (&TestSuite, &Path),
+    method: Method,
+    model: Option<&Path>,
+    seed: u64,
+    world: &World,
+) -> Result<(PathBuf, Record)> {
     let (suite, suite_file) = suite;
     let name = suite.name();
     let path = run.cell(&name, method);
@@ -190,15 +217,5 @@ pub fn ensure_cell(
     if let Some(m) = model.filter(|_| method.needs_model()) {
         record = record.input("model", &provenance::id_of(m)?);
     }
-    let status = provenance::ensure(&path, &record, || {
-        let spec = CellSpec {
-            suite,
-            method,
-            model,
-            seed,
-            world,
-        };
-        write_json(&path, &evaluate(&spec, &|_| {})?)
-    })?;
-    Ok((path, status))
+    Ok((path, record))
 }

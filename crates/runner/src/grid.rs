@@ -7,13 +7,13 @@
 //! it stopped.
 
 use elast_learn::Progress;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use elast_sim::World;
 use elast_sim::testcases::TestSuite;
 
 use crate::data::{SizeRequest, ensure_data};
-use crate::evaluate::ensure_cell;
+use crate::evaluate::{cell_record, ensure_cell};
 use crate::inspect::{HEALTH_FILE, held_out_seed, inspect};
 use crate::io::read_json;
 use crate::layout::{Results, RunLayout, suite_file};
@@ -67,6 +67,15 @@ impl Grid {
     /// grid's custom layout (which must be named `env`).
     pub fn world(&self, env: &str) -> Result<World> {
         Ok(World::resolve(Some(env), self.layout.as_deref())?)
+    }
+
+    /// The size of the grid's datasets.
+    pub fn size(&self) -> SizeRequest {
+        SizeRequest {
+            quick: self.quick,
+            episodes: self.episodes,
+            ..SizeRequest::default()
+        }
     }
 
     /// The folder of an (env, seed) run of the grid.
@@ -135,11 +144,7 @@ pub fn reproduce(grid: &Grid, on: &dyn Fn(Event)) -> Result<()> {
             "--shard {i}/{n}: need 0 <= i < n"
         )));
     }
-    let size = SizeRequest {
-        quick: grid.quick,
-        episodes: grid.episodes,
-        ..SizeRequest::default()
-    };
+    let size = grid.size();
     if grid.layout.is_some() && grid.envs.len() != 1 {
         return Err(RunError::Invalid(format!(
             "--layout runs one world, the layout's; got {} envs ({})",
@@ -176,7 +181,14 @@ pub fn reproduce(grid: &Grid, on: &dyn Fn(Event)) -> Result<()> {
             })
         };
         let data = run.data();
-        stage("collect", &ensure_data(&data, &world, seed, &size)?);
+        // A finished pair needs neither its dataset nor its models, which
+        // may have been deleted since (`finished`).
+        let done = finished(grid, env, seed)?;
+        let status = match done {
+            true => Status::Reused,
+            false => ensure_data(&data, &world, seed, &size)?,
+        };
+        stage("collect", &status);
         let data_id = provenance::id_of(&data)?;
         // Training's per-epoch lines go to the run's log, not the terminal.
         elast_learn::set_log(Some(run.dir().join(TRAIN_LOG)));
@@ -191,21 +203,13 @@ pub fn reproduce(grid: &Grid, on: &dyn Fn(Event)) -> Result<()> {
             progress: Progress::Bars,
         };
         for s in Stage::needed_by(&grid.methods) {
-            let (model, status) = s.ensure(&plan)?;
+            let (model, status) = match done {
+                true => (s.model_record(&plan)?.0, Status::Reused),
+                false => s.ensure(&plan)?,
+            };
             stage(s.label(), &status);
             if s == Stage::Elast {
-                // The model health report, beside the checkpoint.
-                let health = model.with_file_name(HEALTH_FILE);
-                let suite = grid.suite(env, 0)?;
-                // The settings name the report's version: reports written
-                // before the blocked-step rows and the context probe rerun
-                // (cheap) instead of passing for measured zeros.
-                let mut record = Record::new("inspect", serde_json::json!({ "metrics": 2 }))
-                    .input("model", &provenance::id_of(&model)?);
-                if let Some(first) = grid.suite_ids(env)?.first().filter(|_| suite.is_some()) {
-                    let file = suite_file(&grid.out.testcases(), &first.name());
-                    record = record.input("suite", &provenance::file_id(&file)?);
-                }
+                let (health, record, suite) = health_record(grid, env, &model)?;
                 let status = provenance::ensure(&health, &record, || {
                     let ds = elast_sim::dataset::Dataset::load(&data)?;
                     inspect(&model, &ds, held_out_seed(ds.meta.seed), suite.as_ref())?;
@@ -252,6 +256,92 @@ pub fn reproduce(grid: &Grid, on: &dyn Fn(Event)) -> Result<()> {
     }
     elast_learn::set_log(None);
     Ok(())
+}
+
+/// The model health report of an ELAST checkpoint, beside it, the record
+/// it is written with (the model's and the first suite's) and that suite,
+/// generated if it is not there yet.
+fn health_record(
+    grid: &Grid,
+    env: &str,
+    model: &Path,
+) -> Result<(PathBuf, Record, Option<TestSuite>)> {
+    let suite = grid.suite(env, 0)?;
+    // The settings name the report's version: reports written before the
+    // blocked-step rows and the context probe rerun (cheap) instead of
+    // passing for measured zeros.
+    let mut record = Record::new("inspect", serde_json::json!({ "metrics": 2 }))
+        .input("model", &provenance::id_of(model)?);
+    if let Some(first) = grid.suite_ids(env)?.first().filter(|_| suite.is_some()) {
+        let file = suite_file(&grid.out.testcases(), &first.name());
+        record = record.input("suite", &provenance::file_id(&file)?);
+    }
+    Ok((model.with_file_name(HEALTH_FILE), record, suite))
+}
+
+/// Whether an (env, seed) pair of the grid is done: its dataset's and its
+/// models' records are the ones this run would write (the files
+/// themselves need not be there), and so are its health report's and
+/// every cell's, which are there. A finished pair needs no data and no
+/// model again: a finished grid can delete them (`data.npz`, the
+/// checkpoints; README, "Commands") to keep only what the table and its
+/// provenance are made of, and still resumes without training. Like a run,
+/// it generates the env's test suites where they are missing.
+pub fn finished(grid: &Grid, env: &str, seed: u64) -> Result<bool> {
+    let world = grid.world(env)?;
+    let run = grid.run(env, seed)?;
+    let data = run.data();
+    let (_, collect) = crate::data::collect_plan(&world, seed, &grid.size())?;
+    if !provenance::check_record(&data, &collect).reused() {
+        return Ok(false);
+    }
+    // As `reproduce` reads it (the record just matched, so it is there).
+    let data_id = provenance::id_of(&data)?;
+    let plan = TrainPlan {
+        env: world.name(),
+        run: &run,
+        data: &data,
+        data_id: &data_id,
+        seed,
+        quick: grid.quick,
+        precision: grid.precision,
+        progress: Progress::Quiet,
+    };
+    for s in Stage::needed_by(&grid.methods) {
+        // In training order: a stage's record is read only after those of
+        // the stages it takes as inputs matched.
+        let (model, record) = s.model_record(&plan)?;
+        if !provenance::check_record(&model, &record).reused() {
+            return Ok(false);
+        }
+        if s == Stage::Elast {
+            let (health, record, _) = health_record(grid, env, &model)?;
+            if !provenance::check(&health, &record).reused() {
+                return Ok(false);
+            }
+        }
+    }
+    for (k, id) in grid.suite_ids(env)?.into_iter().enumerate() {
+        let Some(suite) = grid.suite(env, k)? else {
+            break;
+        };
+        let file = suite_file(&grid.out.testcases(), &id.name());
+        for &method in &grid.methods {
+            let model = method.model_file(&run);
+            let (cell, record) = cell_record(
+                &run,
+                (&suite, &file),
+                method,
+                model.as_deref(),
+                seed,
+                &world,
+            )?;
+            if !provenance::check(&cell, &record).reused() {
+                return Ok(false);
+            }
+        }
+    }
+    Ok(true)
 }
 
 /// The hash each suite's cells must carry: the one of its file in

@@ -117,6 +117,14 @@ pub fn check(artifact: &Path, expected: &Record) -> Status {
     if !artifact.exists() {
         return Status::Made;
     }
+    check_record(artifact, expected)
+}
+
+/// Whether the record beside `artifact` says it was made as `expected`
+/// says, whether or not the artifact itself is still there (a finished
+/// run's dataset and models may be deleted; their records stay the inputs
+/// of the cells made from them).
+pub fn check_record(artifact: &Path, expected: &Record) -> Status {
     // Compared as written and read back, so that a number that JSON does
     // not round-trip bit for bit cannot make a record never match.
     let expected = serde_json::to_string(expected)

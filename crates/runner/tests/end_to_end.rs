@@ -178,6 +178,96 @@ fn quick_grid_produces_records_table_and_resumes() {
     );
     assert_eq!(mtime(&model), m0);
     assert_ne!(mtime(&cell), c0);
+    // A finished run keeps its cells and records without its dataset and
+    // models: the grid resumes without collecting or training again, and
+    // the table and figures are still made.
+    let cells_before = load_cells(&grid.out).0.len();
+    let c1 = mtime(&cell);
+    for file in [
+        run.data(),
+        model.clone(),
+        run.visual_bc_model(),
+        run.htm_model(),
+    ] {
+        std::fs::remove_file(&file).unwrap();
+    }
+    let stages = std::sync::Mutex::new(Vec::new());
+    reproduce(&grid, &|ev| {
+        if let Event::Stage { stage, status, .. } = ev {
+            stages.lock().unwrap().push(format!("{stage}: {status:?}"));
+        }
+    })
+    .unwrap();
+    let stages = stages.into_inner().unwrap();
+    let labels: Vec<&str> = stages
+        .iter()
+        .map(|s| s.split(':').next().unwrap())
+        .collect();
+    assert_eq!(
+        labels,
+        [
+            "collect",
+            "train",
+            "inspect",
+            "train visual-bc",
+            "train htm"
+        ],
+        "{stages:?}"
+    );
+    assert!(stages.iter().all(|s| s.ends_with("Reused")), "{stages:?}");
+    for file in [
+        run.data(),
+        model.clone(),
+        run.visual_bc_model(),
+        run.htm_model(),
+    ] {
+        assert!(!file.exists(), "made again: {}", file.display());
+    }
+    assert_eq!(mtime(&cell), c1);
+    assert_eq!(load_cells(&grid.out).0.len(), cells_before);
+    // Figures drawn afresh draw what needs no model (the training curves,
+    // the model-free methods' failures) and quietly leave out the rest
+    // (the Isomap, the learned methods' episodes).
+    std::fs::remove_dir_all(grid.out.figures()).unwrap();
+    let redrawn = grid_figures(&grid).unwrap();
+    let name = |p: &std::path::PathBuf| p.to_string_lossy().into_owned();
+    assert!(
+        redrawn.iter().any(|p| name(p).contains("training-curves")),
+        "{redrawn:?}"
+    );
+    assert!(
+        redrawn.iter().all(|p| !name(p).contains("isomap")
+            && (!name(p).ends_with(".gif")
+                || name(p).contains("-random-")
+                || name(p).contains("-oracle-"))),
+        "{redrawn:?}"
+    );
+    assert!(
+        write_report(&grid.out)
+            .unwrap()
+            .dir
+            .join("TABLE1.md")
+            .exists()
+    );
+    // ... and what the kept cells do not cover is not hidden by them: a
+    // dataset of another size, a model of other settings on the same data,
+    // a method with no cell yet, or a model record gone.
+    use elast_runner::grid::finished;
+    assert!(finished(&grid, "block-s", 0).unwrap());
+    let mut other = grid.clone();
+    other.episodes = Some(120);
+    assert!(!finished(&other, "block-s", 0).unwrap(), "data size");
+    let mut other = grid.clone();
+    other.precision = Some(elast_learn::Precision::Bf16);
+    assert!(
+        !finished(&other, "block-s", 0).unwrap(),
+        "training settings"
+    );
+    let mut other = grid.clone();
+    other.methods.push(Method::ElastRt);
+    assert!(!finished(&other, "block-s", 0).unwrap(), "a new method");
+    std::fs::remove_file(provenance::record_file(&run.visual_bc_model())).unwrap();
+    assert!(!finished(&grid, "block-s", 0).unwrap(), "a model record");
     // No temporary files were left behind anywhere.
     let mut stack = vec![out.clone()];
     while let Some(d) = stack.pop() {

@@ -12,7 +12,7 @@ use elast_plan::{PlannerConfig, delegate_latent_model};
 use super::{Method, Stage, TrainPlan};
 use crate::Result;
 use crate::layout::timing_file;
-use crate::provenance::Status;
+use crate::provenance::{Record, Status};
 
 /// The paper's Table 1 row (BlockS medium, hard, BlockAsym, BlockParam,
 /// PlanarRobot, CableEnv).
@@ -66,15 +66,20 @@ pub fn planner_config(env: &str) -> PlannerConfig {
 /// Stage: the run's ELAST checkpoint (quick or full preset as it trains the
 /// env, [`TrainConfig::for_env`]; the run seed).
 pub fn ensure_model(plan: &TrainPlan) -> Result<(std::path::PathBuf, Status)> {
-    let path = plan.run.elast_model();
+    let (path, record) = model_record(plan)?;
     let dir = plan.run.elast_dir();
     let cfg = train_config(plan);
-    let record = plan.record(Stage::Elast, &cfg)?;
     let status = plan.ensure(&path, &timing_file(&dir), &record, |ds| {
         train_to_dir(&ds, &cfg, &dir, plan.progress)?;
         Ok(())
     })?;
     Ok((path, status))
+}
+
+/// The run's ELAST checkpoint and the record its training writes.
+pub fn model_record(plan: &TrainPlan) -> Result<(std::path::PathBuf, Record)> {
+    let record = plan.record(Stage::Elast, &train_config(plan))?;
+    Ok((plan.run.elast_model(), record))
 }
 
 /// The config the run's ELAST checkpoint trains with: the plan's preset

@@ -31,7 +31,7 @@ use super::{Method, Stage, TrainPlan};
 use crate::Result;
 use crate::io::write_json;
 use crate::layout::timing_file;
-use crate::provenance::Status;
+use crate::provenance::{Record, Status};
 
 /// The paper's Table 1 row.
 pub const PAPER: [(f64, f64); 6] = [
@@ -43,14 +43,19 @@ pub const PAPER: [(f64, f64); 6] = [
     (0.02, 0.0),
 ];
 
+/// The run's HTM model and the record its training writes.
+pub fn model_record(plan: &TrainPlan) -> Result<(PathBuf, Record)> {
+    let record = plan.record(Stage::Htm, &plan.config::<HtmConfig>())?;
+    Ok((plan.run.htm_model(), record))
+}
+
 /// Stage: the run's HTM model (quick or full preset, the run seed). The
 /// checkpoint is written last, so that its presence means the stage is
 /// complete.
 pub fn ensure_model(plan: &TrainPlan) -> Result<(PathBuf, Status)> {
-    let path = plan.run.htm_model();
+    let (path, record) = model_record(plan)?;
     let out = plan.run.htm_dir();
     let cfg = plan.config::<HtmConfig>();
-    let record = plan.record(Stage::Htm, &cfg)?;
     let status = plan.ensure(&path, &timing_file(&out), &record, |ds| {
         std::fs::create_dir_all(&out).map_err(|e| SimError::io(&out, e))?;
         let trained = train_htm(&ds, &cfg, plan.progress)?;

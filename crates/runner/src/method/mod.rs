@@ -223,6 +223,15 @@ impl Stage {
         }
     }
 
+    /// The stage's artifact and the record its training writes.
+    pub fn model_record(self, plan: &TrainPlan) -> Result<(PathBuf, Record)> {
+        match self {
+            Stage::Elast => elast::model_record(plan),
+            Stage::VisualBc => visual_bc::model_record(plan),
+            Stage::Htm => htm::model_record(plan),
+        }
+    }
+
     /// Trains the stage unless its artifact is there from the same settings
     /// and data; returns the artifact and how it stood.
     pub fn ensure(self, plan: &TrainPlan) -> Result<(PathBuf, Status)> {

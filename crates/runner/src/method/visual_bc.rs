@@ -12,7 +12,7 @@ use elast_learn::{LearnedModel, VisualBcConfig, VisualBcModel};
 use super::{Method, Stage, TrainPlan};
 use crate::Result;
 use crate::layout::timing_file;
-use crate::provenance::{self, Status};
+use crate::provenance::{self, Record, Status};
 
 /// The paper's Table 1 row.
 pub const PAPER: [(f64, f64); 6] = [
@@ -81,17 +81,23 @@ pub fn agent(bytes: &[u8]) -> Result<Box<dyn Agent>> {
     )?)))
 }
 
-/// Stage: the run's Visual-BC model (quick or full preset, the run seed).
-pub fn ensure_model(plan: &TrainPlan) -> Result<(PathBuf, Status)> {
-    let path = plan.run.visual_bc_model();
-    let out = plan.run.visual_bc_dir();
+/// The run's Visual-BC model and the record its training writes.
+pub fn model_record(plan: &TrainPlan) -> Result<(PathBuf, Record)> {
     let cfg = plan.config::<VisualBcConfig>();
     // The grid trains ELAST before Visual-BC (`Stage::needed_by`); on
     // context envs Visual-BC borrows its context autoencoder.
-    let elast = plan.run.elast_model();
     let record = plan
         .record(Stage::VisualBc, &cfg)?
-        .input("elast model", &provenance::id_of(&elast)?);
+        .input("elast model", &provenance::id_of(&plan.run.elast_model())?);
+    Ok((plan.run.visual_bc_model(), record))
+}
+
+/// Stage: the run's Visual-BC model (quick or full preset, the run seed).
+pub fn ensure_model(plan: &TrainPlan) -> Result<(PathBuf, Status)> {
+    let (path, record) = model_record(plan)?;
+    let out = plan.run.visual_bc_dir();
+    let cfg = plan.config::<VisualBcConfig>();
+    let elast = plan.run.elast_model();
     let status = plan.ensure(&path, &timing_file(&out), &record, |ds| {
         let lender = if ds.meta.context_dim > 0 {
             Some(LearnedModel::load(&elast)?)

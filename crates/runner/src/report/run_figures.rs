@@ -122,6 +122,13 @@ pub fn failure_gifs(
         return Ok(Vec::new());
     }
     let model = method.model_file(&run);
+    if model
+        .as_ref()
+        .is_some_and(|p| method.needs_model() && !p.exists())
+    {
+        // Deleted since the cell was made (a finished grid keeps no models).
+        return Ok(Vec::new());
+    }
     let bytes = match model.as_ref().filter(|_| method.needs_model()) {
         Some(p) => Some(std::fs::read(p).map_err(|e| SimError::io(p, e))?),
         None => None,
