@@ -2,14 +2,16 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::elast::config::{ContextConfig, Precision, StageConfig, TrainConfig};
+use crate::elast::config::{
+    BLOCK_S_ENCODER_STEPS, ContextConfig, Precision, StageConfig, TrainConfig,
+};
 use crate::error::{LearnError, Result};
 
 /// Training configuration of the Visual-BC baseline.
 ///
 /// | preset | epochs / patience / batch | step cap | on block-s |
 /// |---|---|---|---|
-/// | full | 30 / 4 / 128 | 3000 (`phi`'s full-preset cap; `phi` stops at 1500 on block-s) | 18 epochs of the paper's 1000 x 25 frames |
+/// | full | 30 / 4 / 128 | 3000, `phi`'s full-preset cap; 1500 on block-s, as `phi` ([`VisualBcConfig::for_env`]) | 9 epochs of the paper's 1000 x 25 frames |
 /// | quick | 3 / 2 / 64 | none | 3 x 33 steps of `CollectSize::quick` data (100 x 25 frames) |
 ///
 /// Adam at lr 1e-3, early stopping on the validation action MSE (the best
@@ -74,6 +76,20 @@ impl VisualBcConfig {
         crate::common::config::preset_by_name("", name, VisualBcConfig::quick, VisualBcConfig::full)
     }
 
+    /// The preset as it trains `env` (a dataset's env name): Visual-BC's
+    /// encoder is `phi`'s architecture and its step cap follows `phi`'s, so
+    /// on block-s it stops at [`BLOCK_S_ENCODER_STEPS`] where the preset
+    /// caps it (the full one). Over seeds 0, 1 and 2 its success on the
+    /// three block-s suites stayed within noise of the 3000-step cap
+    /// (README, "Design choices"). Every other env keeps the preset.
+    pub fn for_env(mut self, env: &str) -> Self {
+        if elast_sim::EnvKind::from_name(env) == Some(elast_sim::EnvKind::BlockS) {
+            let cap = &mut self.stage.max_steps;
+            *cap = cap.map(|c| c.min(BLOCK_S_ENCODER_STEPS));
+        }
+        self
+    }
+
     /// Checks every value for range.
     pub fn validate(&self) -> Result<()> {
         let bad = |m: String| Err(LearnError::Config(format!("visual-bc: {m}")));
@@ -88,5 +104,41 @@ impl VisualBcConfig {
         s.check("visual-bc")?;
         self.context.check()?;
         crate::common::config::check_threads(self.threads)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// block-s: the full preset's cap becomes the encoder's block-s cap and
+    /// nothing else changes; the quick preset (no cap) and every other env
+    /// keep the preset.
+    #[test]
+    fn block_s_caps_the_steps_as_the_encoder() {
+        let full = VisualBcConfig::full();
+        let mut block_s = full.clone().for_env("block-s");
+        assert_eq!(block_s.stage.max_steps, Some(BLOCK_S_ENCODER_STEPS));
+        assert_eq!(
+            block_s.stage.max_steps,
+            TrainConfig::full()
+                .for_env("block-s")
+                .encoder
+                .stage
+                .max_steps
+        );
+        block_s.stage.max_steps = full.stage.max_steps;
+        assert_eq!(block_s, full, "nothing else changes on block-s");
+        for env in [
+            "block-asym",
+            "block-param",
+            "planar-robot",
+            "cable",
+            "my-maze",
+        ] {
+            assert_eq!(full.clone().for_env(env), full, "{env}");
+        }
+        let quick = VisualBcConfig::quick();
+        assert_eq!(quick.clone().for_env("block-s"), quick);
     }
 }

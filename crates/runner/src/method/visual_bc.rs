@@ -81,9 +81,15 @@ pub fn agent(bytes: &[u8]) -> Result<Box<dyn Agent>> {
     )?)))
 }
 
+/// The Visual-BC config a plan trains: its preset, with the env's own
+/// settings ([`VisualBcConfig::for_env`]; the run seed).
+fn config(plan: &TrainPlan) -> VisualBcConfig {
+    plan.config::<VisualBcConfig>().for_env(plan.env)
+}
+
 /// The run's Visual-BC model and the record its training writes.
 pub fn model_record(plan: &TrainPlan) -> Result<(PathBuf, Record)> {
-    let cfg = plan.config::<VisualBcConfig>();
+    let cfg = config(plan);
     // The grid trains ELAST before Visual-BC (`Stage::needed_by`); on
     // context envs Visual-BC borrows its context autoencoder.
     let record = plan
@@ -96,7 +102,7 @@ pub fn model_record(plan: &TrainPlan) -> Result<(PathBuf, Record)> {
 pub fn ensure_model(plan: &TrainPlan) -> Result<(PathBuf, Status)> {
     let (path, record) = model_record(plan)?;
     let out = plan.run.visual_bc_dir();
-    let cfg = plan.config::<VisualBcConfig>();
+    let cfg = config(plan);
     let elast = plan.run.elast_model();
     let status = plan.ensure(&path, &timing_file(&out), &record, |ds| {
         let lender = if ds.meta.context_dim > 0 {
