@@ -5,7 +5,9 @@
 //! the share of decisions holding an exact plan, mean |a| and the share of
 //! saturated action components (ELAST / oracle), the share of blocked steps,
 //! whether the net base motion had the witness's sign (planar-robot), and the
-//! closest approach to the goal.
+//! closest approach to the goal, the distance left at the end, and the share
+//! of the last 10 decisions whose plan was the root alone (the latent
+//! already in the goal region).
 //!
 //! `cargo run --release -p elast-runner --example episode_anatomy -- ENV
 //! MODEL SUITE [N] [--train-contexts DATA] [--full-speed] [--no-keep] [--deep K]
@@ -55,6 +57,12 @@ struct Anatomy {
     closest: f32,
     /// Share of steps with the elbow at its joint limit (planar-robot).
     at_limit: f32,
+    /// Distance to the goal at the episode's end (the env's measure).
+    last: f32,
+    /// Share of the last 10 decisions whose plan was the root alone: the
+    /// current latent already in the goal region (a stall there is the
+    /// encoder's resolution, not the planner's reach).
+    root_in_goal: f32,
 }
 
 fn run<A: Agent + ?Sized>(
@@ -81,6 +89,7 @@ fn run<A: Agent + ?Sized>(
     let (mut abs, mut sat, mut blocked) = (0.0f32, 0usize, 0usize);
     let verbose: Option<usize> = std::env::var("VERBOSE").ok().and_then(|v| v.parse().ok());
     let mut goal_latent: Option<Vec<f32>> = None;
+    let mut root_only = std::collections::VecDeque::with_capacity(10);
     while a.steps < env.max_steps() && !env.is_success(&state, &d.goal) {
         env.render(&mut image).expect("render");
         let dec = agent
@@ -100,6 +109,12 @@ fn run<A: Agent + ?Sized>(
             n_comp += 1;
         }
         a.base_sum += dec.action[0].clamp(-1.0, 1.0);
+        if let Some(plan) = &dec.plan {
+            if root_only.len() == 10 {
+                root_only.pop_front();
+            }
+            root_only.push_back(plan.len() == 1);
+        }
         if verbose == Some(case.id) {
             let zg = goal_latent.get_or_insert_with(|| {
                 dec.plan
@@ -142,6 +157,9 @@ fn run<A: Agent + ?Sized>(
     a.saturated = sat as f32 / n_comp.max(1) as f32;
     a.blocked = blocked as f32 / steps;
     a.at_limit /= steps;
+    a.last = env.distance(&state, &d.goal);
+    a.root_in_goal =
+        root_only.iter().filter(|&&r| r).count() as f32 / root_only.len().max(1) as f32;
     a
 }
 
@@ -266,7 +284,7 @@ fn main() {
         })
         .collect();
     println!(
-        "case ok follow steps(e/o/w) exact  |a|(e/o)  sat(e/o)  blocked(e/o) base(e/w) closest at-limit"
+        "case ok follow steps(e/o/w) exact  |a|(e/o)  sat(e/o)  blocked(e/o) base(e/w) closest at-limit last root-in-goal"
     );
     let mut sum = [0.0f32; 8];
     let mut split = [[0usize; 2]; 2];
@@ -275,7 +293,7 @@ fn main() {
         let case = suite.cases.iter().find(|c| c.id == *id).expect("case");
         let wbase: f32 = case.draft.witness.iter().map(|a| a[0]).sum();
         println!(
-            "{id:4} {} {} {:3}/{:3}/{w:3}  {:.2}  {:.2}/{:.2}  {:.2}/{:.2}  {:.2}/{:.2}  {:+6.1}/{:+6.1} {:.2} {:.2}",
+            "{id:4} {} {} {:3}/{:3}/{w:3}  {:.2}  {:.2}/{:.2}  {:.2}/{:.2}  {:.2}/{:.2}  {:+6.1}/{:+6.1} {:.2} {:.2} {:.2} {:.2}",
             u8::from(e.success),
             u8::from(*followed),
             e.steps,
@@ -290,7 +308,9 @@ fn main() {
             e.base_sum,
             wbase,
             e.closest,
-            e.at_limit
+            e.at_limit,
+            e.last,
+            e.root_in_goal
         );
         for (s, v) in sum.iter_mut().zip([
             f32::from(u8::from(e.success)),
