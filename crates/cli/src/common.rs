@@ -44,7 +44,7 @@ pub struct SuiteArgs {
     #[command(flatten)]
     pub env: EnvArgs,
     /// Suite level: block-s medium, hard or medium-strict; `strict` for the
-    /// strict suites of block-asym, block-param and planar-robot (none: the
+    /// strict suites of block-asym, block-param, planar-robot and cable (none: the
     /// paper's); `paper`: the env's paper-literal suites together. Without
     /// it, every suite of the env.
     #[arg(long)]

@@ -81,7 +81,7 @@ pub const CUSTOM_DEFINITION: &str = "start and goal anywhere in the free space o
 
 /// Every suite: the paper-literal ones first, in Table 1's column order,
 /// then the strict ones.
-pub const SUITES: [SuiteDef; 10] = [
+pub const SUITES: [SuiteDef; 11] = [
     def(
         "block-s",
         Some("medium"),
@@ -141,6 +141,13 @@ pub const SUITES: [SuiteDef; 10] = [
         Some("strict"),
         Family::Strict,
         "a new obstacle; base angles at least pi/2 apart with the obstacle on the short arc between them",
+    ),
+    def(
+        "cable",
+        Some("strict"),
+        Family::Strict,
+        "start and goal on opposite sides of the pole, the goal the end of a scripted drag of at most 25 moves, \
+         which the gripper walked straight at the goal's does not meet within the budget (the goal's cable passes the pole on the other side)",
     ),
 ];
 
@@ -534,7 +541,11 @@ fn sample_draft(
         }
         Some(EnvKind::Cable) => {
             let mut cable = CableEnv::new(env.resolution())?;
-            Ok(crate::cable::sample_test_case(&mut cable, rng))
+            Ok(crate::cable::sample_test_case(
+                &mut cable,
+                rng,
+                level == Some("strict"),
+            ))
         }
         _ => {
             let layout = match custom {

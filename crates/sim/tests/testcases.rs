@@ -105,6 +105,23 @@ fn block_s_strict_cases_are_away_from_the_gap() {
 }
 
 #[test]
+fn cable_strict_cases_defeat_a_straight_walk() {
+    use elast_sim::Env as _;
+    let strict = suite("cable", Some("strict"), 3);
+    assert_eq!(strict.family, Family::Strict);
+    assert_eq!(strict.name(), "cable-strict");
+    let mut env = elast_sim::cable::CableEnv::new(32).unwrap();
+    for c in &strict.cases {
+        env.set_state(&c.draft.start).unwrap();
+        assert!(!elast_sim::cable::straight_walk_meets(
+            &mut env,
+            &c.draft.goal,
+            strict.max_steps
+        ));
+    }
+}
+
+#[test]
 fn block_asym_cases_go_up_where_the_stream_cannot_help() {
     let paper = suite("block-asym", None, 6);
     for c in &paper.cases {
@@ -202,7 +219,7 @@ fn bad_levels_and_files_are_errors() {
             .contains("medium")
     );
     assert!(generate("block-asym", Some("hard"), None, 1, 0, &|_| {}).is_err());
-    assert!(generate("cable", Some("strict"), None, 1, 0, &|_| {}).is_err());
+    assert!(generate("cable", Some("hard"), None, 1, 0, &|_| {}).is_err());
     let p = std::env::temp_dir().join(format!("elast-tc-{}.json", std::process::id()));
     std::fs::write(&p, format!("{{\"format_version\": {FORMAT_VERSION}}}")).unwrap();
     let e = TestSuite::load(&p).unwrap_err().to_string();

@@ -18,7 +18,7 @@ pub struct Args {
     #[command(flatten)]
     env: EnvArgs,
     /// Suite level: block-s medium, hard or medium-strict; `strict` for the
-    /// strict suites of block-asym, block-param and planar-robot (none: the
+    /// strict suites of block-asym, block-param, planar-robot and cable (none: the
     /// paper's); `paper`: the env's paper-literal suites together. Without
     /// it, every suite of the env.
     #[arg(long)]
@@ -101,14 +101,21 @@ pub fn run(a: &Args) -> Result<()> {
         let path = run.cell(&id.name(), a.method);
         write_json(&path, &cell)?;
         let ok: Vec<_> = cell.episodes.iter().filter(|e| e.success).collect();
+        // Mean steps of the successful episodes; none succeeded: no mean.
+        let steps = match ok.len() {
+            0 => "-".to_string(),
+            n => format!(
+                "{:.1}",
+                ok.iter().map(|e| e.steps as f64).sum::<f64>() / n as f64
+            ),
+        };
         println!(
-            "{} {}: success {:.2} ({} of {}), mean steps {:.1}: {}",
+            "{} {}: success {:.2} ({} of {}), mean steps {steps}: {}",
             id.name(),
             a.method,
             cell.success_rate(),
             ok.len(),
             cell.episodes.len(),
-            ok.iter().map(|e| e.steps as f64).sum::<f64>() / ok.len().max(1) as f64,
             path.display()
         );
     }

@@ -11,12 +11,16 @@
 //!
 //! `cargo run --release -p elast-runner --example episode_anatomy -- ENV
 //! MODEL SUITE [N] [--train-contexts DATA] [--full-speed] [--no-keep] [--deep K]
-//! [--goal-radius K] [--no-oracle] [--discard F]`
+//! [--goal-radius K] [--no-oracle] [--discard F] [--recover]`
 //! (`--full-speed`: actions stretched to the bound, `ElastAgent::full_speed`;
 //! `--no-keep`: follow every replan; `--deep K`: K x `n_iter` iterations
 //! while no exact plan is held; `--goal-radius K`: the planner's goal region
 //! K x `r_neigh`; `--no-oracle`: skip the oracle's episodes; `--discard F`:
-//! `r_discard` = F x `r_neigh`, also in the reach probe). Also a per-case witness-following
+//! `r_discard` = F x `r_neigh`, also in the reach probe; `--recover`: after
+//! each ELAST failure, the oracle from the state it ended in, with a whole
+//! budget, and the cable's gripper and centroid errors at the end: whether
+//! the goal is still reachable from where the planner's route left it).
+//! Also a per-case witness-following
 //! column (the policy on the encoded witness route, no planner), and
 //! `... ENV MODEL --limit-probe [N]`: the elbow's joint limit in the latent
 //! space (planar-robot); `... ENV MODEL --blocked-probe [N] [--train-contexts
@@ -28,7 +32,10 @@
 //! `... ENV MODEL SUITE N --drift-probe`: the ensemble chained along each
 //! witness route against the encoded true latents (how far a tree's
 //! predicted path drifts), and the witness's own steps under the density
-//! and uncertainty tests.
+//! and uncertainty tests; `... cable MODEL SUITE N --straight-walk`: the
+//! gripper walked straight at the goal's (no model); `... cable MODEL
+//! SUITE N --side-probe`: whether the encoder tells which way round the
+//! pole the cable goes (`probes::side_probe`).
 //!
 //! With `--train-contexts DATA`, each case's context is replaced by one of
 //! the dataset's training contexts (start and goal kept; cases whose start
@@ -47,7 +54,7 @@ use elast_runner::method::{Method, elast};
 use elast_sim::testcases::{TestCase, TestSuite};
 use elast_sim::{DEFAULT_RESOLUTION, Env, make_env};
 
-use probes::{blocked_probe, drift_probe, limit_probe, reach_probe};
+use probes::{blocked_probe, drift_probe, limit_probe, reach_probe, side_probe, straight_walk};
 
 #[derive(Default, Clone)]
 struct Anatomy {
@@ -67,6 +74,8 @@ struct Anatomy {
     /// current latent already in the goal region (a stall there is the
     /// encoder's resolution, not the planner's reach).
     root_in_goal: f32,
+    /// The state at the episode's end (for `--recover`).
+    end: Vec<f32>,
 }
 
 fn run<A: Agent + ?Sized>(
@@ -162,6 +171,7 @@ fn run<A: Agent + ?Sized>(
     a.blocked = blocked as f32 / steps;
     a.at_limit /= steps;
     a.last = env.distance(&state, &d.goal);
+    a.end = state.clone();
     a.root_in_goal =
         root_only.iter().filter(|&&r| r).count() as f32 / root_only.len().max(1) as f32;
     a
@@ -208,6 +218,14 @@ fn main() {
         .and_then(|s| s.parse().ok())
         .unwrap_or(suite.cases.len());
     suite.cases.truncate(n);
+    if args.iter().any(|a| a == "--side-probe") {
+        side_probe(&bytes, &suite);
+        return;
+    }
+    if args.iter().any(|a| a == "--straight-walk") {
+        straight_walk(&suite);
+        return;
+    }
     if args.iter().any(|a| a == "--drift-probe") {
         drift_probe(&env_name, &bytes, &suite);
         return;
@@ -252,8 +270,9 @@ fn main() {
         .and_then(|s| s.parse().ok());
     let skip_oracle = args.iter().any(|a| a == "--no-oracle");
     let discard = discard_factor(&args);
+    let recover = args.iter().any(|a| a == "--recover");
     tch::set_num_threads(1);
-    let rows: Vec<(usize, usize, Anatomy, Anatomy, bool)> = suite
+    let rows: Vec<Row> = suite
         .cases
         .par_iter()
         .map(|case| {
@@ -284,7 +303,8 @@ fn main() {
             } else {
                 run(world.as_mut(), oracle.as_mut(), case, seed, |_| None)
             };
-            (case.id, case.witness_steps, e, o, w)
+            let r = recover.then(|| recovery(&env_name, &bytes, case, &e.end, !e.success));
+            (case.id, case.witness_steps, e, o, w, r)
         })
         .collect();
     println!(
@@ -292,7 +312,7 @@ fn main() {
     );
     let mut sum = [0.0f32; 8];
     let mut split = [[0usize; 2]; 2];
-    for (id, w, e, o, followed) in &rows {
+    for (id, w, e, o, followed, _) in &rows {
         split[usize::from(e.success)][usize::from(*followed)] += 1;
         let case = suite.cases.iter().find(|c| c.id == *id).expect("case");
         let wbase: f32 = case.draft.witness.iter().map(|a| a[0]).sum();
@@ -334,6 +354,9 @@ fn main() {
         "ELAST x witness following: both {} / ELAST only {} / following only {} / neither {}",
         split[1][1], split[1][0], split[0][1], split[0][0]
     );
+    if recover {
+        print_recoveries(&rows);
+    }
     println!(
         "mean: success {:.2} exact {:.2} |a| {:.2}/{:.2} saturated {:.2}/{:.2} blocked {:.2} base-sign-as-witness {:.2}",
         sum[0] / k,
@@ -379,6 +402,117 @@ fn follow_witness(
     agent.path = path;
     let _ = run(env, &mut agent, case, seed, |_| None);
     env.is_success(&env.state(), &d.goal)
+}
+
+/// `--recover`: where a failed episode ended, against its goal.
+struct Recovery {
+    /// The oracle's closed loop from the end state, with a whole budget
+    /// (failures only).
+    oracle: Option<elast_sim::oracle::OracleEpisode>,
+    /// Gripper (node 0) and centroid distances to the goal's (the cable).
+    gripper: f32,
+    centroid: f32,
+    /// The side (+1 above, -1 below) on which the end's and the goal's
+    /// cable pass the pole's vertical line nearest the pole (0: not at all).
+    sides: [f32; 2],
+    /// The encoded end's distance to the encoded goal, in `r_neigh`.
+    latent_gap: f32,
+}
+
+fn recovery(env_name: &str, bytes: &[u8], case: &TestCase, end: &[f32], failed: bool) -> Recovery {
+    use elast_control::Encoder as _;
+    use elast_plan::LatentModel as _;
+    use elast_sim::oracle::{SearchConfig, run_closed_loop};
+    let (mut env, mut m, _, zg) = encoded_case(env_name, bytes, case);
+    env.set_state(end).expect("end");
+    let mut image = vec![0u8; env.resolution() * env.resolution() * 3];
+    env.render(&mut image).expect("render");
+    let z_end = m.encode(&image, 1).expect("encode");
+    let latent_gap = elast_plan::dist(&z_end, &zg) / m.thresholds().r_neigh;
+    let mut world = make_env(env_name, None, DEFAULT_RESOLUTION).expect("env");
+    let mut model = make_env(env_name, None, DEFAULT_RESOLUTION).expect("env");
+    let d = &case.draft;
+    let oracle = failed.then(|| {
+        run_closed_loop(
+            world.as_mut(),
+            model.as_mut(),
+            &d.context,
+            end,
+            &d.goal,
+            &SearchConfig::for_env(env_name),
+        )
+        .expect("oracle")
+    });
+    let nodes = |s: &[f32]| -> Vec<[f32; 2]> { s.chunks(2).map(|p| [p[0], p[1]]).collect() };
+    let (a, b) = (nodes(end), nodes(&d.goal));
+    let centroid = |n: &[[f32; 2]]| {
+        let k = n.len().max(1) as f32;
+        [
+            n.iter().map(|p| p[0]).sum::<f32>() / k,
+            n.iter().map(|p| p[1]).sum::<f32>() / k,
+        ]
+    };
+    let dist = |p: [f32; 2], q: [f32; 2]| (p[0] - q[0]).hypot(p[1] - q[1]);
+    let side = |n: &[[f32; 2]]| {
+        n.windows(2)
+            .filter(|w| (w[0][0] < 0.0) != (w[1][0] < 0.0))
+            .map(|w| w[0][1] + (w[1][1] - w[0][1]) * (-w[0][0]) / (w[1][0] - w[0][0]))
+            .min_by(|p, q| p.abs().total_cmp(&q.abs()))
+            .map_or(0.0, f32::signum)
+    };
+    Recovery {
+        oracle,
+        gripper: dist(a[0], b[0]),
+        centroid: dist(centroid(&a), centroid(&b)),
+        sides: [side(&a), side(&b)],
+        latent_gap,
+    }
+}
+
+type Row = (usize, usize, Anatomy, Anatomy, bool, Option<Recovery>);
+
+fn print_recoveries(rows: &[Row]) {
+    println!(
+        "recovery of ELAST's failures: case last gripper centroid side(end/goal) latent-gap/r_neigh oracle-from-end(ok steps)"
+    );
+    let (mut n, mut ok, mut steps) = (0, 0, 0);
+    let mut arrived = Vec::new();
+    for (id, _, e, _, _, r) in rows {
+        let Some(r) = r else { continue };
+        let Some(oracle) = &r.oracle else {
+            arrived.push(r.latent_gap);
+            continue;
+        };
+        n += 1;
+        if oracle.success {
+            ok += 1;
+            steps += oracle.steps;
+        }
+        println!(
+            "{id:4} {:.2} {:.3} {:.3} {:+}/{:+} {:.2} {} {}",
+            e.last,
+            r.gripper,
+            r.centroid,
+            r.sides[0],
+            r.sides[1],
+            r.latent_gap,
+            u8::from(oracle.success),
+            oracle.steps
+        );
+    }
+    arrived.sort_by(f32::total_cmp);
+    if let (Some(lo), Some(hi)) = (arrived.first(), arrived.last()) {
+        println!(
+            "latent gap at success, in r_neigh: min {lo:.2} median {:.2} p90 {:.2} max {hi:.2} ({} episodes)",
+            arrived[arrived.len() / 2],
+            arrived[arrived.len() * 9 / 10],
+            arrived.len()
+        );
+    }
+    println!(
+        "recovered by the oracle: {ok} of {n} failures (mean {:.1} steps)",
+        steps as f32 / ok.max(1) as f32
+    );
 }
 
 /// `--discard F`: the planner's `r_discard` as F x `r_neigh`.

@@ -8,7 +8,7 @@ use rayon::prelude::*;
 use elast_runner::evaluate::episode_seed;
 use elast_runner::method::elast;
 use elast_sim::testcases::TestSuite;
-use elast_sim::{DEFAULT_RESOLUTION, make_env};
+use elast_sim::{DEFAULT_RESOLUTION, Env as _, make_env};
 
 use crate::encoded_case;
 /// The elbow's joint limit in the learned latent space: for `n` random
@@ -311,5 +311,106 @@ pub fn drift_probe(env_name: &str, bytes: &[u8], suite: &TestSuite) {
         ends.iter().sum::<f32>() / n,
         ends.iter().filter(|&&e| e <= 1.0).count(),
         rows.len()
+    );
+}
+
+/// `... cable MODEL SUITE N --straight-walk`: the gripper walked straight at
+/// the goal's gripper position at full speed, then held there, for the
+/// budget (`elast_sim::cable::straight_walk_meets`): how often the simplest
+/// greedy route meets the goal (the cable's suite is a planner's test only if
+/// this is rare), and on how many cases the pole lies across that line. The
+/// model is not used.
+pub fn straight_walk(suite: &TestSuite) {
+    use elast_sim::cable::{CableEnv, POLE_RADIUS, straight_walk_meets};
+    let rows: Vec<(usize, bool, bool, f32)> = suite
+        .cases
+        .par_iter()
+        .map(|case| {
+            let mut env = CableEnv::new(DEFAULT_RESOLUTION).expect("env");
+            let d = &case.draft;
+            env.set_state(&d.start).expect("start");
+            let budget = env.max_steps();
+            let met = straight_walk_meets(&mut env, &d.goal, budget);
+            let left = env.distance(&env.state(), &d.goal);
+            // The line from the start's gripper to the goal's, against the pole.
+            let (p, q) = ([d.start[0], d.start[1]], [d.goal[0], d.goal[1]]);
+            let v = [q[0] - p[0], q[1] - p[1]];
+            let t = (-(p[0] * v[0] + p[1] * v[1]) / (v[0] * v[0] + v[1] * v[1]).max(1e-12))
+                .clamp(0.0, 1.0);
+            let across = (p[0] + t * v[0]).hypot(p[1] + t * v[1]) < POLE_RADIUS;
+            (case.id, met, across, left)
+        })
+        .collect();
+    let ok = rows.iter().filter(|r| r.1).count();
+    let across = rows.iter().filter(|r| r.2).count();
+    let failed: Vec<String> = rows
+        .iter()
+        .filter(|r| !r.1)
+        .map(|r| format!("{}:{:.2}", r.0, r.3))
+        .collect();
+    println!(
+        "straight walk: {ok} of {} meet the goal; the pole lies across the line in {across}; failures (case:distance left) {}",
+        rows.len(),
+        failed.join(" ")
+    );
+}
+
+/// `... cable MODEL SUITE N --side-probe`: whether the encoder tells which
+/// side of the pole the cable passes. For each case whose straight walk at
+/// the goal (`straight_walk_meets`) ends with the gripper within 0.05 of the
+/// goal's but misses the goal (the cable round the pole the other way: a
+/// confuser), the encoded confuser's distance to the encoded goal in
+/// `r_neigh`, beside that of the witness's state one step before its end
+/// (the right side, one step short). A confuser inside the goal region
+/// (under 1 `r_neigh`, the planner's default goal radius) is an arrival the
+/// planner accepts and no policy can finish.
+pub fn side_probe(bytes: &[u8], suite: &TestSuite) {
+    use elast_control::Encoder as _;
+    use elast_plan::LatentModel as _;
+    let rows: Vec<Option<(f32, f32)>> = suite
+        .cases
+        .par_iter()
+        .map(|case| {
+            let (mut env, mut m, _, zg) = encoded_case("cable", bytes, case);
+            let r = m.thresholds().r_neigh;
+            let d = &case.draft;
+            let mut walker = elast_sim::cable::CableEnv::new(DEFAULT_RESOLUTION).expect("env");
+            walker.set_state(&d.start).expect("start");
+            let budget = walker.max_steps();
+            if elast_sim::cable::straight_walk_meets(&mut walker, &d.goal, budget) {
+                return None;
+            }
+            let end = walker.state();
+            if (end[0] - d.goal[0]).hypot(end[1] - d.goal[1]) > 0.05 {
+                return None;
+            }
+            let mut image = vec![0u8; env.resolution() * env.resolution() * 3];
+            let mut gap = |state: &[f32]| {
+                env.set_state(state).expect("state");
+                env.render(&mut image).expect("render");
+                elast_plan::dist(&m.encode(&image, 1).expect("encode"), &zg) / r
+            };
+            let confuser = gap(&end);
+            walker.set_state(&d.start).expect("start");
+            for a in d.witness.iter().take(case.witness_steps.saturating_sub(1)) {
+                walker.step(a).expect("step");
+            }
+            let near = gap(&walker.state());
+            Some((confuser, near))
+        })
+        .collect();
+    let mut confusers: Vec<f32> = rows.iter().flatten().map(|r| r.0).collect();
+    let mut near: Vec<f32> = rows.iter().flatten().map(|r| r.1).collect();
+    let median = |v: &mut Vec<f32>| {
+        v.sort_by(f32::total_cmp);
+        v.get(v.len() / 2).copied().unwrap_or(f32::NAN)
+    };
+    let inside = confusers.iter().filter(|&&g| g < 1.0).count();
+    println!(
+        "side probe: {} of {} cases have a confuser (gripper at the goal's, the cable round the other way); {inside} of them inside the goal region; median gap {:.2} r_neigh (the witness one step short: {:.2})",
+        confusers.len(),
+        rows.len(),
+        median(&mut confusers),
+        median(&mut near)
     );
 }

@@ -31,7 +31,7 @@ use rapier2d::prelude::Group;
 
 use crate::render::SceneCanvas;
 
-pub use testcase::sample_test_case;
+pub use testcase::{sample_test_case, straight_walk_meets};
 
 /// Number of capsule segments.
 pub const SEGMENTS: usize = 16;

@@ -1,5 +1,6 @@
 //! The cable test-case sampler: a settled start on one side of the pole and
-//! the end of a witness route over or under it as the goal.
+//! the end of a witness route over or under it as the goal; the strict suite
+//! keeps only the cases a straight walk at the goal does not solve.
 
 use rand::RngExt;
 use rand_chacha::ChaCha8Rng;
@@ -29,13 +30,40 @@ pub fn on_side(nodes: &[[f32; 2]], s: f32) -> bool {
     s * gripper[0] > POLE_RADIUS && s * centroid > POLE_RADIUS
 }
 
+/// Whether the simplest greedy route meets `goal` from the env's current
+/// state within `max_steps`: the gripper walked straight at the goal's
+/// gripper position at full speed (the direction kept), then held there.
+/// The pole blocks that walk in about three paper-literal cases of four, but
+/// the cable slides round it and meets the goal in about six of ten; what
+/// it cannot meet is a goal whose cable passes the pole on the other side.
+pub fn straight_walk_meets(env: &mut CableEnv, goal: &[f32], max_steps: usize) -> bool {
+    let Some(target) = goal.get(..2).map(|g| [g[0], g[1]]) else {
+        return false;
+    };
+    for _ in 0..max_steps {
+        if env.is_success(&env.state(), goal) {
+            return true;
+        }
+        let a = action_toward(env.nodes[0], target);
+        env.step_clipped(a);
+    }
+    env.is_success(&env.state(), goal)
+}
+
 /// A test case (paper A.1: "start and goal on opposite sides of the
 /// obstacle"): the whole cable on one side of the pole at the start; at the
 /// goal its gripper and centre of mass on the other side (see [`on_side`]),
 /// both settled. The goal is the end of a witness route over or under the
 /// pole of at most [`WITNESS_BUDGET`] actions; `None` when the route did not
-/// get there in time (the caller draws again).
-pub fn sample_test_case(env: &mut CableEnv, rng: &mut ChaCha8Rng) -> Option<TestCaseDraft> {
+/// get there in time (the caller draws again). `strict`: also `None` when a
+/// straight walk at the goal ([`straight_walk_meets`]) meets it within the
+/// episode's budget, as the block envs' strict suites leave out cases a
+/// straight line solves.
+pub fn sample_test_case(
+    env: &mut CableEnv,
+    rng: &mut ChaCha8Rng,
+    strict: bool,
+) -> Option<TestCaseDraft> {
     // `s = 1`: start left of the pole (x < -0.2), goal right of it; `s = -1`: the mirror.
     let s: f32 = if rng.random_bool(0.5) { 1.0 } else { -1.0 };
     let start = side_start(env, rng, s)?;
@@ -93,10 +121,18 @@ pub fn sample_test_case(env: &mut CableEnv, rng: &mut ChaCha8Rng) -> Option<Test
     if !on_side(&env.nodes, s) {
         return None;
     }
+    let goal = env.state();
+    if strict {
+        env.nodes = start;
+        let budget = env.max_steps();
+        if straight_walk_meets(env, &goal, budget) {
+            return None;
+        }
+    }
     Some(TestCaseDraft {
         context: Vec::new(),
         start: start.iter().flatten().copied().collect(),
-        goal: env.state(),
+        goal,
         witness: witness.iter().map(|a| a.to_vec()).collect(),
     })
 }

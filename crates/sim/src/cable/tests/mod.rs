@@ -259,7 +259,7 @@ fn test_cases_cross_the_pole_and_their_witnesses_replay() {
     let mut found = 0;
     let mut sides = Vec::new();
     for _ in 0..15 {
-        let Some(tc) = sample_test_case(&mut e, &mut rng) else {
+        let Some(tc) = sample_test_case(&mut e, &mut rng, false) else {
             continue;
         };
         found += 1;
@@ -571,4 +571,57 @@ fn mirrored_runs_stay_mirrored() {
     // A node is a segment length (0.0625) long; a thousandth of it is
     // round-off, a visible asymmetry is far more.
     assert!(worst < 1e-3, "mirrored runs drift apart by {worst}");
+}
+
+#[test]
+fn strict_cases_defeat_the_straight_walk_and_their_witnesses_replay() {
+    let mut e = env();
+    let mut rng = ChaCha8Rng::seed_from_u64(0x57);
+    let mut found = 0;
+    // About one draw in thirteen is strict (the walk meets most goals).
+    for _ in 0..120 {
+        let Some(tc) = sample_test_case(&mut e, &mut rng, true) else {
+            continue;
+        };
+        found += 1;
+        let mut walk = env();
+        let budget = walk.max_steps();
+        assert!(walk.set_state(&tc.start).is_ok());
+        assert!(
+            !straight_walk_meets(&mut walk, &tc.goal, budget),
+            "a straight walk solves {:?}",
+            tc.goal
+        );
+        let mut replay = env();
+        assert!(replay.set_state(&tc.start).is_ok());
+        for a in &tc.witness {
+            assert!(replay.step(a).is_ok());
+        }
+        assert!(replay.is_success(&replay.state(), &tc.goal));
+        if found == 3 {
+            break;
+        }
+    }
+    assert_eq!(found, 3, "too many rejected strict cases");
+}
+
+#[test]
+fn a_straight_walk_meets_a_goal_it_can_slide_to() {
+    // A goal straight to the right of a start in open space, off the pole:
+    // the walk drags the cable there.
+    let mut e = env();
+    let start: Vec<f32> = (0..NODES)
+        .flat_map(|i| [0.4 - SEGMENT_LENGTH * i as f32, 0.7])
+        .collect();
+    assert!(e.set_state(&start).is_ok());
+    let mut mover = env();
+    assert!(mover.set_state(&start).is_ok());
+    for _ in 0..5 {
+        assert!(mover.step(&[1.0, 0.0]).is_ok());
+    }
+    let goal = mover.state();
+    assert!(straight_walk_meets(&mut e, &goal, 50));
+    // Nor can it meet a goal beyond its budget of steps.
+    assert!(e.set_state(&start).is_ok());
+    assert!(!straight_walk_meets(&mut e, &goal, 2));
 }
