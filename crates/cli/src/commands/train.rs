@@ -63,6 +63,11 @@ pub struct Args {
     /// the cable and planar-robot).
     #[arg(long, value_name = "W")]
     inverse_weight: Option<f64>,
+    /// With episode chunks: the share of each InfoNCE batch's chunks chosen
+    /// as the nearest, by the current encoder, to a random chunk (hard
+    /// negatives; default 0).
+    #[arg(long, value_name = "S")]
+    neighbour_share: Option<f64>,
     /// libtorch threads (default: the cores).
     #[arg(long)]
     threads: Option<usize>,
@@ -113,6 +118,9 @@ pub fn run(a: &Args) -> Result<()> {
     }
     if let Some(w) = a.inverse_weight {
         cfg.encoder.inverse_weight = w;
+    }
+    if let Some(s) = a.neighbour_share {
+        cfg.encoder.neighbour_share = s;
     }
     if a.threads.is_some() {
         cfg.threads = a.threads;

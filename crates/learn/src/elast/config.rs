@@ -81,6 +81,15 @@ pub struct EncoderConfig {
     /// when 0, so configs written before it read as 0.
     #[serde(default, skip_serializing_if = "is_zero")]
     pub inverse_weight: f64,
+    /// With episode chunks: the share of each batch's other chunks chosen
+    /// as the chunks whose first frames the encoder of the epoch's start
+    /// places nearest to a random seed chunk's (the rest drawn at random).
+    /// Negatives the encoder cannot yet tell apart, such as the cable at the
+    /// same gripper position wrapped the other way round the pole, then sit
+    /// in one batch, and InfoNCE must separate them. 0 (every preset) is the
+    /// episode-chunk batches as they are; left out of the JSON when 0.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub neighbour_share: f64,
 }
 
 /// The starting point of the forward model `h_f` (Eq. 1).
@@ -287,6 +296,7 @@ impl TrainConfig {
                 episode_chunk: 0,
                 forward_init: ForwardInit::NoChange,
                 inverse_weight: 0.0,
+                neighbour_share: 0.0,
             },
             // Still improving at 100 epochs on block-s (validation MSE
             // 0.075 -> 0.065 by 400); an epoch costs about 0.1 s.
@@ -447,6 +457,18 @@ impl TrainConfig {
                 "encoder.episode_chunk = {chunk} must divide encoder.stage.batch_size = {b}"
             ));
         }
+        let share = self.encoder.neighbour_share;
+        if !(0.0..=1.0).contains(&share) {
+            return bad(format!(
+                "encoder.neighbour_share = {share}: must be in [0, 1]"
+            ));
+        }
+        if share > 0.0 && chunk == 0 {
+            return bad(format!(
+                "encoder.neighbour_share = {share} needs episode-chunk batches \
+                 (encoder.episode_chunk > 0)"
+            ));
+        }
         if self.ensemble.members < 2 {
             return bad("the ensemble needs at least 2 members for an uncertainty".into());
         }
@@ -568,6 +590,23 @@ mod tests {
         assert_eq!(v["encoder"]["episode_chunk"], 8);
         let back: TrainConfig = serde_json::from_value(v).expect("parse");
         assert_eq!(back, c);
+    }
+
+    #[test]
+    fn neighbour_share_needs_episode_chunks_and_a_share() {
+        let mut c = TrainConfig::full();
+        let v = serde_json::to_value(&c).expect("json");
+        assert!(v["encoder"].get("neighbour_share").is_none());
+        c.encoder.neighbour_share = 0.5;
+        let err = c.validate().unwrap_err().to_string();
+        assert!(err.contains("episode_chunk"), "{err}");
+        c.encoder.episode_chunk = 8;
+        c.validate().expect("chunks and a share");
+        for bad in [-0.1, 1.5, f64::NAN] {
+            c.encoder.neighbour_share = bad;
+            let err = c.validate().unwrap_err().to_string();
+            assert!(err.contains("encoder.neighbour_share"), "{err}");
+        }
     }
 
     #[test]

@@ -120,6 +120,89 @@ impl EncoderData<'_> {
     }
 }
 
+impl EncoderData<'_> {
+    /// The latents of frames `idx` under the encoder as it is (no
+    /// gradient), one row of the returned `[n][d]` each, in chunks of 256
+    /// frames so that a whole epoch's anchors never sit in memory at once.
+    fn encode(&self, enc: &Encoder, idx: &[usize]) -> Result<Vec<Vec<f32>>> {
+        let mut out = Vec::with_capacity(idx.len());
+        for part in idx.chunks(256) {
+            let x = data::frames(self.ds, part, false)?;
+            let c = self
+                .frame_c
+                .as_ref()
+                .map(|fc| fc.index_select(0, &data::index_tensor(part)));
+            let z = tch::no_grad(|| enc.forward(&x, c.as_ref(), self.precision));
+            let rows: Vec<Vec<f32>> = Vec::<Vec<f32>>::try_from(z.to_kind(Kind::Float))
+                .map_err(|e| LearnError::Config(format!("reading latents: {e}")))?;
+            out.extend(rows);
+        }
+        Ok(out)
+    }
+}
+
+/// Batches of `per_batch` chunks in which a share `share` of each batch's
+/// chunks besides its first are the free chunks whose anchors (`z`, one
+/// latent per chunk) lie nearest to the first one's, and the rest the next
+/// free chunks in the (shuffled) order. The first chunk of a batch is the
+/// first free one in order, so the draw stays the epoch's shuffle; a
+/// remainder of fewer than `per_batch` chunks sits the epoch out, as in
+/// [`Grouping::batches`].
+fn neighbour_batches(
+    chunks: &[Vec<usize>],
+    z: &[Vec<f32>],
+    per_batch: usize,
+    share: f64,
+) -> Vec<Vec<usize>> {
+    let n = chunks.len();
+    let near = ((per_batch.saturating_sub(1)) as f64 * share).round() as usize;
+    let mut used = vec![false; n];
+    let mut next = 0usize;
+    let mut out = Vec::with_capacity(n / per_batch.max(1));
+    let dist =
+        |a: &[f32], b: &[f32]| -> f32 { a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum() };
+    while out.len() < n / per_batch.max(1) {
+        while next < n && used[next] {
+            next += 1;
+        }
+        if next >= n {
+            break;
+        }
+        let seed = next;
+        used[seed] = true;
+        let mut members = vec![seed];
+        let mut free: Vec<(f32, usize)> = (0..n)
+            .filter(|&j| !used[j])
+            .map(|j| (dist(&z[seed], &z[j]), j))
+            .collect();
+        if near > 0 && free.len() > near {
+            free.select_nth_unstable_by(near - 1, |a, b| a.0.total_cmp(&b.0));
+        }
+        for &(_, j) in free.iter().take(near) {
+            used[j] = true;
+            members.push(j);
+        }
+        let mut k = next;
+        while members.len() < per_batch && k < n {
+            if !used[k] {
+                used[k] = true;
+                members.push(k);
+            }
+            k += 1;
+        }
+        if members.len() < per_batch {
+            break;
+        }
+        out.push(
+            members
+                .iter()
+                .flat_map(|&m| chunks[m].iter().copied())
+                .collect(),
+        );
+    }
+    out
+}
+
 /// Encoder, forward model, report, and (top-1, InfoNCE, chance) on validation.
 type EncoderOutcome = (Encoder, MlpNet, StageReport, (f64, f64, f64));
 
@@ -218,6 +301,18 @@ pub(super) fn train_encoder(
             let mut pairs = 0usize;
             let grouped;
             let epoch_batches = match &groups {
+                Some(g) if ec.neighbour_share > 0.0 => {
+                    let chunks = g.chunks(order, rng);
+                    let anchors: Vec<usize> = chunks.iter().map(|c| c[0]).collect();
+                    let z = ed.encode(&enc, &anchors)?;
+                    grouped = neighbour_batches(
+                        &chunks,
+                        &z,
+                        (st.batch_size / g.chunk).max(1),
+                        ec.neighbour_share,
+                    );
+                    grouped.iter().map(Vec::as_slice).collect()
+                }
                 Some(g) => {
                     grouped = g.batches(order, st.batch_size, rng);
                     grouped.iter().map(Vec::as_slice).collect()
@@ -296,20 +391,26 @@ impl<'a> Grouping<'a> {
     /// `chunk = b` these are one-context batches exactly as before episode
     /// chunks existed (the same draws of `rng`).
     fn batches(&self, order: &[usize], b: usize, rng: &mut ChaCha8Rng) -> Vec<Vec<usize>> {
+        let chunks = self.chunks(order, rng);
+        let per_batch = (b / self.chunk).max(1);
+        chunks
+            .chunks_exact(per_batch)
+            .map(<[Vec<usize>]>::concat)
+            .collect()
+    }
+
+    /// This epoch's whole chunks, shuffled (see [`Grouping::batches`]).
+    fn chunks(&self, order: &[usize], rng: &mut ChaCha8Rng) -> Vec<Vec<usize>> {
         let mut by_key: std::collections::BTreeMap<i64, Vec<usize>> = Default::default();
         for &t in order {
             by_key.entry(self.key_of[t]).or_default().push(t);
         }
-        let mut chunks: Vec<&[usize]> = by_key
+        let mut chunks: Vec<Vec<usize>> = by_key
             .values()
-            .flat_map(|ts| ts.chunks_exact(self.chunk))
+            .flat_map(|ts| ts.chunks_exact(self.chunk).map(<[usize]>::to_vec))
             .collect();
         chunks.shuffle(rng);
-        let per_batch = (b / self.chunk).max(1);
         chunks
-            .chunks_exact(per_batch)
-            .map(<[&[usize]]>::concat)
-            .collect()
     }
 
     /// Refuses, before the first epoch, a grouping that leaves every epoch
@@ -370,6 +471,41 @@ fn check_collapse(epoch: usize, nce: f64, top1: f64, batch: usize) -> Result<()>
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn neighbour_batches_join_the_nearest_chunks_and_use_each_once() {
+        // 12 chunks of 2 transitions; chunk i's anchor latent is [x_i] with
+        // x in two far clusters (even chunks near 0, odd near 100),
+        // shuffled so that the order alternates between them.
+        let chunks: Vec<Vec<usize>> = (0..12).map(|i| vec![2 * i, 2 * i + 1]).collect();
+        let z: Vec<Vec<f32>> = (0..12)
+            .map(|i| {
+                vec![if i % 2 == 0 {
+                    i as f32
+                } else {
+                    100.0 + i as f32
+                }]
+            })
+            .collect();
+        let all = neighbour_batches(&chunks, &z, 3, 1.0);
+        assert_eq!(all.len(), 4);
+        let mut seen: Vec<usize> = all.concat();
+        seen.sort_unstable();
+        assert_eq!(seen, (0..24).collect::<Vec<_>>(), "each transition once");
+        for b in &all {
+            assert_eq!(b.len(), 6);
+            // Every chunk of a batch from its first chunk's cluster.
+            let cluster = |t: usize| (t / 2) % 2;
+            assert!(b.iter().all(|&t| cluster(t) == cluster(b[0])), "{b:?}");
+        }
+        // With no neighbours the batches are the order's runs of chunks,
+        // which alternate clusters.
+        let plain = neighbour_batches(&chunks, &z, 3, 0.0);
+        assert_eq!(plain[0], vec![0, 1, 2, 3, 4, 5]);
+        // Half of the two others: one neighbour, one next in order.
+        let half = neighbour_batches(&chunks, &z, 3, 0.5);
+        assert_eq!(half[0], vec![0, 1, 4, 5, 2, 3]);
+    }
 
     #[test]
     fn context_batches_hold_one_context_each_and_whole_batches_only() {
