@@ -453,18 +453,12 @@ fn recovery(env_name: &str, bytes: &[u8], case: &TestCase, end: &[f32], failed: 
         ]
     };
     let dist = |p: [f32; 2], q: [f32; 2]| (p[0] - q[0]).hypot(p[1] - q[1]);
-    let side = |n: &[[f32; 2]]| {
-        n.windows(2)
-            .filter(|w| (w[0][0] < 0.0) != (w[1][0] < 0.0))
-            .map(|w| w[0][1] + (w[1][1] - w[0][1]) * (-w[0][0]) / (w[1][0] - w[0][0]))
-            .min_by(|p, q| p.abs().total_cmp(&q.abs()))
-            .map_or(0.0, f32::signum)
-    };
+    let side = |s: &[f32]| elast_sim::cable::side_of_pole(s).unwrap_or(0.0);
     Recovery {
         oracle,
         gripper: dist(a[0], b[0]),
         centroid: dist(centroid(&a), centroid(&b)),
-        sides: [side(&a), side(&b)],
+        sides: [side(end), side(&d.goal)],
         latent_gap,
     }
 }

@@ -31,6 +31,7 @@ use rapier2d::prelude::Group;
 
 use crate::render::SceneCanvas;
 
+pub use physics::side_of_pole;
 pub use testcase::{sample_test_case, straight_walk_meets};
 
 /// Number of capsule segments.

@@ -155,7 +155,7 @@ fn crossing_height(p: [f32; 2], q: [f32; 2]) -> Option<f32> {
 /// The side (+1 above, -1 below) on which the cable `nodes` passes the
 /// pole: the sign of its crossing of the pole's vertical line nearest the
 /// pole; `None` when the cable lies on one side of that line.
-pub(super) fn side_of_pole(nodes: &[f32]) -> Option<f32> {
+pub fn side_of_pole(nodes: &[f32]) -> Option<f32> {
     let points: Vec<[f32; 2]> = nodes.chunks_exact(2).map(|p| [p[0], p[1]]).collect();
     points
         .windows(2)
