@@ -14,7 +14,7 @@ use elast_sim::testcases::TestSuite;
 
 use crate::data::{SizeRequest, ensure_data};
 use crate::evaluate::{cell_record, ensure_cell};
-use crate::inspect::{HEALTH_FILE, held_out_seed, inspect};
+use crate::inspect::{HEALTH_FILE, held_out_seed, inspect, side_probe_level};
 use crate::io::read_json;
 use crate::layout::{Results, RunLayout, suite_file};
 use crate::method::{Method, Stage, TrainPlan};
@@ -209,10 +209,16 @@ pub fn reproduce(grid: &Grid, on: &dyn Fn(Event)) -> Result<()> {
             };
             stage(s.label(), &status);
             if s == Stage::Elast {
-                let (health, record, suite) = health_record(grid, env, &model)?;
+                let (health, record, suite, side) = health_record(grid, env, &model)?;
                 let status = provenance::ensure(&health, &record, || {
                     let ds = elast_sim::dataset::Dataset::load(&data)?;
-                    inspect(&model, &ds, held_out_seed(ds.meta.seed), suite.as_ref())?;
+                    inspect(
+                        &model,
+                        &ds,
+                        held_out_seed(ds.meta.seed),
+                        suite.as_ref(),
+                        side.as_ref(),
+                    )?;
                     Ok(())
                 })?;
                 stage("inspect", &status);
@@ -259,13 +265,13 @@ pub fn reproduce(grid: &Grid, on: &dyn Fn(Event)) -> Result<()> {
 }
 
 /// The model health report of an ELAST checkpoint, beside it, the record
-/// it is written with (the model's and the first suite's) and that suite,
-/// generated if it is not there yet.
+/// it is written with (the model's, the first suite's and the side probe's
+/// suite's) and those suites, generated if they are not there yet.
 fn health_record(
     grid: &Grid,
     env: &str,
     model: &Path,
-) -> Result<(PathBuf, Record, Option<TestSuite>)> {
+) -> Result<(PathBuf, Record, Option<TestSuite>, Option<TestSuite>)> {
     let suite = grid.suite(env, 0)?;
     // The settings name the report's version: reports written before the
     // blocked-step rows and the context probe rerun (cheap) instead of
@@ -276,7 +282,18 @@ fn health_record(
         let file = suite_file(&grid.out.testcases(), &first.name());
         record = record.input("suite", &provenance::file_id(&file)?);
     }
-    Ok((model.with_file_name(HEALTH_FILE), record, suite))
+    // The cable's report also holds the side probe, on its strict suite:
+    // a new input, so that reports written before it are made again.
+    let ids = grid.suite_ids(env)?;
+    let side_index = side_probe_level(env)
+        .and_then(|level| ids.iter().position(|id| id.level.as_deref() == Some(level)));
+    let mut side = None;
+    if let Some(i) = side_index {
+        side = grid.suite(env, i)?;
+        let file = suite_file(&grid.out.testcases(), &ids[i].name());
+        record = record.input("side suite", &provenance::file_id(&file)?);
+    }
+    Ok((model.with_file_name(HEALTH_FILE), record, suite, side))
 }
 
 /// Whether an (env, seed) pair of the grid is done: its dataset's and its
@@ -315,7 +332,7 @@ pub fn finished(grid: &Grid, env: &str, seed: u64) -> Result<bool> {
             return Ok(false);
         }
         if s == Stage::Elast {
-            let (health, record, _) = health_record(grid, env, &model)?;
+            let (health, record, _, _) = health_record(grid, env, &model)?;
             if !provenance::check(&health, &record).reused() {
                 return Ok(false);
             }

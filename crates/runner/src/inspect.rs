@@ -35,6 +35,10 @@
 //!   witness route are handed to the local policy as the path (ELAST-MPC's
 //!   control half without the planner): the share that reaches the goal.
 //!   Low here means the encoder and policy fail, whatever the planner does.
+//! - **side probe** (the cable): on its strict cases, whether the state a
+//!   straight walk at the goal ends in (the gripper at the goal's, the cable
+//!   round the pole the other way) lies inside the planner's goal region:
+//!   an arrival the planner accepts and no policy can finish.
 
 use std::cell::RefCell;
 use std::path::{Path, PathBuf};
@@ -59,10 +63,12 @@ use crate::{Result, RunError};
 mod context_probe;
 mod goal_region;
 mod linear_probe;
+mod side_probe;
 pub use context_probe::{CONTEXT_PROBE_NEIGHBOURS, ContextProbe, context_probe, knn_r2};
 pub use goal_region::GoalRegion;
 use goal_region::goal_region;
 pub use linear_probe::probe_r2;
+pub use side_probe::{SideProbe, side_probe, side_probe_level};
 
 /// The health report's file, beside the checkpoint.
 pub const HEALTH_FILE: &str = "health.json";
@@ -159,6 +165,10 @@ pub struct HealthReport {
     /// context-conditioned networks cannot know where the obstacle is.
     #[serde(default)]
     pub context_probe: Option<ContextProbe>,
+    /// Wrap confusers against the goal region, if a side-probe suite was
+    /// given ([`side_probe_level`]: the cable's strict cases).
+    #[serde(default)]
+    pub side_probe: Option<SideProbe>,
 }
 
 /// The local policy on encoded witness routes.
@@ -182,13 +192,14 @@ pub fn held_out_seed(seed: u64) -> u64 {
 
 /// Measures a checkpoint on its training data and on a fresh held-out
 /// dataset of the quick size with seed `held_out_seed` (and, given a suite,
-/// the witness following), and writes the report as [`HEALTH_FILE`] beside
-/// the checkpoint.
+/// the witness following; given the cases of [`side_probe_level`], the side
+/// probe), and writes the report as [`HEALTH_FILE`] beside the checkpoint.
 pub fn inspect(
     model_path: &Path,
     data: &Dataset,
     held_out_seed: u64,
     suite: Option<&TestSuite>,
+    side_suite: Option<&TestSuite>,
 ) -> Result<HealthReport> {
     // The held-out data comes from the dataset's world (its recorded layout).
     let world = elast_sim::World::from_record(&data.meta.env, data.meta.layout.as_deref())?;
@@ -218,6 +229,21 @@ pub fn inspect(
     } else {
         None
     };
+    let side_probe = match side_suite {
+        Some(s) => {
+            crate::evaluate::check_suite_world(s, &world)?;
+            let mut env = world.make(data.meta.image_size)?;
+            let mut image = vec![0u8; data.meta.image_size * data.meta.image_size * 3];
+            let r_neigh = model.thresholds().r_neigh;
+            let mut encode = |state: &[f32]| -> Result<Vec<f32>> {
+                env.set_state(state)?;
+                env.render(&mut image)?;
+                Ok(model.encode(&image)?)
+            };
+            Some(side_probe(s, &mut encode, r_neigh)?)
+        }
+        None => None,
+    };
     let witness = match suite {
         Some(s) => Some(follow_witnesses(model, s, &world, data.meta.image_size)?),
         None => None,
@@ -231,6 +257,7 @@ pub fn inspect(
         held_out_seed,
         witness,
         context_probe,
+        side_probe,
     };
     write_json(&model_path.with_file_name(HEALTH_FILE), &report)?;
     Ok(report)

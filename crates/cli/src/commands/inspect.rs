@@ -7,10 +7,11 @@ use anyhow::{Result, bail};
 
 use elast_runner::RunLayout;
 use elast_runner::inspect::{
-    GoalRegion, HEALTH_FILE, HealthMetrics, WITNESS_CASES, held_out_seed, inspect,
+    GoalRegion, HEALTH_FILE, HealthMetrics, SideProbe, WITNESS_CASES, held_out_seed, inspect,
+    side_probe_level,
 };
 use elast_runner::layout::suite_file;
-use elast_runner::suites::{load, suites_of};
+use elast_runner::suites::{SuiteId, load, suites_of};
 use elast_sim::dataset::Dataset;
 use elast_sim::testcases::{TEST_SEED, generate_in};
 
@@ -28,7 +29,8 @@ pub struct Args {
     #[arg(long)]
     data: Option<PathBuf>,
     /// Folder of the test-case files for the witness following (the env's
-    /// first suite; generated there when missing).
+    /// first suite) and the cable's side probe (its strict suite); a missing
+    /// file's first cases are generated, not saved.
     #[arg(long, default_value_os_t = default_testcases())]
     cases: PathBuf,
 }
@@ -46,24 +48,28 @@ pub fn run(a: &Args) -> Result<()> {
     let ds = Dataset::load(&data)?;
     let seed = held_out_seed(ds.meta.seed);
     let world = elast_sim::World::from_record(&ds.meta.env, ds.meta.layout.as_deref())?;
-    let id = suites_of(world.name())
-        .remove(0)
-        .in_layout(world.layout_hash());
-    // The suite's file if there is one; else its first cases, made here and
+    // A suite's file if there is one; else its first cases, made here and
     // not saved (a short file would stop `elast reproduce` from using the
     // folder; the first cases of a suite do not depend on its size).
-    let suite = if suite_file(&a.cases, &id.name()).exists() {
-        load(&a.cases, &id)?
-    } else {
-        generate_in(
-            &world,
-            id.level.as_deref(),
-            WITNESS_CASES,
-            TEST_SEED,
-            &|_| {},
-        )?
+    let suite_of = |id: SuiteId| -> Result<_> {
+        let id = id.in_layout(world.layout_hash());
+        Ok(if suite_file(&a.cases, &id.name()).exists() {
+            load(&a.cases, &id)?
+        } else {
+            generate_in(
+                &world,
+                id.level.as_deref(),
+                WITNESS_CASES,
+                TEST_SEED,
+                &|_| {},
+            )?
+        })
     };
-    let r = inspect(&model, &ds, seed, Some(&suite))?;
+    let suite = suite_of(suites_of(world.name()).remove(0))?;
+    let side = side_probe_level(world.name())
+        .map(|level| suite_of(SuiteId::new(world.name(), Some(level))))
+        .transpose()?;
+    let r = inspect(&model, &ds, seed, Some(&suite), side.as_ref())?;
     println!(
         "{} (latent {}), {}: training data | held-out data (seed {seed})",
         r.env,
@@ -131,6 +137,14 @@ pub fn run(a: &Args) -> Result<()> {
         println!(
             "  policy on encoded witness routes: {} of {} {} cases reach the goal (mean final distance {:.3})",
             w.successes, w.cases, w.suite, w.mean_final_distance
+        );
+    }
+    if let Some(p) = &r.side_probe {
+        println!(
+            "  side probe on {} {} cases: wrap confusers inside the goal region {}",
+            p.cases,
+            p.suite,
+            SideProbe::summary(Some(p))
         );
     }
     println!("report: {}", model.with_file_name(HEALTH_FILE).display());

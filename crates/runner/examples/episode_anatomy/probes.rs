@@ -356,61 +356,28 @@ pub fn straight_walk(suite: &TestSuite) {
 }
 
 /// `... cable MODEL SUITE N --side-probe`: whether the encoder tells which
-/// side of the pole the cable passes. For each case whose straight walk at
-/// the goal (`straight_walk_meets`) ends with the gripper within 0.05 of the
-/// goal's but misses the goal (the cable round the pole the other way: a
-/// confuser), the encoded confuser's distance to the encoded goal in
-/// `r_neigh`, beside that of the witness's state one step before its end
-/// (the right side, one step short). A confuser inside the goal region
-/// (under 1 `r_neigh`, the planner's default goal radius) is an arrival the
-/// planner accepts and no policy can finish.
+/// side of the pole the cable passes: the health report's side probe
+/// (`elast_runner::inspect::side_probe`) on this suite's cases.
 pub fn side_probe(bytes: &[u8], suite: &TestSuite) {
     use elast_control::Encoder as _;
     use elast_plan::LatentModel as _;
-    let rows: Vec<Option<(f32, f32)>> = suite
-        .cases
-        .par_iter()
-        .map(|case| {
-            let (mut env, mut m, _, zg) = encoded_case("cable", bytes, case);
-            let r = m.thresholds().r_neigh;
-            let d = &case.draft;
-            let mut walker = elast_sim::cable::CableEnv::new(DEFAULT_RESOLUTION).expect("env");
-            walker.set_state(&d.start).expect("start");
-            let budget = walker.max_steps();
-            if elast_sim::cable::straight_walk_meets(&mut walker, &d.goal, budget) {
-                return None;
-            }
-            let end = walker.state();
-            if (end[0] - d.goal[0]).hypot(end[1] - d.goal[1]) > 0.05 {
-                return None;
-            }
-            let mut image = vec![0u8; env.resolution() * env.resolution() * 3];
-            let mut gap = |state: &[f32]| {
-                env.set_state(state).expect("state");
-                env.render(&mut image).expect("render");
-                elast_plan::dist(&m.encode(&image, 1).expect("encode"), &zg) / r
-            };
-            let confuser = gap(&end);
-            walker.set_state(&d.start).expect("start");
-            for a in d.witness.iter().take(case.witness_steps.saturating_sub(1)) {
-                walker.step(a).expect("step");
-            }
-            let near = gap(&walker.state());
-            Some((confuser, near))
-        })
-        .collect();
-    let mut confusers: Vec<f32> = rows.iter().flatten().map(|r| r.0).collect();
-    let mut near: Vec<f32> = rows.iter().flatten().map(|r| r.1).collect();
-    let median = |v: &mut Vec<f32>| {
-        v.sort_by(f32::total_cmp);
-        v.get(v.len() / 2).copied().unwrap_or(f32::NAN)
+    let Some(case) = suite.cases.first() else {
+        println!("side probe: no cases");
+        return;
     };
-    let inside = confusers.iter().filter(|&&g| g < 1.0).count();
+    let (mut env, mut m, _, _) = encoded_case("cable", bytes, case);
+    let r = m.thresholds().r_neigh;
+    let mut image = vec![0u8; env.resolution() * env.resolution() * 3];
+    let mut encode = |state: &[f32]| -> elast_runner::Result<Vec<f32>> {
+        env.set_state(state)?;
+        env.render(&mut image)?;
+        Ok(m.encode(&image, 1).expect("encode"))
+    };
+    let p = elast_runner::inspect::side_probe(suite, &mut encode, r).expect("side probe");
     println!(
-        "side probe: {} of {} cases have a confuser (gripper at the goal's, the cable round the other way); {inside} of them inside the goal region; median gap {:.2} r_neigh (the witness one step short: {:.2})",
-        confusers.len(),
-        rows.len(),
-        median(&mut confusers),
-        median(&mut near)
+        "side probe: {} of {} cases have a confuser (gripper at the goal's, the cable round the other way); inside the goal region: {}",
+        p.confusers,
+        p.cases,
+        elast_runner::inspect::SideProbe::summary(Some(&p))
     );
 }

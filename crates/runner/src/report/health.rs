@@ -3,7 +3,9 @@
 
 use std::fmt::Write as _;
 
-use crate::inspect::{ContextProbe, GoalRegion, HEALTH_FILE, HealthMetrics, HealthReport};
+use crate::inspect::{
+    ContextProbe, GoalRegion, HEALTH_FILE, HealthMetrics, HealthReport, SideProbe,
+};
 use crate::io::read_json;
 use crate::layout::{Results, RunLayout};
 
@@ -47,14 +49,17 @@ pub fn health_markdown(reports: &[(String, HealthReport)]) -> String {
         let _ = writeln!(out, "\n## Model health ({split}; `elast inspect`)\n");
         let _ = writeln!(
             out,
-            "| run | probe R² x, y | whole-state probe R² | context share | density AUC shuffled / reversed / noise | pass tau_t | ensemble MSE / step² | blocked: share, ensemble MSE / step² | goal region: false arrivals; missed | h_f MSE | policy MSE / zero-action | witness followed | context probe R² |"
+            "| run | probe R² x, y | whole-state probe R² | context share | density AUC shuffled / reversed / noise | pass tau_t | ensemble MSE / step² | blocked: share, ensemble MSE / step² | goal region: false arrivals; missed | h_f MSE | policy MSE / zero-action | witness followed | context probe R² | side probe: confusers in goal region |"
         );
-        let _ = writeln!(out, "|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+        let _ = writeln!(
+            out,
+            "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+        );
         for (name, r) in reports {
             let m: &HealthMetrics = if held_out { &r.held_out } else { &r.training };
             let _ = writeln!(
                 out,
-                "| {name} | {:.2}, {:.2} | {} | {} | {:.3} / {:.3} / {:.3} | {:.3} | {:.4} / {:.4} | {} | {} | {:.4} | {:.3} / {:.3} | {} | {} |",
+                "| {name} | {:.2}, {:.2} | {} | {} | {:.3} / {:.3} / {:.3} | {:.3} | {:.4} / {:.4} | {} | {} | {:.4} | {:.3} / {:.3} | {} | {} | {} |",
                 m.probe_r2[0],
                 m.probe_r2[1],
                 m.state_probe_r2
@@ -79,6 +84,7 @@ pub fn health_markdown(reports: &[(String, HealthReport)]) -> String {
                 r.context_probe
                     .as_ref()
                     .map_or("–".to_string(), ContextProbe::summary),
+                SideProbe::summary(r.side_probe.as_ref()),
             );
         }
     }

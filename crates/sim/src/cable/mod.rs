@@ -32,7 +32,9 @@ use rapier2d::prelude::Group;
 use crate::render::SceneCanvas;
 
 pub use physics::side_of_pole;
-pub use testcase::{sample_test_case, straight_walk_meets};
+pub use testcase::{
+    CONFUSER_GRIPPER_DISTANCE, sample_test_case, straight_walk_meets, wrap_confuser,
+};
 
 /// Number of capsule segments.
 pub const SEGMENTS: usize = 16;

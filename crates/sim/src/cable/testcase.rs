@@ -50,6 +50,34 @@ pub fn straight_walk_meets(env: &mut CableEnv, goal: &[f32], max_steps: usize) -
     env.is_success(&env.state(), goal)
 }
 
+/// How near the goal's gripper a straight walk must end for its state to
+/// be a wrap confuser ([`wrap_confuser`]): a third of the success test's
+/// mean node distance.
+pub const CONFUSER_GRIPPER_DISTANCE: f32 = 0.05;
+
+/// A state that an agent-only view cannot tell from `goal`: the end of the
+/// straight walk at the goal from `start` ([`straight_walk_meets`], the
+/// env's whole step budget) when it does not meet the goal yet ends with
+/// the gripper within [`CONFUSER_GRIPPER_DISTANCE`] of the goal's, i.e.
+/// the gripper at the goal and the cable round the pole the other way.
+/// `None` when the walk meets the goal or stops elsewhere. A latent that
+/// puts this state inside the planner's goal region makes an arrival that
+/// no policy can finish.
+pub fn wrap_confuser(
+    env: &mut CableEnv,
+    start: &[f32],
+    goal: &[f32],
+) -> Result<Option<Vec<f32>>, crate::SimError> {
+    env.set_state(start)?;
+    let budget = env.max_steps();
+    if straight_walk_meets(env, goal, budget) || goal.len() < 2 {
+        return Ok(None);
+    }
+    let end = env.state();
+    let near = (end[0] - goal[0]).hypot(end[1] - goal[1]) <= CONFUSER_GRIPPER_DISTANCE;
+    Ok(near.then_some(end))
+}
+
 /// A test case (paper A.1: "start and goal on opposite sides of the
 /// obstacle"): the whole cable on one side of the pole at the start; at the
 /// goal its gripper and centre of mass on the other side (see [`on_side`]),

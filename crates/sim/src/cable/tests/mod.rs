@@ -598,6 +598,15 @@ fn strict_cases_defeat_the_straight_walk_and_their_witnesses_replay() {
             assert!(replay.step(a).is_ok());
         }
         assert!(replay.is_success(&replay.state(), &tc.goal));
+        // The walk's end is a wrap confuser: the gripper at the goal's, the
+        // goal not met.
+        let confuser = wrap_confuser(&mut walk, &tc.start, &tc.goal);
+        let Ok(Some(confuser)) = confuser else {
+            panic!("no confuser for a strict case: {confuser:?}");
+        };
+        let gap = (confuser[0] - tc.goal[0]).hypot(confuser[1] - tc.goal[1]);
+        assert!(gap <= CONFUSER_GRIPPER_DISTANCE, "gripper {gap} off");
+        assert!(!walk.is_success(&confuser, &tc.goal));
         if found == 3 {
             break;
         }
@@ -621,6 +630,8 @@ fn a_straight_walk_meets_a_goal_it_can_slide_to() {
     }
     let goal = mover.state();
     assert!(straight_walk_meets(&mut e, &goal, 50));
+    // A goal the walk meets has no wrap confuser.
+    assert_eq!(wrap_confuser(&mut e, &start, &goal).ok(), Some(None));
     // Nor can it meet a goal beyond its budget of steps.
     assert!(e.set_state(&start).is_ok());
     assert!(!straight_walk_meets(&mut e, &goal, 2));
