@@ -273,23 +273,29 @@ fn health_record(
     model: &Path,
 ) -> Result<(PathBuf, Record, Option<TestSuite>, Option<TestSuite>)> {
     let suite = grid.suite(env, 0)?;
+    // The cable's report also holds the side probe, on its strict suite
+    // (all of the grid's cases of it): a new input and setting, so that
+    // reports written before it, or on other cases, are made again.
+    let ids = grid.suite_ids(env)?;
+    let side_index = side_probe_level(env)
+        .and_then(|level| ids.iter().position(|id| id.level.as_deref() == Some(level)));
+    let side = match side_index {
+        Some(i) => grid.suite(env, i)?,
+        None => None,
+    };
     // The settings name the report's version: reports written before the
     // blocked-step rows and the context probe rerun (cheap) instead of
     // passing for measured zeros.
-    let mut record = Record::new("inspect", serde_json::json!({ "metrics": 2 }))
-        .input("model", &provenance::id_of(model)?);
+    let settings = match &side {
+        Some(s) => serde_json::json!({ "metrics": 2, "side cases": s.cases.len() }),
+        None => serde_json::json!({ "metrics": 2 }),
+    };
+    let mut record = Record::new("inspect", settings).input("model", &provenance::id_of(model)?);
     if let Some(first) = grid.suite_ids(env)?.first().filter(|_| suite.is_some()) {
         let file = suite_file(&grid.out.testcases(), &first.name());
         record = record.input("suite", &provenance::file_id(&file)?);
     }
-    // The cable's report also holds the side probe, on its strict suite:
-    // a new input, so that reports written before it are made again.
-    let ids = grid.suite_ids(env)?;
-    let side_index = side_probe_level(env)
-        .and_then(|level| ids.iter().position(|id| id.level.as_deref() == Some(level)));
-    let mut side = None;
-    if let Some(i) = side_index {
-        side = grid.suite(env, i)?;
+    if let Some(i) = side_index.filter(|_| side.is_some()) {
         let file = suite_file(&grid.out.testcases(), &ids[i].name());
         record = record.input("side suite", &provenance::file_id(&file)?);
     }

@@ -232,6 +232,14 @@ pub fn inspect(
     let side_probe = match side_suite {
         Some(s) => {
             crate::evaluate::check_suite_world(s, &world)?;
+            let want = side_probe_level(&env);
+            if s.level.as_deref() != want {
+                return Err(RunError::Invalid(format!(
+                    "side probe: suite {} is not {env}'s side-probe suite (level {})",
+                    s.name(),
+                    want.unwrap_or("none")
+                )));
+            }
             let mut env = world.make(data.meta.image_size)?;
             let mut image = vec![0u8; data.meta.image_size * data.meta.image_size * 3];
             let r_neigh = model.thresholds().r_neigh;

@@ -3,16 +3,16 @@
 
 use serde::{Deserialize, Serialize};
 
-use elast_sim::cable::{CableEnv, wrap_confuser};
+use elast_sim::cable::{CableEnv, side_of_pole, wrap_confuser};
 use elast_sim::testcases::TestSuite;
 
 use crate::Result;
 
 /// The suite level whose cases the side probe runs on, for the envs it
 /// applies to: the cable's strict suite, where a straight walk at the goal
-/// ends with the cable round the other way in every case (on the
-/// paper-literal suite the walk meets 97 of 100 goals, leaving next to no
-/// confusers to measure).
+/// misses every goal by construction and ended with the gripper there in
+/// all 100 cases measured (on the paper-literal suite the walk meets 97 of
+/// 100 goals, leaving next to no confusers to measure).
 pub fn side_probe_level(env: &str) -> Option<&'static str> {
     (env == "cable").then_some("strict")
 }
@@ -27,6 +27,10 @@ pub struct SideProbe {
     pub cases: usize,
     /// Cases that have a confuser.
     pub confusers: usize,
+    /// Of those, the confusers whose cable crosses the pole's vertical line
+    /// on the other side from the goal's (`side_of_pole`; both cross it).
+    #[serde(default)]
+    pub other_side: usize,
     /// Of those, the confusers whose latent lies within `r_neigh` of the
     /// goal's (the planner's default goal region).
     pub inside_goal_region: usize,
@@ -39,16 +43,18 @@ pub struct SideProbe {
 }
 
 impl SideProbe {
-    /// `inside of confusers (median gap; one step short)`, for tables.
+    /// `inside of confusers (median gap; one step short; other side)`, for
+    /// tables.
     pub fn summary(probe: Option<&SideProbe>) -> String {
         let num = |v: Option<f64>| v.map_or("–".to_string(), |v| format!("{v:.2}"));
         probe.map_or("–".into(), |p| {
             format!(
-                "{} of {} (median {}; one step short {})",
+                "{} of {} (median {}; one step short {}; {} on the other side)",
                 p.inside_goal_region,
                 p.confusers,
                 num(p.median_gap),
-                num(p.median_gap_one_short)
+                num(p.median_gap_one_short),
+                p.other_side
             )
         })
     }
@@ -62,13 +68,18 @@ pub fn side_probe(
     encode: &mut dyn FnMut(&[f32]) -> Result<Vec<f32>>,
     r_neigh: f32,
 ) -> Result<SideProbe> {
+    // The walker only steps (the physics does not depend on the canvas):
+    // the smallest canvas the env accepts.
     let mut walker = CableEnv::new(8)?;
-    let (mut gaps, mut short) = (Vec::new(), Vec::new());
+    let (mut gaps, mut short, mut other_side) = (Vec::new(), Vec::new(), 0);
     for case in &suite.cases {
         let d = &case.draft;
         let Some(confuser) = wrap_confuser(&mut walker, &d.start, &d.goal)? else {
             continue;
         };
+        if let (Some(a), Some(b)) = (side_of_pole(&confuser), side_of_pole(&d.goal)) {
+            other_side += usize::from(a != b);
+        }
         let goal = encode(&d.goal)?;
         let gap = |z: &[f32]| elast_plan::dist(z, &goal) / r_neigh;
         gaps.push(f64::from(gap(&encode(&confuser)?)));
@@ -87,6 +98,7 @@ pub fn side_probe(
         suite: suite.name(),
         cases: suite.cases.len(),
         confusers: gaps.len(),
+        other_side,
         inside_goal_region: gaps.iter().filter(|&&g| g < 1.0).count(),
         median_gap: median(&mut gaps),
         median_gap_one_short: median(&mut short),

@@ -59,8 +59,9 @@ pub const CONFUSER_GRIPPER_DISTANCE: f32 = 0.05;
 /// straight walk at the goal from `start` ([`straight_walk_meets`], the
 /// env's whole step budget) when it does not meet the goal yet ends with
 /// the gripper within [`CONFUSER_GRIPPER_DISTANCE`] of the goal's, i.e.
-/// the gripper at the goal and the cable round the pole the other way.
-/// `None` when the walk meets the goal or stops elsewhere. A latent that
+/// the gripper at the goal and, in 80 of the 100 strict cases, the cable
+/// crossing the pole's vertical line on the other side from the goal's
+/// (`side_of_pole`; the health report's `SideProbe::other_side`). `None` when the walk meets the goal or stops elsewhere. A latent that
 /// puts this state inside the planner's goal region makes an arrival that
 /// no policy can finish.
 pub fn wrap_confuser(
@@ -68,9 +69,12 @@ pub fn wrap_confuser(
     start: &[f32],
     goal: &[f32],
 ) -> Result<Option<Vec<f32>>, crate::SimError> {
+    if goal.len() < 2 {
+        return Ok(None);
+    }
     env.set_state(start)?;
     let budget = env.max_steps();
-    if straight_walk_meets(env, goal, budget) || goal.len() < 2 {
+    if straight_walk_meets(env, goal, budget) {
         return Ok(None);
     }
     let end = env.state();
