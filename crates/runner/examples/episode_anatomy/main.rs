@@ -32,7 +32,10 @@
 //! `... ENV MODEL SUITE N --drift-probe`: the ensemble chained along each
 //! witness route against the encoded true latents (how far a tree's
 //! predicted path drifts), and the witness's own steps under the density
-//! and uncertainty tests; `... cable MODEL SUITE N --straight-walk`: the
+//! and uncertainty tests; `... ENV MODEL SUITE N --true-reach-probe [K]`:
+//! the same query on the simulator's own dynamics, encoded (whether the
+//! ensemble or the latent space keeps the tree from the goal,
+//! `true_reach.rs`); `... cable MODEL SUITE N --straight-walk`: the
 //! gripper walked straight at the goal's (no model); `... cable MODEL
 //! SUITE N --side-probe`: whether the encoder tells which way round the
 //! pole the cable goes (`probes::side_probe`).
@@ -43,6 +46,7 @@
 //! is a generalisation failure.
 
 mod probes;
+mod true_reach;
 
 use std::path::PathBuf;
 
@@ -228,6 +232,11 @@ fn main() {
     }
     if args.iter().any(|a| a == "--drift-probe") {
         drift_probe(&env_name, &bytes, &suite);
+        return;
+    }
+    if let Some(i) = args.iter().position(|a| a == "--true-reach-probe") {
+        let depth = args.get(i + 1).and_then(|s| s.parse().ok()).unwrap_or(1);
+        true_reach::true_reach_probe(&env_name, &bytes, &suite, depth, discard_factor(&args));
         return;
     }
     if let Some(i) = args.iter().position(|a| a == "--reach-probe") {
