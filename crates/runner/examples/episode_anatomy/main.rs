@@ -11,12 +11,14 @@
 //!
 //! `cargo run --release -p elast-runner --example episode_anatomy -- ENV
 //! MODEL SUITE [N] [--train-contexts DATA] [--full-speed] [--no-keep] [--deep K]
-//! [--goal-radius K] [--no-oracle] [--discard F] [--recover]`
+//! [--goal-radius K] [--no-oracle] [--discard F] [--p-goal P] [--recover]`
 //! (`--full-speed`: actions stretched to the bound, `ElastAgent::full_speed`;
 //! `--no-keep`: follow every replan; `--deep K`: K x `n_iter` iterations
 //! while no exact plan is held; `--goal-radius K`: the planner's goal region
 //! K x `r_neigh`; `--no-oracle`: skip the oracle's episodes; `--discard F`:
-//! `r_discard` = F x `r_neigh`, also in the reach probe; `--recover`: after
+//! `r_discard` = F x `r_neigh`, also in the reach probes; `--p-goal P`: the
+//! planner's `p_goal` (its `p_bias` takes up the difference), also in the
+//! reach probes; `--recover`: after
 //! each ELAST failure, the oracle from the state it ended in, with a whole
 //! budget, and the cable's gripper and centroid errors at the end: whether
 //! the goal is still reachable from where the planner's route left it).
@@ -236,12 +238,12 @@ fn main() {
     }
     if let Some(i) = args.iter().position(|a| a == "--true-reach-probe") {
         let depth = args.get(i + 1).and_then(|s| s.parse().ok()).unwrap_or(1);
-        true_reach::true_reach_probe(&env_name, &bytes, &suite, depth, discard_factor(&args));
+        true_reach::true_reach_probe(&env_name, &bytes, &suite, depth, &|c| tune(&args, c));
         return;
     }
     if let Some(i) = args.iter().position(|a| a == "--reach-probe") {
         let depth = args.get(i + 1).and_then(|s| s.parse().ok()).unwrap_or(16);
-        reach_probe(&env_name, &bytes, &suite, depth, discard_factor(&args));
+        reach_probe(&env_name, &bytes, &suite, depth, &|c| tune(&args, c));
         return;
     }
     if let Some(i) = args.iter().position(|a| a == "--train-contexts") {
@@ -278,7 +280,6 @@ fn main() {
         .and_then(|i| args.get(i + 1))
         .and_then(|s| s.parse().ok());
     let skip_oracle = args.iter().any(|a| a == "--no-oracle");
-    let discard = discard_factor(&args);
     let recover = args.iter().any(|a| a == "--recover");
     tch::set_num_threads(1);
     let rows: Vec<Row> = suite
@@ -293,9 +294,7 @@ fn main() {
             if let Some(k) = deep {
                 agent.unsolved_iterations = Some(k * agent.planner.n_iter);
             }
-            if let Some(f) = discard {
-                agent.planner.r_discard_factor = Some(f);
-            }
+            tune(&args, &mut agent.planner);
             if let Some(k) = goal_radius {
                 let r = elast_plan::LatentModel::thresholds(&agent.model).r_neigh;
                 agent.planner.goal_radius = Some(k * r);
@@ -518,12 +517,23 @@ fn print_recoveries(rows: &[Row]) {
     );
 }
 
-/// `--discard F`: the planner's `r_discard` as F x `r_neigh`.
-fn discard_factor(args: &[String]) -> Option<f32> {
-    args.iter()
-        .position(|a| a == "--discard")
-        .and_then(|i| args.get(i + 1))
-        .and_then(|s| s.parse().ok())
+/// The planner settings the command line overrides, in episodes and in the
+/// reach probes: `--discard F` (`r_discard` = F x `r_neigh`) and `--p-goal
+/// P` (the share of picks of the node nearest the goal, taken from the
+/// inverse-neighbour share so that the three still sum to 1).
+fn tune(args: &[String], cfg: &mut elast_plan::PlannerConfig) {
+    let value = |flag: &str| {
+        args.iter()
+            .position(|a| a == flag)
+            .and_then(|i| args.get(i + 1))
+    };
+    if let Some(f) = value("--discard").and_then(|s| s.parse().ok()) {
+        cfg.r_discard_factor = Some(f);
+    }
+    if let Some(p) = value("--p-goal").and_then(|s| s.parse::<f64>().ok()) {
+        cfg.p_bias += cfg.p_goal - p;
+        cfg.p_goal = p;
+    }
 }
 
 /// A case's env (at its start state, in its context) and the model with

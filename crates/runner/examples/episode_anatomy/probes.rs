@@ -148,7 +148,7 @@ pub fn reach_probe(
     bytes: &[u8],
     suite: &TestSuite,
     depth: usize,
-    discard: Option<f32>,
+    tune: &(dyn Fn(&mut elast_plan::PlannerConfig) + Sync),
 ) {
     const OFF: f32 = 1e30;
     let variants: [(&str, Option<f32>, Option<f32>); 4] = [
@@ -165,9 +165,7 @@ pub fn reach_probe(
         .map(|case| {
             let (_, mut m, z0, zg) = encoded_case(env_name, bytes, case);
             let mut base = elast::planner_config(env_name);
-            if discard.is_some() {
-                base.r_discard_factor = discard;
-            }
+            tune(&mut base);
             let r_neigh = elast_plan::LatentModel::thresholds(&m).r_neigh;
             variants
                 .iter()
