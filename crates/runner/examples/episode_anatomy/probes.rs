@@ -138,6 +138,34 @@ pub fn blocked_probe(
     }
 }
 
+/// One query of `depth` x `n_iter` iterations from `z0` to `zg` that stops
+/// at the goal region, with density and uncertainty thresholds `tau` (each
+/// `None`: the model's), seeded by the case as its episodes are.
+pub fn one_query<M: elast_plan::LatentModel + ?Sized>(
+    model: &mut M,
+    base: &elast_plan::PlannerConfig,
+    (tau_t, tau_e): (Option<f32>, Option<f32>),
+    case_id: usize,
+    (z0, zg): (&[f32], &[f32]),
+    depth: usize,
+) -> elast_plan::PlanResult {
+    let cfg = elast_plan::PlannerConfig {
+        tau_t,
+        tau_e,
+        stop_at_goal: true,
+        seed: episode_seed(0, case_id),
+        ..base.clone()
+    };
+    let mut p = elast_plan::Planner::new(cfg).expect("planner");
+    p.solve(
+        model,
+        z0,
+        zg,
+        elast_plan::Termination::iterations(depth * base.n_iter),
+    )
+    .expect("solve")
+}
+
 /// One query per case from the encoded start to the encoded goal, `depth` x
 /// `n_iter` iterations stopping at the goal, under four threshold settings:
 /// the model's, without the uncertainty test, without the density test, and
@@ -170,22 +198,7 @@ pub fn reach_probe(
             variants
                 .iter()
                 .map(|&(_, tau_t, tau_e)| {
-                    let cfg = elast_plan::PlannerConfig {
-                        tau_t,
-                        tau_e,
-                        stop_at_goal: true,
-                        seed: episode_seed(0, case.id),
-                        ..base.clone()
-                    };
-                    let mut p = elast_plan::Planner::new(cfg).expect("planner");
-                    let r = p
-                        .solve(
-                            &mut m,
-                            &z0,
-                            &zg,
-                            elast_plan::Termination::iterations(depth * base.n_iter),
-                        )
-                        .expect("solve");
+                    let r = one_query(&mut m, &base, (tau_t, tau_e), case.id, (&z0, &zg), depth);
                     let tried = r.stats.samples.max(1) as f32;
                     (
                         r.exact,

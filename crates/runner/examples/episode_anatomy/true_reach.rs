@@ -10,13 +10,13 @@ use std::collections::HashMap;
 use rayon::prelude::*;
 
 use elast_control::Encoder as _;
-use elast_plan::{LatentModel, ModelResult, ModelThresholds, Termination};
-use elast_runner::evaluate::episode_seed;
+use elast_plan::{LatentModel, ModelResult, ModelThresholds};
 use elast_runner::method::elast;
 use elast_sim::Env;
 use elast_sim::testcases::TestSuite;
 
 use crate::encoded_case;
+use crate::probes::one_query;
 
 /// The simulator as a [`LatentModel`] in the encoder's space: `expand` looks
 /// up the true state behind each latent (every latent the planner holds
@@ -112,21 +112,7 @@ pub fn true_reach_probe(
             variants
                 .iter()
                 .map(|&(_, tau_t)| {
-                    let cfg = elast_plan::PlannerConfig {
-                        tau_t,
-                        stop_at_goal: true,
-                        seed: episode_seed(0, case.id),
-                        ..base.clone()
-                    };
-                    let mut p = elast_plan::Planner::new(cfg).expect("planner");
-                    let r = p
-                        .solve(
-                            &mut model,
-                            &z0,
-                            &zg,
-                            Termination::iterations(depth * base.n_iter),
-                        )
-                        .expect("solve");
+                    let r = one_query(&mut model, &base, (tau_t, None), case.id, (&z0, &zg), depth);
                     let success = |model: &EncodedTrue, z: &[f32]| match model.states.get(&key(z)) {
                         Some(s) => model.env.is_success(s, goal),
                         None => false,
