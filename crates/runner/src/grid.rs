@@ -290,7 +290,9 @@ fn health_record(
         Some(s) => serde_json::json!({ "metrics": 2, "side cases": s.cases.len() }),
         None => serde_json::json!({ "metrics": 2 }),
     };
-    let mut record = Record::new("inspect", settings).input("model", &provenance::id_of(model)?);
+    // By bytes: a rebuilt checkpoint gets its own report (provenance).
+    let mut record =
+        Record::new("inspect", settings).input("model", &provenance::content_id_of(model)?);
     if let Some(first) = grid.suite_ids(env)?.first().filter(|_| suite.is_some()) {
         let file = suite_file(&grid.out.testcases(), &first.name());
         record = record.input("suite", &provenance::file_id(&file)?);

@@ -10,6 +10,15 @@
 //! is reused; one without a record, or with a record that differs, is done
 //! again, and the run says why. The record is written after its artifact: a
 //! run killed between the two redoes the stage.
+//!
+//! A record also holds the hash of the bytes its stage made (`made`).
+//! Two ids come from it. [`id_of`] names an artifact by how it was made
+//! (settings and inputs, not bytes): the cells of a pair stay when its
+//! checkpoint is rebuilt after being deleted (a checkout without it), though
+//! training on several threads does not give the same bytes twice (README,
+//! "Table 1's grid"). [`content_id_of`] names it by its bytes too: the model
+//! health report uses it, so that a rebuilt checkpoint gets its own report
+//! instead of the one its predecessor's bytes gave.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -28,6 +37,12 @@ pub struct Record {
     pub settings: serde_json::Value,
     /// Input name -> the id of its record (or of its bytes).
     pub inputs: BTreeMap<String, String>,
+    /// The hash of the artifact's bytes when its stage made it (none for a
+    /// folder, and in records written before this field existed, whose ids
+    /// stay as they were). Not compared when deciding reuse: a stage does
+    /// not know its bytes before it runs.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub made: Option<String>,
 }
 
 impl Record {
@@ -37,6 +52,7 @@ impl Record {
             elast_version: elast_sim::VERSION.to_string(),
             settings,
             inputs: BTreeMap::new(),
+            made: None,
         }
     }
 
@@ -44,6 +60,14 @@ impl Record {
     pub fn input(mut self, name: &str, id: &str) -> Record {
         self.inputs.insert(name.to_string(), id.to_string());
         self
+    }
+
+    /// The record as a stage expects it, before it knows what it made.
+    fn expected(&self) -> Record {
+        Record {
+            made: None,
+            ..self.clone()
+        }
     }
 
     /// The record's id: a hash of everything in it.
@@ -132,7 +156,7 @@ pub fn check_record(artifact: &Path, expected: &Record) -> Status {
         .and_then(|t| serde_json::from_str::<Record>(&t).ok())
         .unwrap_or_else(|| expected.clone());
     match read_json::<Record>(&record_file(artifact)) {
-        Ok(r) if r == expected => Status::Reused,
+        Ok(r) if r.expected() == expected.expected() => Status::Reused,
         Ok(r) => Status::Redone(expected.difference(&r)),
         Err(_) => Status::Redone("it has no readable record of what made it".into()),
     }
@@ -156,12 +180,33 @@ pub fn ensure(
         std::fs::remove_file(&record).map_err(|e| elast_sim::SimError::io(&record, e))?;
     }
     make()?;
-    write_json(&record_file(artifact), expected)?;
+    let made = Record {
+        made: content_hash(artifact)?,
+        ..expected.clone()
+    };
+    write_json(&record_file(artifact), &made)?;
     Ok(status)
 }
 
-/// The id of an artifact's record, as the input of a later stage.
+/// The hash of a file's bytes; `None` for a folder (or nothing there).
+fn content_hash(artifact: &Path) -> Result<Option<String>> {
+    if !artifact.is_file() {
+        return Ok(None);
+    }
+    let bytes = std::fs::read(artifact).map_err(|e| elast_sim::SimError::io(artifact, e))?;
+    Ok(Some(hash_bytes(&bytes)))
+}
+
+/// The id of an artifact's record without the hash of its bytes, as the
+/// input of a later stage: how it was made (records written before `made`
+/// existed have the same id as then).
 pub fn id_of(artifact: &Path) -> Result<String> {
+    Ok(read_json::<Record>(&record_file(artifact))?.expected().id())
+}
+
+/// The id of an artifact's record with the hash of its bytes: what was
+/// made. A rebuilt artifact whose bytes differ gets a new one.
+pub fn content_id_of(artifact: &Path) -> Result<String> {
     Ok(read_json::<Record>(&record_file(artifact))?.id())
 }
 
@@ -204,6 +249,50 @@ mod tests {
         let b = full.clone().input("data", "2");
         assert_ne!(a.id(), b.id());
         assert!(a.difference(&b).contains("data"));
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn a_rebuilt_artifact_keeps_its_settings_id_and_gets_a_new_content_id() {
+        let dir = std::env::temp_dir().join(format!("elast-prov-made-{}", std::process::id()));
+        let artifact = dir.join("model.bin");
+        let train = Record::new("train", serde_json::json!({"seed": 0}));
+        let write = |text: &'static str| {
+            let a = artifact.clone();
+            move || crate::io::write_file(&a, text.as_bytes())
+        };
+        assert_eq!(
+            ensure(&artifact, &train, write("w1")).unwrap(),
+            Status::Made
+        );
+        let (settings, first) = (id_of(&artifact).unwrap(), content_id_of(&artifact).unwrap());
+        // The settings id is the one records had before `made` existed.
+        assert_eq!(settings, train.id());
+        assert_ne!(first, settings);
+        // Reused: the record written with the bytes matches the expected one.
+        assert_eq!(
+            ensure(&artifact, &train, write("w2")).unwrap(),
+            Status::Reused
+        );
+        assert_eq!(content_id_of(&artifact).unwrap(), first);
+        // The same settings, rebuilt with other bytes (a nondeterministic
+        // training): the same settings id, a new content id.
+        std::fs::remove_file(&artifact).unwrap();
+        assert_eq!(
+            ensure(&artifact, &train, write("w2")).unwrap(),
+            Status::Made
+        );
+        assert_eq!(id_of(&artifact).unwrap(), settings);
+        let second = content_id_of(&artifact).unwrap();
+        assert_ne!(second, first);
+        // Rebuilt with the same bytes (a deterministic stage): the same ids.
+        std::fs::remove_file(&artifact).unwrap();
+        ensure(&artifact, &train, write("w2")).unwrap();
+        assert_eq!(content_id_of(&artifact).unwrap(), second);
+        // A record written before `made` existed: both ids are its old one.
+        write_json(&record_file(&artifact), &train).unwrap();
+        assert_eq!(content_id_of(&artifact).unwrap(), settings);
+        assert_eq!(id_of(&artifact).unwrap(), settings);
         let _ = std::fs::remove_dir_all(&dir);
     }
 }
