@@ -11,14 +11,19 @@
 //!
 //! `cargo run --release -p elast-runner --example episode_anatomy -- ENV
 //! MODEL SUITE [N] [--train-contexts DATA] [--full-speed] [--no-keep] [--deep K]
-//! [--goal-radius K] [--no-oracle] [--discard F] [--p-goal P] [--recover]`
+//! [--goal-radius K] [--no-oracle] [--discard F] [--p-goal P] [--recover]
+//! [--shoot K] [--saturated-expansions]`
 //! (`--full-speed`: actions stretched to the bound, `ElastAgent::full_speed`;
 //! `--no-keep`: follow every replan; `--deep K`: K x `n_iter` iterations
 //! while no exact plan is held; `--goal-radius K`: the planner's goal region
 //! K x `r_neigh`; `--no-oracle`: skip the oracle's episodes; `--discard F`:
 //! `r_discard` = F x `r_neigh`, also in the reach probes; `--p-goal P`: the
 //! planner's `p_goal` (its `p_bias` takes up the difference), also in the
-//! reach probes; `--recover`: after
+//! reach probes; `--shoot K`: the policy's action replaced by the best of
+//! it and a K x K grid of actions by the ensemble's predicted distance to
+//! the subgoal (`shoot.rs`: the policy or the plan, when the agent stalls);
+//! `--saturated-expansions`: the tree's random actions stretched to the
+//! action bound, in episodes and reach probes (`saturate.rs`); `--recover`: after
 //! each ELAST failure, the oracle from the state it ended in, with a whole
 //! budget, and the cable's gripper and centroid errors at the end: whether
 //! the goal is still reachable from where the planner's route left it).
@@ -48,6 +53,8 @@
 //! is a generalisation failure.
 
 mod probes;
+mod saturate;
+mod shoot;
 mod true_reach;
 
 use std::path::PathBuf;
@@ -82,6 +89,36 @@ struct Anatomy {
     root_in_goal: f32,
     /// The state at the episode's end (for `--recover`).
     end: Vec<f32>,
+    /// Mean distance from the latent to the subgoal the policy is handed,
+    /// in reach radii, and the share of decisions where it lies beyond
+    /// `FAR_SUBGOAL` radii: farther than the policy's training targets
+    /// (at most `max_horizon` steps ahead), where it regresses to the
+    /// random walk's mean action, zero.
+    subgoal_dist: f32,
+    far_subgoal: f32,
+}
+
+/// A subgoal beyond this many reach radii counts as far (`Anatomy`).
+const FAR_SUBGOAL: f32 = 3.0;
+
+/// The subgoal the agent hands its policy, replayed from its decisions
+/// (`elast_control::agents::path_follower::subgoal` with the agent's
+/// cursor: reset to node 1 when a new plan is adopted, kept while the
+/// same plan is followed).
+#[derive(Default)]
+struct SubgoalReplay {
+    plan: Vec<Vec<f32>>,
+    cursor: usize,
+}
+
+impl SubgoalReplay {
+    fn target(&mut self, plan: &[Vec<f32>], z: &[f32], reach: f32, goal: &[f32]) -> Vec<f32> {
+        if plan != self.plan.as_slice() {
+            self.plan = plan.to_vec();
+            self.cursor = 1.min(plan.len().saturating_sub(1));
+        }
+        elast_control::agents::subgoal(&self.plan, &mut self.cursor, z, reach, goal)
+    }
 }
 
 fn run<A: Agent + ?Sized>(
@@ -90,13 +127,18 @@ fn run<A: Agent + ?Sized>(
     case: &TestCase,
     seed: u64,
     exact: impl Fn(&A) -> Option<bool>,
+    subgoals: Option<(f32, elast::Shared)>,
 ) -> Anatomy {
     let d = &case.draft;
     let start = EpisodeStart::prepare(env, case).expect("prepare");
     let name = env.name().to_string();
-    agent
-        .begin(&start.setup(&name, env, case, seed))
-        .expect("begin");
+    let setup = start.setup(&name, env, case, seed);
+    agent.begin(&setup).expect("begin");
+    // The subgoal replay's reach and goal latent (as the agent encodes it).
+    let subgoals = subgoals.map(|(reach, mut enc)| {
+        let goal = elast_control::agent::encode_goal(&mut enc, &setup).expect("goal");
+        (reach, goal)
+    });
     let res = env.resolution();
     let mut image = vec![0u8; res * res * 3];
     let mut state = env.state();
@@ -109,6 +151,8 @@ fn run<A: Agent + ?Sized>(
     let verbose: Option<usize> = std::env::var("VERBOSE").ok().and_then(|v| v.parse().ok());
     let mut goal_latent: Option<Vec<f32>> = None;
     let mut root_only = std::collections::VecDeque::with_capacity(10);
+    let mut replay = SubgoalReplay::default();
+    let (mut sub_sum, mut sub_far, mut sub_n) = (0.0f32, 0usize, 0usize);
     while a.steps < env.max_steps() && !env.is_success(&state, &d.goal) {
         env.render(&mut image).expect("render");
         let dec = agent
@@ -128,6 +172,14 @@ fn run<A: Agent + ?Sized>(
             n_comp += 1;
         }
         a.base_sum += dec.action[0].clamp(-1.0, 1.0);
+        let mut sub_d = -1.0;
+        if let (Some((reach, goal)), Some(plan), Some(z)) = (&subgoals, &dec.plan, &dec.latent) {
+            let t = replay.target(plan, z, *reach, goal);
+            sub_d = elast_plan::dist(&t, z) / reach;
+            sub_sum += sub_d;
+            sub_far += usize::from(sub_d > FAR_SUBGOAL);
+            sub_n += 1;
+        }
         if let Some(plan) = &dec.plan {
             if root_only.len() == 10 {
                 root_only.pop_front();
@@ -144,7 +196,7 @@ fn run<A: Agent + ?Sized>(
             let z = dec.latent.clone().unwrap_or_default();
             let plan = dec.plan.as_ref().map_or(0, Vec::len);
             eprintln!(
-                "step {:2} q [{:+.2} {:+.2}] goal [{:+.2} {:+.2}] a [{:+.2} {:+.2}] exact {:?} plan {plan:3} |z-plan_end| {:.2} end->now {:.2}",
+                "step {:2} q [{:+.2} {:+.2}] goal [{:+.2} {:+.2}] a [{:+.2} {:+.2}] exact {:?} plan {plan:3} |z-plan_end| {:.2} end->now {:.2} |z-subgoal|/reach {sub_d:.2}",
                 a.steps,
                 state[0],
                 state[1],
@@ -178,6 +230,8 @@ fn run<A: Agent + ?Sized>(
     a.at_limit /= steps;
     a.last = env.distance(&state, &d.goal);
     a.end = state.clone();
+    a.subgoal_dist = sub_sum / sub_n.max(1) as f32;
+    a.far_subgoal = sub_far as f32 / sub_n.max(1) as f32;
     a.root_in_goal =
         root_only.iter().filter(|&&r| r).count() as f32 / root_only.len().max(1) as f32;
     a
@@ -185,6 +239,7 @@ fn run<A: Agent + ?Sized>(
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
+    let _ = saturate::ON.set(args.iter().any(|a| a == "--saturated-expansions"));
     if args.len() < 4 {
         eprintln!(
             "usage: episode_anatomy ENV MODEL SUITE [N] [--train-contexts DATA] [--full-speed] [--no-keep] [--deep K]"
@@ -280,6 +335,11 @@ fn main() {
         .and_then(|i| args.get(i + 1))
         .and_then(|s| s.parse().ok());
     let skip_oracle = args.iter().any(|a| a == "--no-oracle");
+    let shoot_grid: Option<usize> = args
+        .iter()
+        .position(|a| a == "--shoot")
+        .and_then(|i| args.get(i + 1))
+        .and_then(|s| s.parse().ok());
     let recover = args.iter().any(|a| a == "--recover");
     tch::set_num_threads(1);
     let rows: Vec<Row> = suite
@@ -288,7 +348,10 @@ fn main() {
         .map(|case| {
             let mut world = make_env(&env_name, None, DEFAULT_RESOLUTION).expect("env");
             let seed = episode_seed(0, case.id);
-            let mut agent = elast::agent(elast::shared(&bytes).expect("model"), &env_name);
+            let mut agent = with_policy(
+                elast::agent(elast::shared(&bytes).expect("model"), &env_name),
+                shoot_grid,
+            );
             agent.full_speed = full_speed;
             agent.keep_exact_plan = !no_keep;
             if let Some(k) = deep {
@@ -299,33 +362,40 @@ fn main() {
                 let r = elast_plan::LatentModel::thresholds(&agent.model).r_neigh;
                 agent.planner.goal_radius = Some(k * r);
             }
-            let e = run(world.as_mut(), &mut agent, case, seed, |a| {
-                Some(a.holds_exact_plan())
-            });
-            let w = follow_witness(world.as_mut(), &bytes, case, seed, full_speed);
+            let reach = elast_plan::LatentModel::thresholds(&agent.model).r_neigh;
+            let replay = Some((reach, agent.encoder.clone()));
+            let e = run(
+                world.as_mut(),
+                &mut agent,
+                case,
+                seed,
+                |a| Some(a.holds_exact_plan()),
+                replay,
+            );
+            let (w, wa) = follow_witness(world.as_mut(), &bytes, case, seed, full_speed);
             let mut oracle = Method::Oracle
                 .agent(&elast_sim::World::builtin(&env_name).expect("env"), None)
                 .expect("oracle");
             let o = if skip_oracle {
                 Anatomy::default()
             } else {
-                run(world.as_mut(), oracle.as_mut(), case, seed, |_| None)
+                run(world.as_mut(), oracle.as_mut(), case, seed, |_| None, None)
             };
             let r = recover.then(|| recovery(&env_name, &bytes, case, &e.end, !e.success));
-            (case.id, case.witness_steps, e, o, w, r)
+            (case.id, case.witness_steps, e, o, (w, wa), r)
         })
         .collect();
     println!(
-        "case ok follow steps(e/o/w) exact  |a|(e/o)  sat(e/o)  blocked(e/o) base(e/w) closest at-limit last root-in-goal"
+        "case ok follow steps(e/o/w) exact  |a|(e/o)  sat(e/o)  blocked(e/o) base(e/w) closest at-limit last root-in-goal |z-subgoal|(e/w) far(e/w)"
     );
-    let mut sum = [0.0f32; 8];
+    let mut sum = [0.0f32; 12];
     let mut split = [[0usize; 2]; 2];
-    for (id, w, e, o, followed, _) in &rows {
+    for (id, w, e, o, (followed, fa), _) in &rows {
         split[usize::from(e.success)][usize::from(*followed)] += 1;
         let case = suite.cases.iter().find(|c| c.id == *id).expect("case");
         let wbase: f32 = case.draft.witness.iter().map(|a| a[0]).sum();
         println!(
-            "{id:4} {} {} {:3}/{:3}/{w:3}  {:.2}  {:.2}/{:.2}  {:.2}/{:.2}  {:.2}/{:.2}  {:+6.1}/{:+6.1} {:.2} {:.2} {:.2} {:.2}",
+            "{id:4} {} {} {:3}/{:3}/{w:3}  {:.2}  {:.2}/{:.2}  {:.2}/{:.2}  {:.2}/{:.2}  {:+6.1}/{:+6.1} {:.2} {:.2} {:.2} {:.2} {:.2}/{:.2} {:.2}/{:.2}",
             u8::from(e.success),
             u8::from(*followed),
             e.steps,
@@ -342,7 +412,11 @@ fn main() {
             e.closest,
             e.at_limit,
             e.last,
-            e.root_in_goal
+            e.root_in_goal,
+            e.subgoal_dist,
+            fa.subgoal_dist,
+            e.far_subgoal,
+            fa.far_subgoal
         );
         for (s, v) in sum.iter_mut().zip([
             f32::from(u8::from(e.success)),
@@ -353,6 +427,10 @@ fn main() {
             o.saturated,
             e.blocked,
             f32::from(u8::from(e.base_sum.signum() == wbase.signum())),
+            e.subgoal_dist,
+            fa.subgoal_dist,
+            e.far_subgoal,
+            fa.far_subgoal,
         ]) {
             *s += v;
         }
@@ -366,7 +444,7 @@ fn main() {
         print_recoveries(&rows);
     }
     println!(
-        "mean: success {:.2} exact {:.2} |a| {:.2}/{:.2} saturated {:.2}/{:.2} blocked {:.2} base-sign-as-witness {:.2}",
+        "mean: success {:.2} exact {:.2} |a| {:.2}/{:.2} saturated {:.2}/{:.2} blocked {:.2} base-sign-as-witness {:.2} |z-subgoal|/reach {:.2}/{:.2} far {:.2}/{:.2}",
         sum[0] / k,
         sum[1] / k,
         sum[2] / k,
@@ -374,8 +452,47 @@ fn main() {
         sum[4] / k,
         sum[5] / k,
         sum[6] / k,
-        sum[7] / k
+        sum[7] / k,
+        sum[8] / k,
+        sum[9] / k,
+        sum[10] / k,
+        sum[11] / k
     );
+}
+
+/// The runner's agent with its policy replaced (`--shoot K`: refined by
+/// one-step shooting on the ensemble, `shoot.rs`) and its expansions
+/// stretched (`--saturated-expansions`), every other setting kept.
+fn with_policy(
+    a: elast_control::agents::ElastAgent<elast::Shared, elast::Shared, elast::Shared>,
+    shoot_grid: Option<usize>,
+) -> elast_control::agents::ElastAgent<
+    elast::Shared,
+    saturate::Saturating<elast::Shared>,
+    shoot::Policy,
+> {
+    let policy = match shoot_grid {
+        Some(grid) => shoot::Policy::Shooting {
+            model: a.policy.clone(),
+            grid,
+        },
+        None => shoot::Policy::Learned(a.policy.clone()),
+    };
+    let model = saturate::Saturating {
+        inner: a.model.clone(),
+        on: saturate::on(),
+    };
+    let mut b =
+        elast_control::agents::ElastAgent::new(a.encoder.clone(), model, policy, a.planner.clone());
+    b.termination = a.termination;
+    b.replan_every = a.replan_every;
+    b.reach_radius = a.reach_radius;
+    b.keep_exact_plan = a.keep_exact_plan;
+    b.unsolved_iterations = a.unsolved_iterations;
+    b.full_speed = a.full_speed;
+    b.reuse_tree = a.reuse_tree;
+    b.reuse_stall = a.reuse_stall;
+    b
 }
 
 /// Whether the local policy, handed the encoded states of the case's
@@ -386,7 +503,7 @@ fn follow_witness(
     case: &TestCase,
     seed: u64,
     full_speed: bool,
-) -> bool {
+) -> (bool, Anatomy) {
     use elast_control::Encoder;
     use elast_plan::LatentModel;
     let shared = elast::shared(bytes).expect("model");
@@ -408,8 +525,9 @@ fn follow_witness(
     let mut agent = elast_control::agents::PathFollowerAgent::new(shared.clone(), shared, reach);
     agent.full_speed = full_speed;
     agent.path = path;
-    let _ = run(env, &mut agent, case, seed, |_| None);
-    env.is_success(&env.state(), &d.goal)
+    let replay = Some((reach, agent.encoder.clone()));
+    let a = run(env, &mut agent, case, seed, |_| None, replay);
+    (env.is_success(&env.state(), &d.goal), a)
 }
 
 /// `--recover`: where a failed episode ended, against its goal.
@@ -471,7 +589,14 @@ fn recovery(env_name: &str, bytes: &[u8], case: &TestCase, end: &[f32], failed: 
     }
 }
 
-type Row = (usize, usize, Anatomy, Anatomy, bool, Option<Recovery>);
+type Row = (
+    usize,
+    usize,
+    Anatomy,
+    Anatomy,
+    (bool, Anatomy),
+    Option<Recovery>,
+);
 
 fn print_recoveries(rows: &[Row]) {
     println!(

@@ -157,8 +157,12 @@ pub fn one_query<M: elast_plan::LatentModel + ?Sized>(
         ..base.clone()
     };
     let mut p = elast_plan::Planner::new(cfg).expect("planner");
+    let mut model = crate::saturate::Saturating {
+        inner: crate::saturate::ByRef(model),
+        on: crate::saturate::on(),
+    };
     p.solve(
-        model,
+        &mut model,
         z0,
         zg,
         elast_plan::Termination::iterations(depth * base.n_iter),
