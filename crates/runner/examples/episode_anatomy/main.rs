@@ -12,7 +12,7 @@
 //! `cargo run --release -p elast-runner --example episode_anatomy -- ENV
 //! MODEL SUITE [N] [--train-contexts DATA] [--full-speed] [--no-keep] [--deep K]
 //! [--goal-radius K] [--no-oracle] [--discard F] [--p-goal P] [--recover]
-//! [--shoot K] [--saturated-expansions]`
+//! [--shoot K] [--saturated-expansions] [--experience]`
 //! (`--full-speed`: actions stretched to the bound, `ElastAgent::full_speed`;
 //! `--no-keep`: follow every replan; `--deep K`: K x `n_iter` iterations
 //! while no exact plan is held; `--goal-radius K`: the planner's goal region
@@ -23,7 +23,9 @@
 //! it and a K x K grid of actions by the ensemble's predicted distance to
 //! the subgoal (`shoot.rs`: the policy or the plan, when the agent stalls);
 //! `--saturated-expansions`: the tree's random actions stretched to the
-//! action bound, in episodes and reach probes (`saturate.rs`); `--recover`: after
+//! action bound, in episodes and reach probes (`saturate.rs`); `--experience`:
+//! the ensemble's predictions corrected by the episode's own steps
+//! (`experience.rs`: a step the world blocked stays blocked); `--recover`: after
 //! each ELAST failure, the oracle from the state it ended in, with a whole
 //! budget, and the cable's gripper and centroid errors at the end: whether
 //! the goal is still reachable from where the planner's route left it).
@@ -52,6 +54,7 @@
 //! or goal collide there are skipped): success there and not on new contexts
 //! is a generalisation failure.
 
+mod experience;
 mod probes;
 mod saturate;
 mod shoot;
@@ -128,8 +131,12 @@ fn run<A: Agent + ?Sized>(
     seed: u64,
     exact: impl Fn(&A) -> Option<bool>,
     subgoals: Option<(f32, elast::Shared)>,
+    memory: Option<&experience::Handle>,
 ) -> Anatomy {
     let d = &case.draft;
+    if let Some(m) = memory {
+        m.borrow_mut().clear();
+    }
     let start = EpisodeStart::prepare(env, case).expect("prepare");
     let name = env.name().to_string();
     let setup = start.setup(&name, env, case, seed);
@@ -162,6 +169,9 @@ fn run<A: Agent + ?Sized>(
                 step: a.steps,
             })
             .expect("act");
+        if let (Some(m), Some(z)) = (memory, &dec.latent) {
+            m.borrow_mut().observe(z, &dec.action);
+        }
         if exact(agent) == Some(true) {
             n_exact += 1;
         }
@@ -341,6 +351,7 @@ fn main() {
         .and_then(|i| args.get(i + 1))
         .and_then(|s| s.parse().ok());
     let recover = args.iter().any(|a| a == "--recover");
+    let experience = args.iter().any(|a| a == "--experience");
     tch::set_num_threads(1);
     let rows: Vec<Row> = suite
         .cases
@@ -348,9 +359,10 @@ fn main() {
         .map(|case| {
             let mut world = make_env(&env_name, None, DEFAULT_RESOLUTION).expect("env");
             let seed = episode_seed(0, case.id);
-            let mut agent = with_policy(
+            let (mut agent, memory) = with_policy(
                 elast::agent(elast::shared(&bytes).expect("model"), &env_name),
                 shoot_grid,
+                experience,
             );
             agent.full_speed = full_speed;
             agent.keep_exact_plan = !no_keep;
@@ -371,6 +383,7 @@ fn main() {
                 seed,
                 |a| Some(a.holds_exact_plan()),
                 replay,
+                Some(&memory),
             );
             let (w, wa) = follow_witness(world.as_mut(), &bytes, case, seed, full_speed);
             let mut oracle = Method::Oracle
@@ -379,7 +392,7 @@ fn main() {
             let o = if skip_oracle {
                 Anatomy::default()
             } else {
-                run(world.as_mut(), oracle.as_mut(), case, seed, |_| None, None)
+                run(world.as_mut(), oracle.as_mut(), case, seed, |_| None, None, None)
             };
             let r = recover.then(|| recovery(&env_name, &bytes, case, &e.end, !e.success));
             (case.id, case.witness_steps, e, o, (w, wa), r)
@@ -462,15 +475,21 @@ fn main() {
 
 /// The runner's agent with its policy replaced (`--shoot K`: refined by
 /// one-step shooting on the ensemble, `shoot.rs`) and its expansions
-/// stretched (`--saturated-expansions`), every other setting kept.
+/// stretched (`--saturated-expansions`) and corrected by the episode's own
+/// steps (`--experience`, through the memory handle returned beside it),
+/// every other setting kept.
 fn with_policy(
     a: elast_control::agents::ElastAgent<elast::Shared, elast::Shared, elast::Shared>,
     shoot_grid: Option<usize>,
-) -> elast_control::agents::ElastAgent<
-    elast::Shared,
-    saturate::Saturating<elast::Shared>,
-    shoot::Policy,
-> {
+    experience: bool,
+) -> (
+    elast_control::agents::ElastAgent<
+        elast::Shared,
+        saturate::Saturating<experience::Experienced<elast::Shared>>,
+        shoot::Policy,
+    >,
+    experience::Handle,
+) {
     let policy = match shoot_grid {
         Some(grid) => shoot::Policy::Shooting {
             model: a.policy.clone(),
@@ -478,8 +497,13 @@ fn with_policy(
         },
         None => shoot::Policy::Learned(a.policy.clone()),
     };
+    let memory = experience::Handle::default();
     let model = saturate::Saturating {
-        inner: a.model.clone(),
+        inner: experience::Experienced {
+            inner: a.model.clone(),
+            memory: memory.clone(),
+            on: experience,
+        },
         on: saturate::on(),
     };
     let mut b =
@@ -492,7 +516,7 @@ fn with_policy(
     b.full_speed = a.full_speed;
     b.reuse_tree = a.reuse_tree;
     b.reuse_stall = a.reuse_stall;
-    b
+    (b, memory)
 }
 
 /// Whether the local policy, handed the encoded states of the case's
@@ -526,7 +550,7 @@ fn follow_witness(
     agent.full_speed = full_speed;
     agent.path = path;
     let replay = Some((reach, agent.encoder.clone()));
-    let a = run(env, &mut agent, case, seed, |_| None, replay);
+    let a = run(env, &mut agent, case, seed, |_| None, replay, None);
     (env.is_success(&env.state(), &d.goal), a)
 }
 
