@@ -167,6 +167,19 @@ pub struct EnsembleConfig {
     /// out of the JSON when 0.
     #[serde(default, skip_serializing_if = "is_zero")]
     pub context_noise: f64,
+    /// With `bootstrap`, resample contexts, not transitions: each member
+    /// trains on the transitions of its own draw (with replacement) of the
+    /// training contexts, so that the members disagree where a new
+    /// context's contacts differ from those they saw and the uncertainty
+    /// test `tau_e` can catch the moves they all get wrong. Off (the
+    /// paper's per-transition bootstrap) by default; envs without contexts
+    /// ignore it. Left out of the JSON when off.
+    #[serde(default, skip_serializing_if = "is_false")]
+    pub bootstrap_contexts: bool,
+}
+
+fn is_false(b: &bool) -> bool {
+    !*b
 }
 
 fn one() -> usize {
@@ -307,6 +320,7 @@ impl TrainConfig {
                 width: None,
                 rollout_steps: 1,
                 context_noise: 0.0,
+                bootstrap_contexts: false,
             },
             density: DensityConfig {
                 stage: small_net_stage(),

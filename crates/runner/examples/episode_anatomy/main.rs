@@ -392,7 +392,15 @@ fn main() {
             let o = if skip_oracle {
                 Anatomy::default()
             } else {
-                run(world.as_mut(), oracle.as_mut(), case, seed, |_| None, None, None)
+                run(
+                    world.as_mut(),
+                    oracle.as_mut(),
+                    case,
+                    seed,
+                    |_| None,
+                    None,
+                    None,
+                )
             };
             let r = recover.then(|| recovery(&env_name, &bytes, case, &e.end, !e.success));
             (case.id, case.witness_steps, e, o, (w, wa), r)

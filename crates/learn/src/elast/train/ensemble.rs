@@ -2,6 +2,7 @@
 
 use rand::RngExt;
 use rand::seq::SliceRandom;
+use rand_chacha::ChaCha8Rng;
 use tch::nn::VarStore;
 use tch::{Device, Kind, Tensor};
 
@@ -57,14 +58,14 @@ pub(super) fn train_ensemble(
     let val_starts = rollout_starts(lat, &lat.val, h).ok();
     let n = starts.len();
     // Member m trains on its own bootstrap resample (positions in `starts`,
-    // which for one step are the rows of x_tr).
+    // which for one step are the rows of x_tr), of transitions or, with
+    // `bootstrap_contexts`, of contexts (`context_resample`).
+    let by_context = context_groups(lat, &starts).filter(|g| ec.bootstrap_contexts && g.len() > 1);
     let mut member_idx: Vec<Vec<usize>> = (0..k)
-        .map(|_| {
-            if ec.bootstrap {
-                (0..n).map(|_| rng.random_range(0..n)).collect()
-            } else {
-                (0..n).collect()
-            }
+        .map(|_| match (&by_context, ec.bootstrap) {
+            (Some(groups), true) => context_resample(groups, n, &mut rng),
+            (None, true) => (0..n).map(|_| rng.random_range(0..n)).collect(),
+            (_, false) => (0..n).collect(),
         })
         .collect();
     let b = st.batch_size.min(n);
@@ -143,6 +144,44 @@ pub(super) fn train_ensemble(
     Ok((net, report))
 }
 
+/// The positions in `starts` grouped by their transition's context, in
+/// order of first appearance (`None` without any).
+fn context_groups(lat: &Latents, starts: &[usize]) -> Option<Vec<Vec<usize>>> {
+    let mut slot = std::collections::HashMap::new();
+    let mut groups: Vec<Vec<usize>> = Vec::new();
+    for (p, &t) in starts.iter().enumerate() {
+        let c = *lat.ctx.get(t)?;
+        let g = *slot.entry(c).or_insert_with(|| {
+            groups.push(Vec::new());
+            groups.len() - 1
+        });
+        groups[g].push(p);
+    }
+    (!groups.is_empty()).then_some(groups)
+}
+
+/// A two-stage bootstrap of `n` positions: draw as many contexts as there
+/// are, with replacement, then `n` positions uniformly from the pooled
+/// transitions of the drawn ones (a context drawn twice weighs twice).
+fn context_resample(groups: &[Vec<usize>], n: usize, rng: &mut ChaCha8Rng) -> Vec<usize> {
+    let drawn: Vec<&Vec<usize>> = (0..groups.len())
+        .map(|_| &groups[rng.random_range(0..groups.len())])
+        .collect();
+    let total: usize = drawn.iter().map(|g| g.len()).sum();
+    (0..n)
+        .map(|_| {
+            let mut i = rng.random_range(0..total);
+            for g in &drawn {
+                if i < g.len() {
+                    return g[i];
+                }
+                i -= g.len();
+            }
+            unreachable!("i < total")
+        })
+        .collect()
+}
+
 /// The transitions of `idx` a rollout of `h` steps can start from: those
 /// whose episode records `h` more actions (all of them for one step).
 fn rollout_starts(lat: &Latents, idx: &[usize], h: usize) -> Result<Vec<usize>> {
@@ -194,4 +233,39 @@ fn rollout_sq_error(
             .mean(Kind::Float);
     }
     total / h as f64
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+
+    #[test]
+    fn a_context_resample_draws_whole_contexts_and_leaves_about_a_third_out() {
+        // 200 contexts of 5 positions each.
+        let groups: Vec<Vec<usize>> = (0..200).map(|c| (5 * c..5 * c + 5).collect()).collect();
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let draw = context_resample(&groups, 1000, &mut rng);
+        assert_eq!(draw.len(), 1000);
+        let mut seen = [false; 200];
+        for &p in &draw {
+            assert!(p < 1000, "{p} is no position");
+            seen[p / 5] = true;
+        }
+        // A bootstrap of 200 contexts misses each with probability
+        // (1 - 1/200)^200 = 0.37 (73 expected, std 7); 1000 positions
+        // drawn from the pooled 1000 of the 200 draws reach nearly all of
+        // the drawn contexts.
+        let missed = seen.iter().filter(|s| !**s).count();
+        assert!((50..=100).contains(&missed), "{missed} contexts missed");
+        // A per-transition bootstrap of the same size misses few contexts:
+        // the two differ in what they leave out, which is the point.
+        let n = 1000;
+        let flat: Vec<usize> = (0..n).map(|_| rng.random_range(0..n)).collect();
+        let mut seen_flat = [false; 200];
+        for &p in &flat {
+            seen_flat[p / 5] = true;
+        }
+        assert!(seen_flat.iter().filter(|s| !**s).count() < 10);
+    }
 }
