@@ -44,7 +44,10 @@
 //! and uncertainty tests; `... ENV MODEL SUITE N --true-reach-probe [K]`:
 //! the same query on the simulator's own dynamics, encoded (whether the
 //! ensemble or the latent space keeps the tree from the goal,
-//! `true_reach.rs`); `... cable MODEL SUITE N --straight-walk`: the
+//! `true_reach.rs`); `... ENV MODEL SUITE N --descent-probe`: whether the
+//! latent distance to the goal falls along each witness route (`descent.rs`:
+//! the climb an approximate plan would have to make); `... cable MODEL
+//! SUITE N --straight-walk`: the
 //! gripper walked straight at the goal's (no model); `... cable MODEL
 //! SUITE N --side-probe`: whether the encoder tells which way round the
 //! pole the cable goes (`probes::side_probe`).
@@ -54,6 +57,7 @@
 //! or goal collide there are skipped): success there and not on new contexts
 //! is a generalisation failure.
 
+mod descent;
 mod experience;
 mod probes;
 mod recovery;
@@ -301,6 +305,10 @@ fn main() {
     }
     if args.iter().any(|a| a == "--drift-probe") {
         drift_probe(&env_name, &bytes, &suite);
+        return;
+    }
+    if args.iter().any(|a| a == "--descent-probe") {
+        descent::descent_probe(&env_name, &bytes, &suite);
         return;
     }
     if let Some(i) = args.iter().position(|a| a == "--true-reach-probe") {

@@ -1,0 +1,116 @@
+//! `--descent-probe`: does the latent distance to the goal fall along the
+//! witness route? When no query reaches the goal region, ELAST-MPC follows
+//! the approximate plan to the tree's node nearest the goal, i.e. it descends
+//! the latent distance. A route on which that distance must first rise (a
+//! "climb") is one the approximate plans do not take: the agent stops where
+//! the rise begins. The probe encodes every witness state and reports, per
+//! case, the climb (the largest rise above the running minimum, in
+//! `r_neigh`) and the rank correlation of the latent distance with the
+//! witness steps left; on planar-robot split by whether start and goal fold
+//! the elbow opposite ways (the cases ELAST solves least).
+
+use rayon::prelude::*;
+
+use elast_control::Encoder as _;
+use elast_plan::LatentModel as _;
+use elast_sim::testcases::TestSuite;
+
+use crate::encoded_case;
+
+/// One case's descent along its witness.
+struct Descent {
+    /// Latent distance start -> goal, in `r_neigh`.
+    start: f32,
+    /// Largest rise of the distance above its running minimum, in `r_neigh`.
+    climb: f32,
+    /// Spearman correlation of the distance with the witness steps left.
+    rank: f32,
+    /// planar-robot: start and goal elbows of opposite signs, more than 2
+    /// rad apart.
+    flip: bool,
+}
+
+/// Spearman's rank correlation (ties broken by order; enough for a probe).
+fn spearman(a: &[f32], b: &[f32]) -> f32 {
+    fn ranks(v: &[f32]) -> Vec<f32> {
+        let mut idx: Vec<usize> = (0..v.len()).collect();
+        idx.sort_by(|&i, &j| v[i].total_cmp(&v[j]));
+        let mut r = vec![0.0; v.len()];
+        for (rank, &i) in idx.iter().enumerate() {
+            r[i] = rank as f32;
+        }
+        r
+    }
+    let (ra, rb) = (ranks(a), ranks(b));
+    let n = a.len() as f32;
+    let mean = (n - 1.0) / 2.0;
+    let (mut cov, mut va, mut vb) = (0.0f32, 0.0f32, 0.0f32);
+    for (x, y) in ra.iter().zip(&rb) {
+        cov += (x - mean) * (y - mean);
+        va += (x - mean).powi(2);
+        vb += (y - mean).powi(2);
+    }
+    cov / (va * vb).sqrt().max(1e-9)
+}
+
+pub fn descent_probe(env_name: &str, bytes: &[u8], suite: &TestSuite) {
+    tch::set_num_threads(1);
+    let rows: Vec<Descent> = suite
+        .cases
+        .par_iter()
+        .map(|case| {
+            let (mut env, mut m, z0, zg) = encoded_case(env_name, bytes, case);
+            let r = m.thresholds().r_neigh;
+            let mut image = vec![0u8; env.resolution() * env.resolution() * 3];
+            let mut d = vec![elast_plan::dist(&z0, &zg) / r];
+            for a in &case.draft.witness {
+                env.step(a).expect("step");
+                env.render(&mut image).expect("render");
+                let z = m.encode(&image, 1).expect("encode");
+                d.push(elast_plan::dist(&z, &zg) / r);
+            }
+            let (mut low, mut climb) = (f32::INFINITY, 0.0f32);
+            for &x in &d {
+                low = low.min(x);
+                climb = climb.max(x - low);
+            }
+            let left: Vec<f32> = (0..d.len()).rev().map(|t| t as f32).collect();
+            let (s, g) = (&case.draft.start, &case.draft.goal);
+            let flip = env_name == "planar-robot" && s[1] * g[1] < 0.0 && (s[1] - g[1]).abs() > 2.0;
+            Descent {
+                start: d[0],
+                climb,
+                rank: spearman(&d, &left),
+                flip,
+            }
+        })
+        .collect();
+    println!(
+        "{} cases: the latent distance to the goal along the witness (in r_neigh)",
+        rows.len()
+    );
+    let groups: [(&str, fn(&Descent) -> bool); 3] = [
+        ("all", |_| true),
+        ("elbow flips", |r| r.flip),
+        ("the rest", |r| !r.flip),
+    ];
+    for (name, keep) in groups {
+        let g: Vec<&Descent> = rows.iter().filter(|r| keep(r)).collect();
+        if g.is_empty() {
+            continue;
+        }
+        let n = g.len() as f32;
+        let mut climbs: Vec<f32> = g.iter().map(|r| r.climb).collect();
+        climbs.sort_by(f32::total_cmp);
+        println!(
+            "  {name} ({}): start {:.2}, climb mean {:.2} median {:.2}, climb > 1: {}, > 2: {}; rank correlation with steps left {:.2}",
+            g.len(),
+            g.iter().map(|r| r.start).sum::<f32>() / n,
+            climbs.iter().sum::<f32>() / n,
+            climbs[climbs.len() / 2],
+            climbs.iter().filter(|&&c| c > 1.0).count(),
+            climbs.iter().filter(|&&c| c > 2.0).count(),
+            g.iter().map(|r| r.rank).sum::<f32>() / n,
+        );
+    }
+}
