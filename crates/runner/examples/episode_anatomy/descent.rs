@@ -30,6 +30,9 @@ struct Descent {
     flip: bool,
 }
 
+/// A named subset of the cases, for the summary lines.
+type Group = (&'static str, fn(&Descent) -> bool);
+
 /// Spearman's rank correlation (ties broken by order; enough for a probe).
 fn spearman(a: &[f32], b: &[f32]) -> f32 {
     fn ranks(v: &[f32]) -> Vec<f32> {
@@ -89,7 +92,7 @@ pub fn descent_probe(env_name: &str, bytes: &[u8], suite: &TestSuite) {
         "{} cases: the latent distance to the goal along the witness (in r_neigh)",
         rows.len()
     );
-    let groups: [(&str, fn(&Descent) -> bool); 3] = [
+    let groups: [Group; 3] = [
         ("all", |_| true),
         ("elbow flips", |r| r.flip),
         ("the rest", |r| !r.flip),
