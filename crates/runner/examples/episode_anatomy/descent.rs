@@ -33,29 +33,6 @@ struct Descent {
 /// A named subset of the cases, for the summary lines.
 type Group = (&'static str, fn(&Descent) -> bool);
 
-/// Spearman's rank correlation (ties broken by order; enough for a probe).
-fn spearman(a: &[f32], b: &[f32]) -> f32 {
-    fn ranks(v: &[f32]) -> Vec<f32> {
-        let mut idx: Vec<usize> = (0..v.len()).collect();
-        idx.sort_by(|&i, &j| v[i].total_cmp(&v[j]));
-        let mut r = vec![0.0; v.len()];
-        for (rank, &i) in idx.iter().enumerate() {
-            r[i] = rank as f32;
-        }
-        r
-    }
-    let (ra, rb) = (ranks(a), ranks(b));
-    let n = a.len() as f32;
-    let mean = (n - 1.0) / 2.0;
-    let (mut cov, mut va, mut vb) = (0.0f32, 0.0f32, 0.0f32);
-    for (x, y) in ra.iter().zip(&rb) {
-        cov += (x - mean) * (y - mean);
-        va += (x - mean).powi(2);
-        vb += (y - mean).powi(2);
-    }
-    cov / (va * vb).sqrt().max(1e-9)
-}
-
 pub fn descent_probe(env_name: &str, bytes: &[u8], suite: &TestSuite) {
     tch::set_num_threads(1);
     let rows: Vec<Descent> = suite
@@ -77,13 +54,14 @@ pub fn descent_probe(env_name: &str, bytes: &[u8], suite: &TestSuite) {
                 low = low.min(x);
                 climb = climb.max(x - low);
             }
-            let left: Vec<f32> = (0..d.len()).rev().map(|t| t as f32).collect();
+            let left: Vec<f64> = (0..d.len()).rev().map(|t| t as f64).collect();
+            let dist: Vec<f64> = d.iter().map(|&x| f64::from(x)).collect();
             let (s, g) = (&case.draft.start, &case.draft.goal);
             let flip = env_name == "planar-robot" && s[1] * g[1] < 0.0 && (s[1] - g[1]).abs() > 2.0;
             Descent {
                 start: d[0],
                 climb,
-                rank: spearman(&d, &left),
+                rank: elast_learn::stats::spearman(&dist, &left) as f32,
                 flip,
             }
         })
