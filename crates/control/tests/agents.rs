@@ -249,6 +249,45 @@ fn elast_agent_keeps_an_exact_plan_over_an_approximate_replan() {
     }
 }
 
+/// With `keep_stall`, an agent that stays where it is while replans only
+/// find approximate paths (the world holds it short of the kept plan's next
+/// node) follows an approximate replan after `keep_stall` kept ones; one
+/// that moves along the kept plan keeps it. Without the rule the stalled
+/// agent keeps the plan to the end.
+#[test]
+fn elast_agent_releases_a_kept_plan_that_stalls() {
+    for (stall, moving) in [(Some(3), false), (Some(3), true), (None, false)] {
+        let open = std::rc::Rc::new(std::cell::Cell::new(true));
+        let model = Switchable {
+            inner: elast_plan::toy::ToyModel::open(),
+            open: open.clone(),
+        };
+        let mut agent = toy_agent(model, 2000);
+        agent.keep_stall = stall;
+        let goal = latent_image([0.6, 0.6]);
+        begin_toy(&mut agent, &goal, [0.6, 0.6], 3);
+        let plan = act_at(&mut agent, [-0.6, -0.6], 0).plan.unwrap();
+        assert!(plan.len() >= 8, "a long exact plan: {} nodes", plan.len());
+        open.set(false);
+        for step in 1..8 {
+            let z = if moving { &plan[step] } else { &plan[0] };
+            act_at(&mut agent, [z[0], z[1]], step);
+        }
+        let released = stall.is_some() && !moving;
+        assert_eq!(
+            agent.holds_exact_plan(),
+            !released,
+            "stall {stall:?}, moving {moving}"
+        );
+        let kept = if released { 3 } else { 7 };
+        assert_eq!(
+            agent.kept_replans(),
+            kept,
+            "stall {stall:?}, moving {moving}"
+        );
+    }
+}
+
 /// With a budget too small to cross the box, the first query only reaches
 /// the goal when the agent may search longer while it has no exact plan.
 #[test]

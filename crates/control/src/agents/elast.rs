@@ -2,7 +2,7 @@
 
 use std::time::Instant;
 
-use elast_plan::{LatentModel, PlanResult, Planner, PlannerConfig, Termination, Tree};
+use elast_plan::{LatentModel, PlanResult, Planner, PlannerConfig, Termination, Tree, dist};
 
 use super::path_follower::{act_toward, subgoal};
 
@@ -31,6 +31,16 @@ pub struct ElastAgent<E, M, P> {
     /// node of an approximate tree often lies across a wall from the goal,
     /// and switching to it strands the agent there (measured in the README).
     pub keep_exact_plan: bool,
+    /// With `keep_exact_plan`: after this many kept replans in a row that
+    /// did not shorten the kept plan's remaining length (from the current
+    /// latent along the nodes not yet reached) by half a reach radius below
+    /// its best, the next approximate replan is followed instead. `None`
+    /// (the default): a kept plan is kept for as long as replans stay
+    /// approximate. A kept plan was grown from an earlier latent; where the
+    /// world does not allow its next move (the cable's gripper held at a
+    /// subgoal no action nears) it strands the agent for the rest of the
+    /// episode (README, "Design choices").
+    pub keep_stall: Option<usize>,
     /// Iteration budget of a query made while the agent follows no exact
     /// plan (the first query, and after approximate ones): the tree grows
     /// until a node reaches the goal region or this many iterations pass.
@@ -62,6 +72,13 @@ pub struct ElastAgent<E, M, P> {
     /// choices").
     pub reuse_stall: usize,
     name: String,
+    /// The kept plan's shortest remaining length since it was last
+    /// adopted, and how many kept replans since it last fell (`keep_stall`).
+    kept_best: f64,
+    kept_since: usize,
+    /// Replans of this episode whose approximate path was passed over for
+    /// the held exact plan (`keep_exact_plan`).
+    kept_replans: usize,
     /// The planners of this episode, set up once in `begin` (OMPL style)
     /// and reseeded per query: the regular one, and the deeper one used
     /// while no exact plan is held (`unsolved_iterations`).
@@ -95,11 +112,15 @@ impl<E: Encoder, M: LatentModel, P: TargetPolicy> ElastAgent<E, M, P> {
             replan_every: 1,
             reach_radius: None,
             keep_exact_plan: true,
+            keep_stall: None,
             unsolved_iterations: None,
             full_speed: false,
             reuse_tree: None,
             reuse_stall: 8,
             name: "elast".into(),
+            kept_best: f64::INFINITY,
+            kept_since: 0,
+            kept_replans: 0,
             planners: None,
             goal: Vec::new(),
             path: Vec::new(),
@@ -124,6 +145,12 @@ impl<E: Encoder, M: LatentModel, P: TargetPolicy> ElastAgent<E, M, P> {
     /// tree lost the goal region, and those after `reuse_stall`).
     pub fn new_trees(&self) -> usize {
         self.new_trees
+    }
+
+    /// How many replans of this episode kept the held exact plan over the
+    /// approximate path they found (`keep_exact_plan`).
+    pub fn kept_replans(&self) -> usize {
+        self.kept_replans
     }
 
     /// Whether the plan being followed reached the goal region (false
@@ -189,6 +216,28 @@ impl<E: Encoder, M: LatentModel, P: TargetPolicy> ElastAgent<E, M, P> {
         }
     }
 
+    /// Whether to keep the held exact plan over an approximate replan: yes,
+    /// unless `keep_stall` kept replans in a row have not shortened its
+    /// remaining length by half a reach radius.
+    fn keep_held_plan(&mut self, z: &[f32]) -> bool {
+        let Some(stall) = self.keep_stall else {
+            return true;
+        };
+        let remaining = remaining_length(&self.path, self.cursor, z);
+        if remaining < self.kept_best - 0.5 * f64::from(self.reach()) {
+            self.kept_best = remaining;
+            self.kept_since = 0;
+            return true;
+        }
+        self.kept_since += 1;
+        if self.kept_since < stall {
+            return true;
+        }
+        self.kept_best = f64::INFINITY;
+        self.kept_since = 0;
+        false
+    }
+
     fn subgoal(&mut self, z: &[f32]) -> Vec<f32> {
         let reach = self.reach();
         subgoal(&self.path, &mut self.cursor, z, reach, &self.goal)
@@ -207,6 +256,9 @@ impl<E: Encoder, M: LatentModel, P: TargetPolicy> Agent for ElastAgent<E, M, P> 
         self.best_cost = f64::INFINITY;
         self.since_progress = 0;
         self.new_trees = 0;
+        self.kept_best = f64::INFINITY;
+        self.kept_since = 0;
+        self.kept_replans = 0;
         self.since_plan = 0;
         self.episode_seed = setup.seed;
         // The settings may have changed since the last episode.
@@ -242,8 +294,13 @@ impl<E: Encoder, M: LatentModel, P: TargetPolicy> Agent for ElastAgent<E, M, P> 
                 }
             };
             let (exact, cost) = (result.exact, result.cost);
-            let keep_old = self.keep_exact_plan && self.path_exact && !result.exact;
-            if !keep_old {
+            let keep_old =
+                self.keep_exact_plan && self.path_exact && !result.exact && self.keep_held_plan(&z);
+            if keep_old {
+                self.kept_replans += 1;
+            } else {
+                self.kept_best = f64::INFINITY;
+                self.kept_since = 0;
                 self.path = result.path;
                 self.path_exact = result.exact;
                 if self.reuse_tree.is_some() {
@@ -268,6 +325,19 @@ impl<E: Encoder, M: LatentModel, P: TargetPolicy> Agent for ElastAgent<E, M, P> 
             latent: Some(z),
         })
     }
+}
+
+/// The length left of `path` from `z`: to the node at `cursor`, then along
+/// the nodes after it.
+fn remaining_length(path: &[Vec<f32>], cursor: usize, z: &[f32]) -> f64 {
+    let Some(next) = path.get(cursor) else {
+        return 0.0;
+    };
+    let along: f64 = path[cursor..]
+        .windows(2)
+        .map(|w| f64::from(dist(&w[0], &w[1])))
+        .sum();
+    f64::from(dist(z, next)) + along
 }
 
 /// The planners an episode queries.

@@ -8,6 +8,11 @@
 //! `r_neigh`) and the rank correlation of the latent distance with the
 //! witness steps left; on planar-robot split by whether start and goal fold
 //! the elbow opposite ways (the cases ELAST solves least).
+//!
+//! `--episodes EVAL.json` (a cell's evaluation record, e.g.
+//! `RUN/eval/SUITE/elast.json`): also the climb of the cases that method
+//! solved beside those it missed, and the AUC of the climb as a predictor of
+//! a miss (0.5: the climb does not tell).
 
 use rayon::prelude::*;
 
@@ -19,6 +24,7 @@ use crate::encoded_case;
 
 /// One case's descent along its witness.
 struct Descent {
+    case: usize,
     /// Latent distance start -> goal, in `r_neigh`.
     start: f32,
     /// Largest rise of the distance above its running minimum, in `r_neigh`.
@@ -33,7 +39,7 @@ struct Descent {
 /// A named subset of the cases, for the summary lines.
 type Group = (&'static str, fn(&Descent) -> bool);
 
-pub fn descent_probe(env_name: &str, bytes: &[u8], suite: &TestSuite) {
+pub fn descent_probe(env_name: &str, bytes: &[u8], suite: &TestSuite, episodes: Option<&str>) {
     tch::set_num_threads(1);
     let rows: Vec<Descent> = suite
         .cases
@@ -59,6 +65,7 @@ pub fn descent_probe(env_name: &str, bytes: &[u8], suite: &TestSuite) {
             let (s, g) = (&case.draft.start, &case.draft.goal);
             let flip = env_name == "planar-robot" && s[1] * g[1] < 0.0 && (s[1] - g[1]).abs() > 2.0;
             Descent {
+                case: case.id,
                 start: d[0],
                 climb,
                 rank: elast_learn::stats::spearman(&dist, &left) as f32,
@@ -94,4 +101,55 @@ pub fn descent_probe(env_name: &str, bytes: &[u8], suite: &TestSuite) {
             g.iter().map(|r| r.rank).sum::<f32>() / n,
         );
     }
+    if let Some(path) = episodes
+        && let Err(e) = by_outcome(&rows, path)
+    {
+        eprintln!("--episodes {path}: {e}");
+    }
+}
+
+/// The climb of the solved cases beside the missed ones, per group, from an
+/// evaluation record's per-episode successes.
+fn by_outcome(rows: &[Descent], path: &str) -> Result<(), String> {
+    let text = std::fs::read_to_string(path).map_err(|e| e.to_string())?;
+    let record: serde_json::Value = serde_json::from_str(&text).map_err(|e| e.to_string())?;
+    let success: std::collections::HashMap<usize, bool> = record["episodes"]
+        .as_array()
+        .ok_or("no `episodes` list")?
+        .iter()
+        .filter_map(|e| Some((e["case"].as_u64()? as usize, e["success"].as_bool()?)))
+        .collect();
+    println!(
+        "against {path} ({}, {} episodes):",
+        record["method"].as_str().unwrap_or("?"),
+        success.len()
+    );
+    let groups: [Group; 3] = [
+        ("all", |_| true),
+        ("elbow flips", |r| r.flip),
+        ("the rest", |r| !r.flip),
+    ];
+    for (name, keep) in groups {
+        let (mut solved, mut missed) = (Vec::new(), Vec::new());
+        for r in rows.iter().filter(|r| keep(r)) {
+            match success.get(&r.case) {
+                Some(true) => solved.push(f64::from(r.climb)),
+                Some(false) => missed.push(f64::from(r.climb)),
+                None => {}
+            }
+        }
+        if solved.is_empty() || missed.is_empty() {
+            println!("  {name}: solved {}, missed {}", solved.len(), missed.len());
+            continue;
+        }
+        println!(
+            "  {name}: solved {} (climb median {:.2}), missed {} (median {:.2}); AUC of the climb for a miss {:.2}",
+            solved.len(),
+            elast_learn::stats::median(&solved),
+            missed.len(),
+            elast_learn::stats::median(&missed),
+            elast_learn::stats::auc(&missed, &solved),
+        );
+    }
+    Ok(())
 }

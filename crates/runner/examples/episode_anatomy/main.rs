@@ -10,11 +10,14 @@
 //! already in the goal region).
 //!
 //! `cargo run --release -p elast-runner --example episode_anatomy -- ENV
-//! MODEL SUITE [N] [--train-contexts DATA] [--full-speed] [--no-keep] [--deep K]
+//! MODEL SUITE [N] [--train-contexts DATA] [--full-speed] [--no-keep]
+//! [--keep-stall K] [--deep K]
 //! [--goal-radius K] [--no-oracle] [--discard F] [--p-goal P] [--recover]
 //! [--shoot K] [--saturated-expansions] [--experience]`
 //! (`--full-speed`: actions stretched to the bound, `ElastAgent::full_speed`;
-//! `--no-keep`: follow every replan; `--deep K`: K x `n_iter` iterations
+//! `--no-keep`: follow every replan; `--keep-stall K`: follow an approximate
+//! replan after K kept ones that did not shorten the kept plan
+//! (`ElastAgent::keep_stall`); `--deep K`: K x `n_iter` iterations
 //! while no exact plan is held; `--goal-radius K`: the planner's goal region
 //! K x `r_neigh`; `--no-oracle`: skip the oracle's episodes; `--discard F`:
 //! `r_discard` = F x `r_neigh`, also in the reach probes; `--p-goal P`: the
@@ -83,6 +86,9 @@ struct Anatomy {
     success: bool,
     steps: usize,
     exact_share: f32,
+    /// Share of decisions whose replan was passed over for the held exact
+    /// plan (`ElastAgent::kept_replans`).
+    kept_share: f32,
     mean_abs_a: f32,
     saturated: f32,
     blocked: f32,
@@ -308,7 +314,11 @@ fn main() {
         return;
     }
     if args.iter().any(|a| a == "--descent-probe") {
-        descent::descent_probe(&env_name, &bytes, &suite);
+        let episodes = args
+            .iter()
+            .position(|a| a == "--episodes")
+            .and_then(|i| args.get(i + 1));
+        descent::descent_probe(&env_name, &bytes, &suite, episodes.map(String::as_str));
         return;
     }
     if let Some(i) = args.iter().position(|a| a == "--true-reach-probe") {
@@ -360,6 +370,11 @@ fn main() {
         .position(|a| a == "--shoot")
         .and_then(|i| args.get(i + 1))
         .and_then(|s| s.parse().ok());
+    let keep_stall: Option<usize> = args
+        .iter()
+        .position(|a| a == "--keep-stall")
+        .and_then(|i| args.get(i + 1))
+        .and_then(|s| s.parse().ok());
     let recover = args.iter().any(|a| a == "--recover");
     let experience = args.iter().any(|a| a == "--experience");
     tch::set_num_threads(1);
@@ -376,6 +391,7 @@ fn main() {
             );
             agent.full_speed = full_speed;
             agent.keep_exact_plan = !no_keep;
+            agent.keep_stall = keep_stall;
             if let Some(k) = deep {
                 agent.unsolved_iterations = Some(k * agent.planner.n_iter);
             }
@@ -386,7 +402,7 @@ fn main() {
             }
             let reach = elast_plan::LatentModel::thresholds(&agent.model).r_neigh;
             let replay = Some((reach, agent.encoder.clone()));
-            let e = run(
+            let mut e = run(
                 world.as_mut(),
                 &mut agent,
                 case,
@@ -395,6 +411,7 @@ fn main() {
                 replay,
                 Some(&memory),
             );
+            e.kept_share = agent.kept_replans() as f32 / e.steps.max(1) as f32;
             let (w, wa) = follow_witness(world.as_mut(), &bytes, case, seed, full_speed);
             let mut oracle = Method::Oracle
                 .agent(&elast_sim::World::builtin(&env_name).expect("env"), None)
@@ -417,16 +434,16 @@ fn main() {
         })
         .collect();
     println!(
-        "case ok follow steps(e/o/w) exact  |a|(e/o)  sat(e/o)  blocked(e/o) base(e/w) closest at-limit last root-in-goal |z-subgoal|(e/w) far(e/w)"
+        "case ok follow steps(e/o/w) exact  |a|(e/o)  sat(e/o)  blocked(e/o) base(e/w) closest at-limit last root-in-goal |z-subgoal|(e/w) far(e/w) kept"
     );
-    let mut sum = [0.0f32; 12];
+    let mut sum = [0.0f32; 13];
     let mut split = [[0usize; 2]; 2];
     for (id, w, e, o, (followed, fa), _) in &rows {
         split[usize::from(e.success)][usize::from(*followed)] += 1;
         let case = suite.cases.iter().find(|c| c.id == *id).expect("case");
         let wbase: f32 = case.draft.witness.iter().map(|a| a[0]).sum();
         println!(
-            "{id:4} {} {} {:3}/{:3}/{w:3}  {:.2}  {:.2}/{:.2}  {:.2}/{:.2}  {:.2}/{:.2}  {:+6.1}/{:+6.1} {:.2} {:.2} {:.2} {:.2} {:.2}/{:.2} {:.2}/{:.2}",
+            "{id:4} {} {} {:3}/{:3}/{w:3}  {:.2}  {:.2}/{:.2}  {:.2}/{:.2}  {:.2}/{:.2}  {:+6.1}/{:+6.1} {:.2} {:.2} {:.2} {:.2} {:.2}/{:.2} {:.2}/{:.2} {:.2}",
             u8::from(e.success),
             u8::from(*followed),
             e.steps,
@@ -447,7 +464,8 @@ fn main() {
             e.subgoal_dist,
             fa.subgoal_dist,
             e.far_subgoal,
-            fa.far_subgoal
+            fa.far_subgoal,
+            e.kept_share
         );
         for (s, v) in sum.iter_mut().zip([
             f32::from(u8::from(e.success)),
@@ -462,6 +480,7 @@ fn main() {
             fa.subgoal_dist,
             e.far_subgoal,
             fa.far_subgoal,
+            e.kept_share,
         ]) {
             *s += v;
         }
@@ -475,7 +494,7 @@ fn main() {
         print_recoveries(&rows);
     }
     println!(
-        "mean: success {:.2} exact {:.2} |a| {:.2}/{:.2} saturated {:.2}/{:.2} blocked {:.2} base-sign-as-witness {:.2} |z-subgoal|/reach {:.2}/{:.2} far {:.2}/{:.2}",
+        "mean: success {:.2} exact {:.2} |a| {:.2}/{:.2} saturated {:.2}/{:.2} blocked {:.2} base-sign-as-witness {:.2} |z-subgoal|/reach {:.2}/{:.2} far {:.2}/{:.2} kept {:.2}",
         sum[0] / k,
         sum[1] / k,
         sum[2] / k,
@@ -487,7 +506,8 @@ fn main() {
         sum[8] / k,
         sum[9] / k,
         sum[10] / k,
-        sum[11] / k
+        sum[11] / k,
+        sum[12] / k
     );
 }
 
@@ -530,6 +550,7 @@ fn with_policy(
     b.replan_every = a.replan_every;
     b.reach_radius = a.reach_radius;
     b.keep_exact_plan = a.keep_exact_plan;
+    b.keep_stall = a.keep_stall;
     b.unsolved_iterations = a.unsolved_iterations;
     b.full_speed = a.full_speed;
     b.reuse_tree = a.reuse_tree;
