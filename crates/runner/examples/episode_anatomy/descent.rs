@@ -39,6 +39,13 @@ struct Descent {
 /// A named subset of the cases, for the summary lines.
 type Group = (&'static str, fn(&Descent) -> bool);
 
+/// The summary's groups: every case, the elbow flips, the rest.
+const GROUPS: [Group; 3] = [
+    ("all", |_| true),
+    ("elbow flips", |r| r.flip),
+    ("the rest", |r| !r.flip),
+];
+
 pub fn descent_probe(env_name: &str, bytes: &[u8], suite: &TestSuite, episodes: Option<&str>) {
     tch::set_num_threads(1);
     let rows: Vec<Descent> = suite
@@ -77,12 +84,7 @@ pub fn descent_probe(env_name: &str, bytes: &[u8], suite: &TestSuite, episodes: 
         "{} cases: the latent distance to the goal along the witness (in r_neigh)",
         rows.len()
     );
-    let groups: [Group; 3] = [
-        ("all", |_| true),
-        ("elbow flips", |r| r.flip),
-        ("the rest", |r| !r.flip),
-    ];
-    for (name, keep) in groups {
+    for (name, keep) in GROUPS {
         let g: Vec<&Descent> = rows.iter().filter(|r| keep(r)).collect();
         if g.is_empty() {
             continue;
@@ -124,12 +126,7 @@ fn by_outcome(rows: &[Descent], path: &str) -> Result<(), String> {
         record["method"].as_str().unwrap_or("?"),
         success.len()
     );
-    let groups: [Group; 3] = [
-        ("all", |_| true),
-        ("elbow flips", |r| r.flip),
-        ("the rest", |r| !r.flip),
-    ];
-    for (name, keep) in groups {
+    for (name, keep) in GROUPS {
         let (mut solved, mut missed) = (Vec::new(), Vec::new());
         for r in rows.iter().filter(|r| keep(r)) {
             match success.get(&r.case) {
