@@ -216,20 +216,28 @@ fn latent_image(z: [f32; 2]) -> Vec<u8> {
     z.iter().flat_map(|v| v.to_le_bytes()).collect()
 }
 
+/// A toy agent on the open box whose density can be switched off (every
+/// later query approximate), and the switch.
+fn switchable_toy_agent() -> (
+    ElastAgent<BytesEncoder, Switchable, StraightPolicy>,
+    std::rc::Rc<std::cell::Cell<bool>>,
+) {
+    let open = std::rc::Rc::new(std::cell::Cell::new(true));
+    let model = Switchable {
+        inner: elast_plan::toy::ToyModel::open(),
+        open: open.clone(),
+    };
+    (toy_agent(model, 2000), open)
+}
+
 /// After an exact plan, a replan that only finds an approximate path keeps
 /// the exact plan (and switching the option off takes the new one).
 #[test]
 fn elast_agent_keeps_an_exact_plan_over_an_approximate_replan() {
     for keep in [true, false] {
-        let open = std::rc::Rc::new(std::cell::Cell::new(true));
-        let model = Switchable {
-            inner: elast_plan::toy::ToyModel::open(),
-            open: open.clone(),
-        };
-        let mut agent = toy_agent(model, 2000);
+        let (mut agent, open) = switchable_toy_agent();
         agent.keep_exact_plan = keep;
-        let goal = latent_image([0.6, 0.6]);
-        begin_toy(&mut agent, &goal, [0.6, 0.6], 3);
+        begin_toy(&mut agent, &latent_image([0.6, 0.6]), [0.6, 0.6], 3);
         let first = act_at(&mut agent, [-0.6, -0.6], 0);
         let first_plan = first.plan.unwrap();
         let end = first_plan.last().unwrap();
@@ -257,15 +265,9 @@ fn elast_agent_keeps_an_exact_plan_over_an_approximate_replan() {
 #[test]
 fn elast_agent_releases_a_kept_plan_that_stalls() {
     for (stall, moving) in [(Some(3), false), (Some(3), true), (None, false)] {
-        let open = std::rc::Rc::new(std::cell::Cell::new(true));
-        let model = Switchable {
-            inner: elast_plan::toy::ToyModel::open(),
-            open: open.clone(),
-        };
-        let mut agent = toy_agent(model, 2000);
+        let (mut agent, open) = switchable_toy_agent();
         agent.keep_stall = stall;
-        let goal = latent_image([0.6, 0.6]);
-        begin_toy(&mut agent, &goal, [0.6, 0.6], 3);
+        begin_toy(&mut agent, &latent_image([0.6, 0.6]), [0.6, 0.6], 3);
         let plan = act_at(&mut agent, [-0.6, -0.6], 0).plan.unwrap();
         assert!(plan.len() >= 8, "a long exact plan: {} nodes", plan.len());
         open.set(false);
