@@ -213,6 +213,11 @@ pub fn cell_record(
                 crate::method::elast::reuse_iterations(&planner).into();
             record.settings["reuse_stall"] = crate::method::elast::ELAST_REUSE_STALL.into();
         }
+        // Recorded only where it is set, so that the other envs' cells
+        // keep the records they were evaluated under.
+        if let Some(k) = crate::method::elast::keep_stall(world.name(), v) {
+            record.settings["keep_stall"] = k.into();
+        }
     }
     if let Some(m) = model.filter(|_| method.needs_model()) {
         record = record.input("model", &provenance::id_of(m)?);

@@ -17,7 +17,8 @@
 //! (`--full-speed`: actions stretched to the bound, `ElastAgent::full_speed`;
 //! `--no-keep`: follow every replan; `--keep-stall K`: follow an approximate
 //! replan after K kept ones that did not shorten the kept plan
-//! (`ElastAgent::keep_stall`); `--deep K`: K x `n_iter` iterations
+//! (`ElastAgent::keep_stall`; 0: never, the default outside the cable's
+//! preset); `--deep K`: K x `n_iter` iterations
 //! while no exact plan is held; `--goal-radius K`: the planner's goal region
 //! K x `r_neigh`; `--no-oracle`: skip the oracle's episodes; `--discard F`:
 //! `r_discard` = F x `r_neigh`, also in the reach probes; `--p-goal P`: the
@@ -391,7 +392,9 @@ fn main() {
             );
             agent.full_speed = full_speed;
             agent.keep_exact_plan = !no_keep;
-            agent.keep_stall = keep_stall;
+            if let Some(k) = keep_stall {
+                agent.keep_stall = (k > 0).then_some(k);
+            }
             if let Some(k) = deep {
                 agent.unsolved_iterations = Some(k * agent.planner.n_iter);
             }

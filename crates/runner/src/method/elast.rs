@@ -175,6 +175,22 @@ pub const ELAST_REUSE_DIVISOR: usize = 10;
 /// seed 0: 0.95 of the hard cases against 1.00 with new trees, README).
 pub const ELAST_REUSE_STALL: usize = 8;
 
+/// On the cable, [`Variant::Tuned`] follows an approximate replan after
+/// this many kept replans in a row that did not shorten the kept exact
+/// plan by half a reach radius below its best (`ElastAgent::keep_stall`).
+/// Without it a kept plan whose next node the cable's shape no longer lets
+/// the gripper near strands the agent: over the seed-1 and seed-2 models'
+/// 200 episodes it solves 10 failures and breaks none (README, "Design
+/// choices").
+pub const ELAST_CABLE_KEEP_STALL: usize = 8;
+
+/// The kept-plan release of [`Variant::Tuned`] on `env`
+/// ([`ELAST_CABLE_KEEP_STALL`] on the cable, none elsewhere).
+pub fn keep_stall(env: &str, variant: Variant) -> Option<usize> {
+    let cable = elast_sim::EnvKind::from_name(env) == Some(elast_sim::EnvKind::Cable);
+    (variant == Variant::Tuned && cable).then_some(ELAST_CABLE_KEEP_STALL)
+}
+
 /// The runner's ELAST-MPC agent on a shared learned model: the env's
 /// planner settings, searching longer while it holds no exact plan.
 pub fn agent(m: Shared, env: &str) -> ElastAgent<Shared, Shared, Shared> {
@@ -188,6 +204,7 @@ pub fn agent_with(m: Shared, env: &str, variant: Variant) -> ElastAgent<Shared, 
     match variant {
         Variant::Tuned => {
             agent.unsolved_iterations = Some(ELAST_UNSOLVED_ITERATIONS_FACTOR * cfg.n_iter);
+            agent.keep_stall = keep_stall(env, variant);
         }
         Variant::RealTime => {
             agent.unsolved_iterations = Some(ELAST_UNSOLVED_ITERATIONS_FACTOR * cfg.n_iter);
@@ -223,6 +240,22 @@ mod tests {
     use super::*;
     use crate::layout::RunLayout;
     use elast_learn::Progress;
+
+    #[test]
+    fn only_the_cables_tuned_agent_releases_stalled_kept_plans() {
+        assert_eq!(
+            keep_stall("cable", Variant::Tuned),
+            Some(ELAST_CABLE_KEEP_STALL)
+        );
+        for (env, variant) in [
+            ("cable", Variant::Paper),
+            ("cable", Variant::RealTime),
+            ("block-s", Variant::Tuned),
+            ("planar-robot", Variant::Tuned),
+        ] {
+            assert_eq!(keep_stall(env, variant), None, "{env} {variant:?}");
+        }
+    }
 
     #[test]
     fn the_cable_trains_with_its_own_encoder_settings_and_the_run_seed() {
