@@ -54,7 +54,14 @@
 //! SUITE N --straight-walk`: the
 //! gripper walked straight at the goal's (no model); `... cable MODEL
 //! SUITE N --side-probe`: whether the encoder tells which way round the
-//! pole the cable goes (`probes::side_probe`).
+//! pole the cable goes (`probes::side_probe`); `... planar-robot MODEL
+//! SUITE N --manifold`: the episodes as usual, then how far their latents,
+//! subgoals and exact plans lie from the encoded poses of the arm
+//! (`manifold.rs`: whether a plan is one the arm can follow); `...
+//! planar-robot MODEL SUITE N --mirror-probe`: the latent distance between
+//! poses with the same end effector and the elbow bent either way; `...
+//! planar-robot MODEL SUITE N --fold-probe`: whether poses far apart in
+//! joint space lie close in the latent.
 //!
 //! With `--train-contexts DATA`, each case's context is replaced by one of
 //! the dataset's training contexts (start and goal kept; cases whose start
@@ -63,6 +70,7 @@
 
 mod descent;
 mod experience;
+mod manifold;
 mod probes;
 mod recovery;
 mod saturate;
@@ -112,6 +120,11 @@ struct Anatomy {
     /// random walk's mean action, zero.
     subgoal_dist: f32,
     far_subgoal: f32,
+    /// The decisions, kept for `--manifold` (empty without it).
+    trace: Vec<manifold::Decision>,
+    /// `--manifold`: how far the episode's latents, subgoals and exact
+    /// plans lie from the arm's encoded poses.
+    off: manifold::OffManifold,
 }
 
 /// A subgoal beyond this many reach radii counts as far (`Anatomy`).
@@ -199,6 +212,15 @@ fn run<A: Agent + ?Sized>(
         if let (Some((reach, goal)), Some(plan), Some(z)) = (&subgoals, &dec.plan, &dec.latent) {
             let t = replay.target(plan, z, *reach, goal);
             sub_d = elast_plan::dist(&t, z) / reach;
+            if manifold::on() {
+                a.trace.push(manifold::Decision {
+                    state: state.clone(),
+                    z: z.clone(),
+                    subgoal: t.clone(),
+                    plan: plan.clone(),
+                    exact: exact(agent) == Some(true),
+                });
+            }
             sub_sum += sub_d;
             sub_far += usize::from(sub_d > FAR_SUBGOAL);
             sub_n += 1;
@@ -263,6 +285,7 @@ fn run<A: Agent + ?Sized>(
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     let _ = saturate::ON.set(args.iter().any(|a| a == "--saturated-expansions"));
+    let _ = manifold::ON.set(args.iter().any(|a| a == "--manifold"));
     if args.len() < 4 {
         eprintln!(
             "usage: episode_anatomy ENV MODEL SUITE [N] [--train-contexts DATA] [--full-speed] [--no-keep] [--deep K]"
@@ -287,6 +310,18 @@ fn main() {
             args.get(4).and_then(|s| s.parse().ok()).unwrap_or(300),
             train_contexts,
         );
+        return;
+    }
+    if args.iter().any(|a| a == "--fold-probe") {
+        let suite = TestSuite::load(&PathBuf::from(&args[3])).expect("load suite");
+        let n = args.get(4).and_then(|s| s.parse().ok()).unwrap_or(20);
+        manifold::fold_probe(&bytes, &suite, n);
+        return;
+    }
+    if args.iter().any(|a| a == "--mirror-probe") {
+        let suite = TestSuite::load(&PathBuf::from(&args[3])).expect("load suite");
+        let n = args.get(4).and_then(|s| s.parse().ok()).unwrap_or(20);
+        manifold::mirror_probe(&bytes, &suite, n);
         return;
     }
     if args[3] == "--limit-probe" {
@@ -415,6 +450,11 @@ fn main() {
                 Some(&memory),
             );
             e.kept_share = agent.kept_replans() as f32 / e.steps.max(1) as f32;
+            if manifold::on() && env_name == "planar-robot" {
+                let grid = manifold::Manifold::of_case(&bytes, case);
+                e.off = manifold::measure(&grid, &e.trace);
+                e.trace.clear();
+            }
             let (w, wa) = follow_witness(world.as_mut(), &bytes, case, seed, full_speed);
             let mut oracle = Method::Oracle
                 .agent(&elast_sim::World::builtin(&env_name).expect("env"), None)
@@ -512,6 +552,13 @@ fn main() {
         sum[11] / k,
         sum[12] / k
     );
+    if manifold::on() {
+        let m: Vec<manifold::Row> = rows
+            .iter()
+            .map(|(id, _, e, ..)| (*id, e.success, e.kept_share, e.off))
+            .collect();
+        manifold::print(&m);
+    }
 }
 
 /// The runner's agent with its policy replaced (`--shoot K`: refined by
