@@ -152,7 +152,8 @@ pub enum Variant {
     /// cable, [`planner_config`]), deeper
     /// queries while no exact plan is held
     /// ([`ELAST_UNSOLVED_ITERATIONS_FACTOR`]), an exact plan kept over an
-    /// approximate replan (README, "Design choices", has the measurements).
+    /// approximate replan, on the cable only while it progresses
+    /// ([`keep_stall`]; README, "Design choices", has the measurements).
     Tuned,
     /// Paper Table 4 and Fig. 1c as written: `r_discard = 0.25 r_neigh`,
     /// every query `n_iter` iterations, every replan followed.
@@ -179,9 +180,11 @@ pub const ELAST_REUSE_STALL: usize = 8;
 /// this many kept replans in a row that did not shorten the kept exact
 /// plan by half a reach radius below its best (`ElastAgent::keep_stall`).
 /// Without it a kept plan whose next node the cable's shape no longer lets
-/// the gripper near strands the agent: over the seed-1 and seed-2 models'
-/// 200 episodes it solves 10 failures and breaks none (README, "Design
-/// choices").
+/// the gripper near strands the agent: over 300 paired episodes of the
+/// grid's three cable models it solves 11 failures and breaks none, and
+/// the seed-1 cell goes from 0.85 to 0.94 (README, "Design choices"). On
+/// planar-robot it solves 3 more of 100, within the noise, so it is off
+/// there.
 pub const ELAST_CABLE_KEEP_STALL: usize = 8;
 
 /// The kept-plan release of [`Variant::Tuned`] on `env`
