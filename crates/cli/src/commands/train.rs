@@ -63,9 +63,9 @@ pub struct Args {
     /// the cable and planar-robot).
     #[arg(long, value_name = "W")]
     inverse_weight: Option<f64>,
-    /// With episode chunks: the share of each InfoNCE batch's chunks chosen
-    /// as the nearest, by the current encoder, to a random chunk (hard
-    /// negatives; default 0).
+    /// The share of each InfoNCE batch chosen as the nearest, by the
+    /// current encoder, to the batch's first chunk (episode chunks) or
+    /// transition (one-context batches): hard negatives; default 0.
     #[arg(long, value_name = "S")]
     neighbour_share: Option<f64>,
     /// libtorch threads (default: the cores).

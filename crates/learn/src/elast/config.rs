@@ -86,8 +86,13 @@ pub struct EncoderConfig {
     /// places nearest to a random seed chunk's (the rest drawn at random).
     /// Negatives the encoder cannot yet tell apart, such as the cable at the
     /// same gripper position wrapped the other way round the pole, then sit
-    /// in one batch, and InfoNCE must separate them. 0 (every preset) is the
-    /// episode-chunk batches as they are; left out of the JSON when 0.
+    /// in one batch, and InfoNCE must separate them. With one-context
+    /// batches (`context_batches` on a context env) the share of each batch
+    /// that comes in pairs: a random transition and the one of another
+    /// episode of the context whose latent lies nearest to it, such as the
+    /// arm's deep elbow bends of opposite sign that an encoder folds
+    /// together. 0 (every preset) is the batches as they are; left out of
+    /// the JSON when 0.
     #[serde(default, skip_serializing_if = "is_zero")]
     pub neighbour_share: f64,
 }
@@ -477,10 +482,11 @@ impl TrainConfig {
                 "encoder.neighbour_share = {share}: must be in [0, 1]"
             ));
         }
-        if share > 0.0 && chunk == 0 {
+        if share > 0.0 && chunk == 0 && !self.encoder.context_batches {
             return bad(format!(
                 "encoder.neighbour_share = {share} needs episode-chunk batches \
-                 (encoder.episode_chunk > 0)"
+                 (encoder.episode_chunk > 0) or one-context batches \
+                 (encoder.context_batches = true, context envs)"
             ));
         }
         if self.ensemble.members < 2 {

@@ -99,11 +99,14 @@ fn episode_chunk_must_divide_the_batch_and_is_left_out_when_off() {
 }
 
 #[test]
-fn neighbour_share_needs_episode_chunks_and_a_share() {
+fn neighbour_share_needs_grouped_batches_and_a_share() {
     let mut c = TrainConfig::full();
     let v = serde_json::to_value(&c).expect("json");
     assert!(v["encoder"].get("neighbour_share").is_none());
     c.encoder.neighbour_share = 0.5;
+    // One-context batches (the presets') are groups too.
+    c.validate().expect("one-context batches and a share");
+    c.encoder.context_batches = false;
     let err = c.validate().unwrap_err().to_string();
     assert!(err.contains("episode_chunk"), "{err}");
     c.encoder.episode_chunk = 8;

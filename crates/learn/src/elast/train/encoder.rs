@@ -203,6 +203,73 @@ fn neighbour_batches(
     out
 }
 
+/// One key's batches of `b` from `run` (its transitions, in the epoch's
+/// order; `z` their latents) in which a share `share` of each batch are
+/// pairs: a seed, the next free transition in order, and the free one of
+/// another episode whose latent lies nearest to the seed's. The rest are
+/// the next free transitions in order. Within one context, another
+/// episode rarely passes within a step of the seed's pose, so the nearest
+/// latent elsewhere is either a true neighbour a few steps away or a pose
+/// the encoder has folded onto the seed (the arm's deep elbow bends of
+/// opposite sign); InfoNCE then has to keep the two apart. `run.len() / b`
+/// batches at most, as without pairs; a seed with no partner (one episode
+/// left) goes in alone.
+fn pair_batches(
+    run: &[usize],
+    z: &[Vec<f32>],
+    episode_of: &[i64],
+    b: usize,
+    share: f64,
+) -> Vec<Vec<usize>> {
+    let n = run.len();
+    let b = b.max(1);
+    let pairs = ((b as f64 * share) / 2.0).round() as usize;
+    let dist =
+        |a: &[f32], c: &[f32]| -> f32 { a.iter().zip(c).map(|(x, y)| (x - y) * (x - y)).sum() };
+    let mut used = vec![false; n];
+    let mut next = 0usize;
+    let mut take_next = |used: &mut [bool]| -> Option<usize> {
+        while next < n && used[next] {
+            next += 1;
+        }
+        (next < n).then(|| {
+            used[next] = true;
+            next
+        })
+    };
+    let mut out = Vec::with_capacity(n / b);
+    while out.len() < n / b {
+        let mut members = Vec::with_capacity(b);
+        for _ in 0..pairs {
+            if members.len() + 2 > b {
+                break;
+            }
+            let Some(seed) = take_next(&mut used) else {
+                break;
+            };
+            members.push(run[seed]);
+            let partner = (0..n)
+                .filter(|&j| !used[j] && episode_of[run[j]] != episode_of[run[seed]])
+                .min_by(|&i, &j| dist(&z[seed], &z[i]).total_cmp(&dist(&z[seed], &z[j])));
+            if let Some(j) = partner {
+                used[j] = true;
+                members.push(run[j]);
+            }
+        }
+        while members.len() < b {
+            let Some(k) = take_next(&mut used) else {
+                break;
+            };
+            members.push(run[k]);
+        }
+        if members.len() < b {
+            break;
+        }
+        out.push(members);
+    }
+    out
+}
+
 /// Encoder, forward model, report, and (top-1, InfoNCE, chance) on validation.
 type EncoderOutcome = (Encoder, MlpNet, StageReport, (f64, f64, f64));
 
@@ -289,6 +356,13 @@ pub(super) fn train_encoder(
     };
     if let Some(g) = &groups {
         g.check(&order, st.batch_size)?;
+    } else if ec.neighbour_share > 0.0 {
+        return Err(LearnError::Config(format!(
+            "encoder.neighbour_share = {} needs grouped InfoNCE batches, and {} has none: \
+             set encoder.episode_chunk > 0 (or, on a context env, encoder.context_batches = \
+             true), or encoder.neighbour_share = 0",
+            ec.neighbour_share, ds.meta.env
+        )));
     }
     let steps = batches(&order, st.batch_size).len();
     let val_batch = st.batch_size.min(val_order.len());
@@ -302,15 +376,38 @@ pub(super) fn train_encoder(
             let grouped;
             let epoch_batches = match &groups {
                 Some(g) if ec.neighbour_share > 0.0 => {
-                    let chunks = g.chunks(order, rng);
-                    let anchors: Vec<usize> = chunks.iter().map(|c| c[0]).collect();
-                    let z = ed.encode(&enc, &anchors)?;
-                    grouped = neighbour_batches(
-                        &chunks,
-                        &z,
-                        (st.batch_size / g.chunk).max(1),
-                        ec.neighbour_share,
-                    );
+                    grouped = match g.kind {
+                        GroupKind::Episode => {
+                            let chunks = g.chunks(order, rng);
+                            let anchors: Vec<usize> = chunks.iter().map(|c| c[0]).collect();
+                            let z = ed.encode(&enc, &anchors)?;
+                            neighbour_batches(
+                                &chunks,
+                                &z,
+                                (st.batch_size / g.chunk).max(1),
+                                ec.neighbour_share,
+                            )
+                        }
+                        // One context a batch, in which seeds bring their
+                        // nearest latents from the context's other
+                        // episodes: the poses the encoder may have folded
+                        // onto them.
+                        GroupKind::Context => {
+                            let mut all = Vec::new();
+                            for run in g.runs(order) {
+                                let z = ed.encode(&enc, &run)?;
+                                all.extend(pair_batches(
+                                    &run,
+                                    &z,
+                                    &ds.episode,
+                                    st.batch_size,
+                                    ec.neighbour_share,
+                                ));
+                            }
+                            all.shuffle(rng);
+                            all
+                        }
+                    };
                     grouped.iter().map(Vec::as_slice).collect()
                 }
                 Some(g) => {
@@ -399,14 +496,20 @@ impl<'a> Grouping<'a> {
             .collect()
     }
 
-    /// This epoch's whole chunks, shuffled (see [`Grouping::batches`]).
-    fn chunks(&self, order: &[usize], rng: &mut ChaCha8Rng) -> Vec<Vec<usize>> {
+    /// Each key's transitions in `order`'s order, keys ascending.
+    fn runs(&self, order: &[usize]) -> Vec<Vec<usize>> {
         let mut by_key: std::collections::BTreeMap<i64, Vec<usize>> = Default::default();
         for &t in order {
             by_key.entry(self.key_of[t]).or_default().push(t);
         }
-        let mut chunks: Vec<Vec<usize>> = by_key
-            .values()
+        by_key.into_values().collect()
+    }
+
+    /// This epoch's whole chunks, shuffled (see [`Grouping::batches`]).
+    fn chunks(&self, order: &[usize], rng: &mut ChaCha8Rng) -> Vec<Vec<usize>> {
+        let mut chunks: Vec<Vec<usize>> = self
+            .runs(order)
+            .iter()
             .flat_map(|ts| ts.chunks_exact(self.chunk).map(<[usize]>::to_vec))
             .collect();
         chunks.shuffle(rng);
@@ -525,6 +628,42 @@ mod tests {
                 "{b:?}"
             );
         }
+    }
+
+    #[test]
+    fn pair_batches_pair_each_seed_with_its_nearest_latent_of_another_episode() {
+        // 8 transitions of one context: episodes 0 and 1, four each. Latents
+        // on a line; transition t of episode 0 has its nearest other-episode
+        // latent at t + 4 (1.0 away), while its own episode's next frame
+        // lies 0.5 away and must not be chosen.
+        let run: Vec<usize> = vec![0, 1, 2, 3, 4, 5, 6, 7];
+        let episode_of: Vec<i64> = vec![0, 0, 0, 0, 1, 1, 1, 1];
+        let z: Vec<Vec<f32>> = [0.0, 10.5, 20.5, 30.5, 1.0, 11.5, 21.5, 31.5]
+            .iter()
+            .map(|&x| vec![x])
+            .collect();
+        // Whole batches of pairs: {0, 4, 1, 5} and {2, 6, 3, 7}.
+        let all = pair_batches(&run, &z, &episode_of, 4, 1.0);
+        assert_eq!(all, vec![vec![0, 4, 1, 5], vec![2, 6, 3, 7]]);
+        // Half a batch of pairs: one pair and two in order.
+        let half = pair_batches(&run, &z, &episode_of, 4, 0.5);
+        assert_eq!(half, vec![vec![0, 4, 1, 2], vec![3, 7, 5, 6]]);
+        // No share: the run's order, cut into whole batches.
+        let none = pair_batches(&run, &z, &episode_of, 3, 0.0);
+        assert_eq!(none, vec![vec![0, 1, 2], vec![3, 4, 5]]);
+        // One episode only: seeds go in alone.
+        let alone = pair_batches(&run[..4], &z[..4], &episode_of, 2, 1.0);
+        assert_eq!(alone, vec![vec![0, 1], vec![2, 3]]);
+    }
+
+    #[test]
+    fn runs_keep_each_contexts_transitions_in_the_orders_order() {
+        // The one-context neighbour batches are built per run: every
+        // transition once, in its own context's run, in the shuffled order.
+        let context_of: Vec<i64> = vec![2, 0, 2, 1, 0, 2];
+        let order = vec![5, 1, 0, 4, 3, 2];
+        let runs = Grouping::contexts(&context_of, 2).runs(&order);
+        assert_eq!(runs, vec![vec![1, 4], vec![3], vec![5, 0, 2]]);
     }
 
     #[test]
