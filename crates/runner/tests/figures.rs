@@ -73,3 +73,65 @@ fn episode_animation_and_isomap_figure_are_written() {
     assert!(std::fs::read(&png).unwrap().starts_with(b"\x89PNG"));
     let _ = std::fs::remove_dir_all(dir);
 }
+
+/// A cell evaluated again gets its failure GIFs redrawn: the GIF of a case
+/// it now solves goes, and the next miss is drawn instead.
+#[test]
+fn failure_gifs_follow_the_cell_they_were_drawn_from() {
+    use elast_control::EpisodeRecord;
+    use elast_runner::io::write_json;
+    use elast_runner::report::run_figures::failure_gifs;
+    use elast_runner::report::table::CellResult;
+    use elast_runner::{Method, Results};
+    let dir = std::env::temp_dir().join(format!("elast-failure-gifs-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let out = Results::new(&dir);
+    let world = elast_sim::World::builtin("block-asym").unwrap();
+    let suite = generate("block-asym", None, None, 3, 1, &|_| {}).unwrap();
+    let cell = |solved: [bool; 3]| CellResult {
+        suite: suite.name(),
+        suite_hash: Some(suite.hash.clone()),
+        method: Method::Random,
+        seed: 0,
+        episodes: suite
+            .cases
+            .iter()
+            .zip(solved)
+            .map(|(c, success)| EpisodeRecord {
+                case: c.id,
+                method: "random".into(),
+                seed: 0,
+                success,
+                steps: 50,
+                planning_seconds: Vec::new(),
+                path_length: 0.0,
+                final_distance: 1.0,
+            })
+            .collect(),
+        train_seconds: None,
+    };
+    let path = out.run(&world.key(), 0).cell(&suite.name(), Method::Random);
+    let gif = |case: usize| {
+        out.figures().join(format!(
+            "{}-seed0-{}-random-case{}-failure.gif",
+            world.key(),
+            suite.name(),
+            suite.cases[case].id
+        ))
+    };
+    write_json(&path, &cell([false, false, false])).unwrap();
+    let first = failure_gifs(&out, &world, 0, &suite, Method::Random, 2).unwrap();
+    assert_eq!(first, vec![gif(0), gif(1)]);
+    // Drawn from this very cell: nothing to redo.
+    assert!(
+        failure_gifs(&out, &world, 0, &suite, Method::Random, 2)
+            .unwrap()
+            .is_empty()
+    );
+    // Evaluated again, with the first case now solved.
+    write_json(&path, &cell([true, false, false])).unwrap();
+    let again = failure_gifs(&out, &world, 0, &suite, Method::Random, 2).unwrap();
+    assert_eq!(again, vec![gif(1), gif(2)]);
+    assert!(!gif(0).exists(), "the solved case's GIF is gone");
+    let _ = std::fs::remove_dir_all(&dir);
+}

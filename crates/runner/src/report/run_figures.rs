@@ -76,9 +76,22 @@ pub fn grid_figures(grid: &Grid) -> Result<Vec<PathBuf>> {
 /// Failed episodes shown per method and run (the first suite's).
 pub const FAILURE_GIFS: usize = 2;
 
+/// What the failure GIFs of one (run, suite, method) were drawn from: the
+/// id of the cell file's bytes, so that a cell evaluated again (a new
+/// model, a new preset) has its GIFs redrawn instead of showing episodes
+/// it no longer has.
+#[derive(serde::Serialize, serde::Deserialize)]
+struct FailureGifs {
+    cell: String,
+}
+
 /// GIFs of the first `n` cases of `suite` that `method` missed in the run
 /// (by its evaluated cell), replayed with the cell's episode seeds, unless
-/// the run has such GIFs already. Returns the files written.
+/// the run has such GIFs from this cell already. GIFs drawn from an earlier
+/// cell (`{tag}failures.json` names another, or, written before that file
+/// existed, they show other cases than the cell's first misses) are
+/// replaced, but only where the method's model is still there to replay
+/// them; otherwise they stay. Returns the files written.
 pub fn failure_gifs(
     out: &Results,
     world: &World,
@@ -91,16 +104,32 @@ pub fn failure_gifs(
     let figs = out.figures();
     let name = suite.name();
     let tag = format!("{}-seed{seed}-{name}-{method}-", world.key());
-    let done = std::fs::read_dir(&figs).is_ok_and(|d| {
-        d.flatten()
-            .any(|e| e.file_name().to_string_lossy().starts_with(&tag))
-    });
-    let Ok(cell) = read_json::<crate::report::table::CellResult>(&run.cell(&name, method)) else {
+    // The GIFs there already, by case.
+    let existing: Vec<(usize, PathBuf)> = std::fs::read_dir(&figs)
+        .map(|d| {
+            d.flatten()
+                .filter_map(|e| {
+                    let file = e.file_name().to_string_lossy().into_owned();
+                    let case = file
+                        .strip_prefix(&tag)?
+                        .strip_prefix("case")?
+                        .strip_suffix("-failure.gif")?
+                        .parse()
+                        .ok()?;
+                    Some((case, e.path()))
+                })
+                .collect()
+        })
+        .unwrap_or_default();
+    let cell_path = run.cell(&name, method);
+    let Ok(cell) = read_json::<crate::report::table::CellResult>(&cell_path) else {
         return Ok(Vec::new());
     };
-    if done || cell.suite_hash.as_deref() != Some(suite.hash.as_str()) {
+    if cell.suite_hash.as_deref() != Some(suite.hash.as_str()) {
         return Ok(Vec::new());
     }
+    let cell_id = crate::provenance::file_id(&cell_path)?;
+    let record = figs.join(format!("{tag}failures.json"));
     // ELAST's first cases have their GIFs from `run_figures` already.
     let drawn = |case: usize| {
         method == Method::Elast
@@ -118,15 +147,41 @@ pub fn failure_gifs(
         .map(|e| e.case)
         .take(n)
         .collect();
-    if missed.is_empty() {
-        return Ok(Vec::new());
+    if !existing.is_empty() {
+        let fresh = match read_json::<FailureGifs>(&record) {
+            Ok(r) => r.cell == cell_id,
+            Err(_) => {
+                let mut drawn: Vec<usize> = existing.iter().map(|e| e.0).collect();
+                drawn.sort_unstable();
+                let mut now = missed.clone();
+                now.sort_unstable();
+                drawn == now
+            }
+        };
+        if fresh {
+            // Name the cell, so that a later evaluation is noticed even where
+            // the same cases fail again (GIFs from before the record).
+            crate::io::write_json(&record, &FailureGifs { cell: cell_id })?;
+            return Ok(Vec::new());
+        }
     }
     let model = method.model_file(&run);
     if model
         .as_ref()
         .is_some_and(|p| method.needs_model() && !p.exists())
     {
-        // Deleted since the cell was made (a finished grid keeps no models).
+        // Deleted since the cell was made (a finished grid keeps no models):
+        // old GIFs, if any, stay rather than leave the run without any.
+        return Ok(Vec::new());
+    }
+    for (_, path) in &existing {
+        std::fs::remove_file(path).map_err(|e| SimError::io(path, e))?;
+    }
+    if missed.is_empty() {
+        if existing.is_empty() {
+            return Ok(Vec::new());
+        }
+        crate::io::write_json(&record, &FailureGifs { cell: cell_id })?;
         return Ok(Vec::new());
     }
     let bytes = match model.as_ref().filter(|_| method.needs_model()) {
@@ -164,6 +219,7 @@ pub fn failure_gifs(
         )?;
         written.push(to);
     }
+    crate::io::write_json(&record, &FailureGifs { cell: cell_id })?;
     Ok(written)
 }
 
