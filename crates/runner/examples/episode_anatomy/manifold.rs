@@ -296,6 +296,16 @@ pub fn mirror_probe(bytes: &[u8], suite: &elast_sim::testcases::TestSuite, n: us
 /// `r_neigh`, the joint-space distance in steps, the pose and the far pose.
 type Fold = (f32, f32, [f32; 2], [f32; 2]);
 
+/// How the learned density treats folds: of the poses with a far pose
+/// within 1.5 `r_neigh`, how often it passes the jump to that pose, and
+/// the move to a pose one real step away.
+#[derive(Default)]
+struct Gate {
+    folds: usize,
+    fold_pass: usize,
+    step_pass: usize,
+}
+
 /// `... planar-robot MODEL SUITE N --fold-probe`: does the encoded pose
 /// surface fold back onto itself? For every pose of the grid in the first
 /// N cases' contexts, the nearest other pose in the latent among those more
@@ -306,30 +316,63 @@ pub fn fold_probe(bytes: &[u8], suite: &elast_sim::testcases::TestSuite, n: usiz
     use rayon::prelude::*;
     const FAR_STEPS: f32 = 8.0;
     tch::set_num_threads(1);
-    let per_case: Vec<Vec<Fold>> = suite
+    let per_case: Vec<(Vec<Fold>, Gate)> = suite
         .cases
         .par_iter()
         .take(n)
         .map(|case| {
             let g = Manifold::of_case(bytes, case);
-            (0..g.poses.len())
+            let (_, mut m, _, _) = encoded_case("planar-robot", bytes, case);
+            let tau_t = m.thresholds().tau_t;
+            let mut psi = [0.0f32; 1];
+            let mut pass = |a: usize, b: usize| -> bool {
+                m.log_density(&g.latents[a], &g.latents[b], &mut psi)
+                    .expect("density");
+                psi[0] >= tau_t
+            };
+            let mut gate = Gate::default();
+            let folds = (0..g.poses.len())
                 .map(|i| {
                     let mut best = (f32::INFINITY, 0.0f32, 0usize);
+                    // The nearest pose in the latent among those one full
+                    // step away or less: a move the arm can make.
+                    let mut step = (f32::INFINITY, usize::MAX);
                     for j in 0..g.poses.len() {
                         let steps = joint_steps(&g.poses[i], g.poses[j]);
+                        let d = elast_plan::dist(&g.latents[i], &g.latents[j]) / g.r_neigh;
                         if steps <= FAR_STEPS {
+                            if j != i && steps <= 1.0 && d < step.0 {
+                                step = (d, j);
+                            }
                             continue;
                         }
-                        let d = elast_plan::dist(&g.latents[i], &g.latents[j]) / g.r_neigh;
                         if d < best.0 {
                             best = (d, steps, j);
                         }
                     }
+                    if best.0 < 1.5 && step.1 != usize::MAX {
+                        gate.folds += 1;
+                        gate.fold_pass += usize::from(pass(i, best.2));
+                        gate.step_pass += usize::from(pass(i, step.1));
+                    }
                     (best.0, best.1, g.poses[i], g.poses[best.2])
                 })
-                .collect()
+                .collect();
+            (folds, gate)
         })
         .collect();
+    let gate = per_case.iter().fold(Gate::default(), |a, (_, g)| Gate {
+        folds: a.folds + g.folds,
+        fold_pass: a.fold_pass + g.fold_pass,
+        step_pass: a.step_pass + g.step_pass,
+    });
+    let per_case: Vec<Vec<Fold>> = per_case.into_iter().map(|(f, _)| f).collect();
+    println!(
+        "density gate on the {} poses with a far pose within 1.5 r_neigh: passes the move to that far pose {:.3} of the time, the move to a pose one step away {:.3}",
+        gate.folds,
+        gate.fold_pass as f32 / gate.folds.max(1) as f32,
+        gate.step_pass as f32 / gate.folds.max(1) as f32
+    );
     let mut closest: Vec<&Fold> = per_case[0].iter().collect();
     closest.sort_by(|a, b| a.0.total_cmp(&b.0));
     // Pixel evidence: how much the two frames differ, against a move of
