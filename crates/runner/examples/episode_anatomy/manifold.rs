@@ -116,10 +116,19 @@ pub struct OffManifold {
     pub gap_steps: f32,
     /// Share of decisions with that gap under one step.
     pub gap_under_one: f32,
+    /// Share of the decisions holding an exact plan whose path has an edge
+    /// between nodes whose nearest poses lie more than 8 full steps apart
+    /// in joint space: a jump across a fold (`--fold-probe`), which no
+    /// move of the arm makes. NaN without exact plans.
+    pub fold_cross: f32,
 }
 
 /// A full step of either joint (`0.12 * a` rad at |a| = 1).
 const STEP_RAD: f32 = 0.12;
+
+/// Poses farther apart than this many full steps are "far" (the fold
+/// probe's twins, and a plan edge's jump across a fold).
+const FOLD_STEPS: f32 = 8.0;
 
 fn joint_steps(a: &[f32], b: [f32; 2]) -> f32 {
     let db = elast_sim::arm::wrap_angle(a[0] - b[0]);
@@ -148,6 +157,17 @@ pub fn measure(manifold: &Manifold, trace: &[Decision]) -> OffManifold {
         exact.iter().map(|d| plan_max(d)).sum::<f32>() / exact.len() as f32
     };
     let first_exact_max = exact.first().map_or(f32::NAN, |d| plan_max(d));
+    let crosses = |d: &Decision| {
+        let poses: Vec<[f32; 2]> = d.plan.iter().map(|node| manifold.nearest(node).1).collect();
+        poses
+            .windows(2)
+            .any(|w| joint_steps(&w[0], w[1]) > FOLD_STEPS)
+    };
+    let fold_cross = if exact.is_empty() {
+        f32::NAN
+    } else {
+        exact.iter().filter(|d| crosses(d)).count() as f32 / exact.len() as f32
+    };
     let gaps: Vec<f32> = trace
         .iter()
         .map(|d| joint_steps(&d.state, manifold.nearest(&d.subgoal).1))
@@ -161,6 +181,7 @@ pub fn measure(manifold: &Manifold, trace: &[Decision]) -> OffManifold {
         subgoal,
         exact_plan_max,
         first_exact_max,
+        fold_cross,
     }
 }
 
@@ -175,18 +196,19 @@ type Group = (&'static str, fn(&Row) -> bool);
 /// failures.
 pub fn print(rows: &[Row]) {
     println!(
-        "case ok kept | off the manifold (r_neigh): floor subgoal exact-plan-max first-exact-max | gap to the subgoal's pose (steps): mean, share < 1"
+        "case ok kept | off the manifold (r_neigh): floor subgoal exact-plan-max first-exact-max | gap to the subgoal's pose (steps): mean, share < 1 | exact plans across a fold"
     );
     for (id, ok, kept, o) in rows {
         println!(
-            "{id:4} {} {kept:.2} | {:.2} {:.2} {:.2} {:.2} | {:.2} {:.2}",
+            "{id:4} {} {kept:.2} | {:.2} {:.2} {:.2} {:.2} | {:.2} {:.2} | {:.2}",
             u8::from(*ok),
             o.floor,
             o.subgoal,
             o.exact_plan_max,
             o.first_exact_max,
             o.gap_steps,
-            o.gap_under_one
+            o.gap_under_one,
+            o.fold_cross
         );
     }
     let groups: [Group; 3] = [
@@ -210,8 +232,10 @@ pub fn print(rows: &[Row]) {
         let (first, _) = mean(|o| o.first_exact_max);
         let (gap, _) = mean(|o| o.gap_steps);
         let (under, _) = mean(|o| o.gap_under_one);
+        let (cross, _) = mean(|o| o.fold_cross);
+        let any_cross = g.iter().filter(|r| r.3.fold_cross > 0.0).count();
         println!(
-            "{name}: {} episodes; floor {floor:.2} subgoal {sub:.2} exact-plan-max {plan:.2} ({n_plan} with an exact plan) first-exact-max {first:.2}; gap {gap:.2} steps, under one step {under:.2}",
+            "{name}: {} episodes; floor {floor:.2} subgoal {sub:.2} exact-plan-max {plan:.2} ({n_plan} with an exact plan) first-exact-max {first:.2}; gap {gap:.2} steps, under one step {under:.2}; exact plans across a fold {cross:.2} (episodes with any: {any_cross})",
             g.len()
         );
     }
@@ -314,7 +338,7 @@ struct Gate {
 /// the arm needs many steps to join.
 pub fn fold_probe(bytes: &[u8], suite: &elast_sim::testcases::TestSuite, n: usize) {
     use rayon::prelude::*;
-    const FAR_STEPS: f32 = 8.0;
+    const FAR_STEPS: f32 = FOLD_STEPS;
     tch::set_num_threads(1);
     let per_case: Vec<(Vec<Fold>, Gate)> = suite
         .cases
