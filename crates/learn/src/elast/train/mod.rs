@@ -1,6 +1,7 @@
 //! The training pipeline of SPEC §3: context autoencoder (context envs),
 //! encoder and forward model (Eq. 1), ensemble, density, policy, thresholds.
 
+mod batches;
 mod calibrate;
 mod context;
 mod density;
