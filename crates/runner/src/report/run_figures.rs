@@ -148,21 +148,22 @@ pub fn failure_gifs(
         .take(n)
         .collect();
     if !existing.is_empty() {
-        let fresh = match read_json::<FailureGifs>(&record) {
-            Ok(r) => r.cell == cell_id,
+        match read_json::<FailureGifs>(&record) {
+            Ok(r) if r.cell == cell_id => return Ok(Vec::new()),
+            Ok(_) => {}
             Err(_) => {
                 let mut drawn: Vec<usize> = existing.iter().map(|e| e.0).collect();
                 drawn.sort_unstable();
                 let mut now = missed.clone();
                 now.sort_unstable();
-                drawn == now
+                if drawn == now {
+                    // GIFs from before the record, of the cell's misses:
+                    // name the cell, so that a later evaluation is noticed
+                    // even where the same cases fail again.
+                    crate::io::write_json(&record, &FailureGifs { cell: cell_id })?;
+                    return Ok(Vec::new());
+                }
             }
-        };
-        if fresh {
-            // Name the cell, so that a later evaluation is noticed even where
-            // the same cases fail again (GIFs from before the record).
-            crate::io::write_json(&record, &FailureGifs { cell: cell_id })?;
-            return Ok(Vec::new());
         }
     }
     let model = method.model_file(&run);
