@@ -282,32 +282,6 @@ fn run<A: Agent + ?Sized>(
     a
 }
 
-/// The suite with each case's context replaced by one of the training data's
-/// (`--train-contexts DATA`), keeping the cases whose start and goal are
-/// free there.
-fn on_train_contexts(env_name: &str, mut suite: TestSuite, data: &str) -> TestSuite {
-    let data = elast_sim::dataset::Dataset::load(&PathBuf::from(data)).expect("data");
-    let ctx_dim = data.meta.context_dim;
-    let contexts: Vec<Vec<f32>> = data.contexts.chunks(ctx_dim).map(<[f32]>::to_vec).collect();
-    let mut env = make_env(env_name, None, DEFAULT_RESOLUTION).expect("env");
-    let mut kept = Vec::new();
-    for (k, mut case) in suite.cases.into_iter().enumerate() {
-        let c = &contexts[k % contexts.len()];
-        assert_eq!(c.len(), ctx_dim);
-        env.set_context(c).expect("context");
-        let free = |env: &mut Box<dyn Env>, s: &[f32]| {
-            env.set_state(s).is_ok() && env.reachable(s, s, 1e-3)
-        };
-        if free(&mut env, &case.draft.start) && free(&mut env, &case.draft.goal) {
-            case.draft.context = c.clone();
-            kept.push(case);
-        }
-    }
-    eprintln!("{} cases on training contexts", kept.len());
-    suite.cases = kept;
-    suite
-}
-
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     let _ = saturate::ON.set(args.iter().any(|a| a == "--saturated-expansions"));
@@ -341,7 +315,7 @@ fn main() {
     if args.iter().any(|a| a == "--fold-probe") {
         let mut suite = TestSuite::load(&PathBuf::from(&args[3])).expect("load suite");
         if let Some(i) = args.iter().position(|a| a == "--train-contexts") {
-            suite = on_train_contexts(&env_name, suite, &args[i + 1]);
+            suite = probes::on_train_contexts(&env_name, suite, &args[i + 1]);
         }
         let n = args.get(4).and_then(|s| s.parse().ok()).unwrap_or(20);
         manifold::fold_probe(&bytes, &suite, n);
@@ -397,7 +371,7 @@ fn main() {
         return;
     }
     if let Some(i) = args.iter().position(|a| a == "--train-contexts") {
-        suite = on_train_contexts(&env_name, suite, &args[i + 1]);
+        suite = probes::on_train_contexts(&env_name, suite, &args[i + 1]);
     }
     let full_speed = args.iter().any(|a| a == "--full-speed");
     let no_keep = args.iter().any(|a| a == "--no-keep");

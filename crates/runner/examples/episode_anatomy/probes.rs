@@ -396,3 +396,29 @@ pub fn side_probe(bytes: &[u8], suite: &TestSuite) {
         elast_runner::inspect::SideProbe::summary(Some(&p))
     );
 }
+
+/// The suite with each case's context replaced by one of the training data's
+/// (`--train-contexts DATA`), keeping the cases whose start and goal are
+/// free there.
+pub fn on_train_contexts(env_name: &str, mut suite: TestSuite, data: &str) -> TestSuite {
+    let data = elast_sim::dataset::Dataset::load(&std::path::PathBuf::from(data)).expect("data");
+    let ctx_dim = data.meta.context_dim;
+    let contexts: Vec<Vec<f32>> = data.contexts.chunks(ctx_dim).map(<[f32]>::to_vec).collect();
+    let mut env = make_env(env_name, None, DEFAULT_RESOLUTION).expect("env");
+    let mut kept = Vec::new();
+    for (k, mut case) in suite.cases.into_iter().enumerate() {
+        let c = &contexts[k % contexts.len()];
+        assert_eq!(c.len(), ctx_dim);
+        env.set_context(c).expect("context");
+        let free = |env: &mut Box<dyn elast_sim::Env>, s: &[f32]| {
+            env.set_state(s).is_ok() && env.reachable(s, s, 1e-3)
+        };
+        if free(&mut env, &case.draft.start) && free(&mut env, &case.draft.goal) {
+            case.draft.context = c.clone();
+            kept.push(case);
+        }
+    }
+    eprintln!("{} cases on training contexts", kept.len());
+    suite.cases = kept;
+    suite
+}
