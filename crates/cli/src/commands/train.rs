@@ -68,6 +68,14 @@ pub struct Args {
     /// transition (one-context batches): hard negatives; default 0.
     #[arg(long, value_name = "S")]
     neighbour_share: Option<f64>,
+    /// Weight of a multi-step InfoNCE term in the encoder's loss (each frame
+    /// picks out the frame 2..=--lag-steps steps later in its episode, with
+    /// a critic widened with the lag; default 0, the paper's loss).
+    #[arg(long, value_name = "W")]
+    lag_weight: Option<f64>,
+    /// The longest lag of the multi-step term (default 8).
+    #[arg(long, value_name = "K")]
+    lag_steps: Option<usize>,
     /// libtorch threads (default: the cores).
     #[arg(long)]
     threads: Option<usize>,
@@ -121,6 +129,12 @@ pub fn run(a: &Args) -> Result<()> {
     }
     if let Some(s) = a.neighbour_share {
         cfg.encoder.neighbour_share = s;
+    }
+    if let Some(w) = a.lag_weight {
+        cfg.encoder.lag_weight = w;
+    }
+    if let Some(k) = a.lag_steps {
+        cfg.encoder.lag_steps = k;
     }
     if a.threads.is_some() {
         cfg.threads = a.threads;

@@ -70,6 +70,8 @@ stream_family! {
     EncoderVal = 20,
     /// Frames for the encoder's data-dependent initialisation.
     EncoderProbe = 21,
+    /// Lags of the encoder's multi-step term (`encoder.lag_weight`).
+    EncoderLag = 22,
     /// The local policy's fixed validation subgoals.
     PolicyVal = 50,
     /// Shuffled pairs of the density's validation AUC.

@@ -95,6 +95,39 @@ pub struct EncoderConfig {
     /// the JSON when 0.
     #[serde(default, skip_serializing_if = "is_zero")]
     pub neighbour_share: f64,
+    /// Weight of a multi-step InfoNCE term beside Eq. 1: each transition's
+    /// frame `t` is asked to pick out the frame `k` steps later in its
+    /// episode (`k` drawn from `2..=lag_steps`, cut at the episode's end,
+    /// down to 1) among the batch's other
+    /// `k`-step frames, with no action and a critic `exp(-||z_t -
+    /// z_{t+k}||^2 / k)` widened with the lag. Eq. 1 only asks a negative
+    /// to lie a critic width or two from the prediction, so poses many
+    /// steps apart may be encoded next to each other (the arm's folded
+    /// latent, README, Status planar-robot); this term asks every pair to
+    /// lie farther apart than the frames `k` steps along one episode. It
+    /// encodes a third frame per transition (half as many again as Eq. 1).
+    /// 0 (every preset) is the paper's loss; left out of the JSON when 0.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub lag_weight: f64,
+    /// The longest lag of the multi-step term (`lag_weight`), in steps;
+    /// unused when the term is off. Left out of the JSON at its default.
+    #[serde(
+        default = "default_lag_steps",
+        skip_serializing_if = "is_default_lag_steps"
+    )]
+    pub lag_steps: usize,
+}
+
+/// [`EncoderConfig::lag_steps`] unless set: the arm's folded poses lie over
+/// 8 joint steps apart.
+pub const DEFAULT_LAG_STEPS: usize = 8;
+
+fn default_lag_steps() -> usize {
+    DEFAULT_LAG_STEPS
+}
+
+fn is_default_lag_steps(n: &usize) -> bool {
+    *n == DEFAULT_LAG_STEPS
 }
 
 /// The starting point of the forward model `h_f` (Eq. 1).
@@ -315,6 +348,8 @@ impl TrainConfig {
                 forward_init: ForwardInit::NoChange,
                 inverse_weight: 0.0,
                 neighbour_share: 0.0,
+                lag_weight: 0.0,
+                lag_steps: DEFAULT_LAG_STEPS,
             },
             // Still improving at 100 epochs on block-s (validation MSE
             // 0.075 -> 0.065 by 400); an epoch costs about 0.1 s.
@@ -487,6 +522,25 @@ impl TrainConfig {
                 "encoder.neighbour_share = {share} needs episode-chunk batches \
                  (encoder.episode_chunk > 0) or one-context batches \
                  (encoder.context_batches = true, context envs)"
+            ));
+        }
+        let (lw, lag) = (self.encoder.lag_weight, self.encoder.lag_steps);
+        if !lw.is_finite() || lw < 0.0 {
+            return bad(format!(
+                "encoder.lag_weight = {lw}: must be finite and >= 0"
+            ));
+        }
+        if lw == 0.0 && lag != DEFAULT_LAG_STEPS {
+            return bad(format!(
+                "encoder.lag_steps = {lag} without the multi-step term: set \
+                 encoder.lag_weight > 0 (elast train --lag-weight W), or leave lag_steps \
+                 at {DEFAULT_LAG_STEPS}"
+            ));
+        }
+        if lw > 0.0 && lag < 2 {
+            return bad(format!(
+                "encoder.lag_steps = {lag}: the multi-step term (encoder.lag_weight = {lw}) \
+                 needs lags of at least 2 steps"
             ));
         }
         if self.ensemble.members < 2 {

@@ -213,3 +213,35 @@ fn step_cap_cuts_epochs() {
     assert_eq!(s.epochs(10), 30);
     assert_eq!(s.epochs(10_000), 1);
 }
+
+#[test]
+fn lag_term_is_off_and_absent_by_default_and_checks_its_settings() {
+    let mut c = TrainConfig::full();
+    let v = serde_json::to_value(&c).expect("json");
+    assert!(v["encoder"].get("lag_weight").is_none());
+    assert!(v["encoder"].get("lag_steps").is_none());
+    let back: TrainConfig = serde_json::from_value(v).expect("parse");
+    assert_eq!(back.encoder.lag_weight, 0.0);
+    assert_eq!(back.encoder.lag_steps, DEFAULT_LAG_STEPS);
+    c.encoder.lag_weight = 1.0;
+    c.encoder.lag_steps = 4;
+    c.validate().expect("a weight and lags up to 4");
+    let v = serde_json::to_value(&c).expect("json");
+    assert_eq!(v["encoder"]["lag_steps"], 4);
+    let back: TrainConfig = serde_json::from_value(v).expect("parse");
+    assert_eq!(back, c);
+    c.encoder.lag_steps = 1;
+    let err = c.validate().unwrap_err().to_string();
+    assert!(err.contains("encoder.lag_steps = 1"), "{err}");
+    c.encoder.lag_steps = 8;
+    for bad in [-1.0, f64::NAN, f64::INFINITY] {
+        c.encoder.lag_weight = bad;
+        let err = c.validate().unwrap_err().to_string();
+        assert!(err.contains("encoder.lag_weight"), "{err}");
+    }
+    // Lags without the term would change the record and nothing else.
+    c.encoder.lag_weight = 0.0;
+    c.encoder.lag_steps = 4;
+    let err = c.validate().unwrap_err().to_string();
+    assert!(err.contains("encoder.lag_steps = 4 without"), "{err}");
+}

@@ -3,6 +3,7 @@
 use std::time::Instant;
 
 use elast_sim::dataset::Dataset;
+use rand::RngExt;
 use rand::seq::SliceRandom;
 use tch::nn::VarStore;
 use tch::{Device, Kind, Tensor};
@@ -36,6 +37,47 @@ pub fn infonce(pred: &Tensor, target: &Tensor) -> (Tensor, Tensor) {
     (loss, top1)
 }
 
+/// The multi-step InfoNCE of `encoder.lag_weight`: row `i` must pick its
+/// own `k_i`-step frame `zk_i` out of the batch's, with critic
+/// `exp(-||z_i - zk_j||^2 / k_i)` and no action; returns (loss, top-1).
+fn lagged_infonce(z: &Tensor, zk: &Tensor, k: &Tensor) -> (Tensor, Tensor) {
+    let b = z.size()[0];
+    let logits =
+        -(z.unsqueeze(1) - zk.unsqueeze(0))
+            .square()
+            .sum_dim_intlist(-1, false, Kind::Float)
+            / k.unsqueeze(1);
+    let labels = Tensor::arange(b, (Kind::Int64, Device::Cpu));
+    let loss = logits.cross_entropy_for_logits(&labels);
+    let top1 = logits
+        .argmax(-1, false)
+        .eq_tensor(&labels)
+        .to_kind(Kind::Float)
+        .mean(Kind::Float);
+    (loss, top1)
+}
+
+/// Each transition's lag for the multi-step term: `draw(t, max)` picks one
+/// in `2..=max` for transition `t`, cut at its episode's end (transition
+/// `t` has frame `t + 1` in its episode, so a lag is at least 1).
+fn lags_of(
+    idx: &[usize],
+    episode: &[i64],
+    max_lag: usize,
+    mut draw: impl FnMut(usize, usize) -> usize,
+) -> Vec<usize> {
+    idx.iter()
+        .map(|&t| {
+            let want = draw(t, max_lag);
+            let mut k = 1;
+            while k < want && episode.get(t + k + 1) == Some(&episode[t]) {
+                k += 1;
+            }
+            k
+        })
+        .collect()
+}
+
 /// The encoder stage's inputs.
 struct EncoderData<'a> {
     ds: &'a Dataset,
@@ -47,6 +89,9 @@ struct EncoderData<'a> {
     centre_weight: f64,
     /// The inverse-dynamics head and its weight (`encoder.inverse_weight`).
     inverse: Option<(MlpNet, f64)>,
+    /// The multi-step term's weight and longest lag (`encoder.lag_weight`,
+    /// `encoder.lag_steps`).
+    lag: Option<(f64, usize)>,
 }
 
 impl EncoderData<'_> {
@@ -55,11 +100,27 @@ impl EncoderData<'_> {
     /// centring penalty where `centre` asks for it). Validation passes
     /// `centre = false`: its batches mix contexts, so their mean latent is
     /// no context's offset, and the kept epoch is chosen on Eq. 1 (with the
-    /// inverse term, which means the same on any batch).
-    fn batch(&self, enc: &Encoder, hf: &MlpNet, idx: &[usize], centre: bool) -> Result<BatchOut> {
+    /// inverse and multi-step terms, which mean the same on any batch; the
+    /// latter on lags fixed by the transition). `lags` holds each
+    /// transition's lag for the multi-step term (where it is on). Two rows
+    /// may share their lagged frame (one episode, `t + k` alike): each then
+    /// counts the other's copy of its positive as a negative, which keeps
+    /// their loss at `ln 2` or above and pushes nothing apart.
+    fn batch(
+        &self,
+        enc: &Encoder,
+        hf: &MlpNet,
+        idx: &[usize],
+        lags: &[usize],
+        centre: bool,
+    ) -> Result<BatchOut> {
         let b = idx.len() as i64;
         let mut all = idx.to_vec();
         all.extend(idx.iter().map(|t| t + 1));
+        let lagged = self.lag.is_some() && lags.len() == idx.len();
+        if lagged {
+            all.extend(idx.iter().zip(lags).map(|(t, k)| t + k));
+        }
         // Channels-last (the dataset's own NHWC layout) is what oneDNN's
         // convolutions are fastest on, in f32 too: 930 against 730 pairs/s
         // for NCHW on the 2-core development machine.
@@ -88,6 +149,14 @@ impl EncoderData<'_> {
             ("mse", scalar(&mse)),
             ("top1", scalar(&top1)),
         ];
+        if let (true, Some((w, _))) = (lagged, self.lag) {
+            let zk = z.narrow(0, 2 * b, b);
+            let k: Vec<f32> = lags.iter().map(|&k| k as f32).collect();
+            let (nce, top1) = lagged_infonce(&z0, &zk, &Tensor::from_slice(&k));
+            metrics.push(("lag_infonce", scalar(&nce)));
+            metrics.push(("lag_top1", scalar(&top1)));
+            loss += nce * w;
+        }
         if let Some((inv, w)) = &self.inverse {
             // The action from the pair of latents; its error reaches the
             // encoder through both frames.
@@ -205,6 +274,19 @@ pub(super) fn train_encoder(
             );
             (inv, ec.inverse_weight)
         }),
+        lag: (ec.lag_weight > 0.0).then_some((ec.lag_weight, ec.lag_steps)),
+    };
+    // The multi-step term's lags: drawn afresh for every training batch
+    // from their own stream (the batch order stays that of the term off),
+    // fixed by the transition on validation, so that epochs compare.
+    let mut lag_rng = stream(cfg.seed, ElastStream::EncoderLag);
+    let train_lags = |b: &[usize], rng: &mut rand_chacha::ChaCha8Rng| match ed.lag {
+        Some((_, max)) => lags_of(b, &ds.episode, max, |_, m| rng.random_range(2..=m)),
+        None => Vec::new(),
+    };
+    let val_lags = |b: &[usize]| match ed.lag {
+        Some((_, max)) => lags_of(b, &ds.episode, max, |t, m| 2 + t % (m - 1)),
+        None => Vec::new(),
     };
     let mut rng = stream(cfg.seed, ElastStream::Encoder);
     let mut order = split.train.clone();
@@ -289,7 +371,8 @@ pub(super) fn train_encoder(
             };
             let mut m = train_batches(opt, bar, epoch_batches, |b| {
                 pairs += b.len();
-                ed.batch(&enc, &hf, b, true)
+                let lags = train_lags(b, &mut lag_rng);
+                ed.batch(&enc, &hf, b, &lags, true)
             })?;
             m.insert(
                 "pairs_per_s".into(),
@@ -300,7 +383,7 @@ pub(super) fn train_encoder(
         |epoch| {
             let mut mean = Mean::default();
             for b in batches(&val_order, val_batch) {
-                mean.add(&ed.batch(&enc, &hf, b, false)?.1);
+                mean.add(&ed.batch(&enc, &hf, b, &val_lags(b), false)?.1);
             }
             let m = mean.finish();
             let (nce, top1) = (m["infonce"], m["top1"]);
@@ -365,5 +448,34 @@ mod tests {
         let z = Tensor::zeros([4, 2], (Kind::Float, Device::Cpu));
         let (loss, _) = infonce(&z, &z);
         assert!((scalar(&loss) - (4f64).ln()).abs() < 1e-6);
+    }
+
+    #[test]
+    fn lags_stop_at_the_episode_end() {
+        // Two episodes of 5 frames: transitions 0..=3 and 5..=8.
+        let episode = [0i64, 0, 0, 0, 0, 1, 1, 1, 1, 1];
+        let lags = lags_of(&[0, 1, 2, 3, 5, 8], &episode, 8, |_, m| m);
+        // From frame t the episode's last frame lies 4 - t steps on.
+        assert_eq!(lags, vec![4, 3, 2, 1, 4, 1]);
+        let lags = lags_of(&[0, 5], &episode, 8, |_, _| 2);
+        assert_eq!(lags, vec![2, 2]);
+    }
+
+    #[test]
+    fn lagged_infonce_prefers_the_own_lagged_frame_and_widens_with_the_lag() {
+        let z = Tensor::from_slice(&[0.0f32, 0.0, 2.0, 0.0, 0.0, 2.0]).view([3, 2]);
+        let zk = &z + 0.5;
+        let (good, top1) = lagged_infonce(&z, &zk, &Tensor::from_slice(&[1.0f32, 1.0, 1.0]));
+        assert_eq!(scalar(&top1), 1.0);
+        // Swapped targets: every row's own frame is the far one.
+        let swapped = zk.index_select(0, &Tensor::from_slice(&[1i64, 2, 0]));
+        let (bad, top1) = lagged_infonce(&z, &swapped, &Tensor::from_slice(&[1.0f32, 1.0, 1.0]));
+        assert!(scalar(&bad) > scalar(&good) + 3.0);
+        assert_eq!(scalar(&top1), 0.0);
+        // A longer lag divides the squared distances: the same frames give
+        // a softer (higher) loss, still above chance.
+        let (wide, _) = lagged_infonce(&z, &zk, &Tensor::from_slice(&[8.0f32, 8.0, 8.0]));
+        assert!(scalar(&wide) > scalar(&good));
+        assert!(scalar(&wide) < (3f64).ln());
     }
 }
