@@ -361,3 +361,49 @@ fn elast_agent_grows_a_new_tree_when_its_reused_plan_stalls() {
         );
     }
 }
+
+/// With `grow_in_slices`, the new tree an agent grows after its re-rooted
+/// plan stalls comes `reuse_tree` iterations a decision while the held plan
+/// is followed, and still reaches the goal region; grown whole, it costs
+/// one decision the query's whole budget.
+#[test]
+fn elast_agent_grows_new_trees_in_slices_when_asked() {
+    for sliced in [false, true] {
+        let mut agent = toy_agent(elast_plan::toy::ToyModel::s_corridor(), 2000);
+        agent.unsolved_iterations = Some(20_000);
+        agent.reuse_tree = Some(100);
+        agent.reuse_stall = 3;
+        agent.grow_in_slices = sliced;
+        let goal = [0.7, 0.7];
+        begin_toy(&mut agent, &latent_image(goal), goal, 5);
+        let first = act_at(&mut agent, [-0.7, -0.7], 0).plan.unwrap();
+        let mut plans = vec![first];
+        for step in 1..40 {
+            plans.push(act_at(&mut agent, [-0.7, -0.7], step).plan.unwrap());
+        }
+        assert!(
+            agent.new_trees() > 1,
+            "sliced {sliced}: no new tree after the stall"
+        );
+        assert!(agent.holds_exact_plan(), "sliced {sliced}");
+        if sliced {
+            // A second stall, hence a third tree, comes only after the
+            // sliced tree was adopted and re-rooted `reuse_stall` times.
+            assert!(agent.new_trees() >= 3, "{} new trees", agent.new_trees());
+            assert!(
+                agent.largest_replan() <= 200,
+                "a replan grew {} iterations",
+                agent.largest_replan()
+            );
+            // While the new tree grows, the held plan is what the agent
+            // follows: some consecutive decisions hand out the same plan.
+            assert!(plans.windows(2).any(|w| w[0] == w[1]));
+        } else {
+            assert!(
+                agent.largest_replan() > 200,
+                "a new tree grown whole: {}",
+                agent.largest_replan()
+            );
+        }
+    }
+}

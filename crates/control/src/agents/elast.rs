@@ -71,6 +71,17 @@ pub struct ElastAgent<E, M, P> {
     /// every replan of the paper's, draws other routes (README, "Design
     /// choices").
     pub reuse_stall: usize,
+    /// With `reuse_tree`: a new tree wanted while an exact plan is held
+    /// (after its re-rooted tree lost the goal region or stalled) grows
+    /// `reuse_tree` iterations per replan, re-rooted at each new latent,
+    /// while the agent goes on following the held plan; it replaces that
+    /// plan as soon as it reaches the goal region (later re-rooted replans
+    /// go on shortening it), or once it has grown the query's whole
+    /// iteration budget. Re-rooting drops what lies behind the agent, so
+    /// a tree adopted on its budget may hold fewer nodes than a whole one.
+    /// While no exact plan is held, and under a time-only termination, new
+    /// trees are grown whole. Off by default (every new tree grown whole).
+    pub grow_in_slices: bool,
     name: String,
     /// The kept plan's shortest remaining length since it was last
     /// adopted, and how many kept replans since it last fell (`keep_stall`).
@@ -94,6 +105,15 @@ pub struct ElastAgent<E, M, P> {
     since_progress: usize,
     /// Replans of this episode that grew a new tree.
     new_trees: usize,
+    /// A new tree growing in slices (`grow_in_slices`) and the iterations
+    /// it has grown.
+    growing: Option<(Tree, usize)>,
+    /// The most iterations one replan of this episode grew, the first
+    /// query left out.
+    largest_replan: usize,
+    /// Iterations grown by the current decision's queries (a re-rooting
+    /// that lost the goal region, then a new tree).
+    decision_iterations: usize,
     /// Index of the path node being pursued.
     cursor: usize,
     since_plan: usize,
@@ -117,6 +137,7 @@ impl<E: Encoder, M: LatentModel, P: TargetPolicy> ElastAgent<E, M, P> {
             full_speed: false,
             reuse_tree: None,
             reuse_stall: 8,
+            grow_in_slices: false,
             name: "elast".into(),
             kept_best: f64::INFINITY,
             kept_since: 0,
@@ -129,6 +150,9 @@ impl<E: Encoder, M: LatentModel, P: TargetPolicy> ElastAgent<E, M, P> {
             best_cost: f64::INFINITY,
             since_progress: 0,
             new_trees: 0,
+            growing: None,
+            largest_replan: 0,
+            decision_iterations: 0,
             cursor: 0,
             since_plan: 0,
             episode_seed: 0,
@@ -145,6 +169,14 @@ impl<E: Encoder, M: LatentModel, P: TargetPolicy> ElastAgent<E, M, P> {
     /// tree lost the goal region, and those after `reuse_stall`).
     pub fn new_trees(&self) -> usize {
         self.new_trees
+    }
+
+    /// The most iterations any replan of this episode grew, its first query
+    /// left out (with `grow_in_slices` and an iteration budget, at most
+    /// twice `reuse_tree` while an exact plan is held: a re-rooting that
+    /// lost the goal region, then a new tree's first slice).
+    pub fn largest_replan(&self) -> usize {
+        self.largest_replan
     }
 
     /// How many replans of this episode kept the held exact plan over the
@@ -184,11 +216,62 @@ impl<E: Encoder, M: LatentModel, P: TargetPolicy> ElastAgent<E, M, P> {
             planners
                 .regular
                 .solve_reusing(&mut self.model, tree, z, &self.goal, termination)?;
+        self.decision_iterations += r.stats.iterations;
         if !r.exact {
             // Lost the goal region: a later replan would re-root it in vain.
             self.tree = None;
         }
         Ok(r.exact.then_some(r))
+    }
+
+    /// A replan that does not re-root the held plan's tree: a new tree,
+    /// grown whole, or with `grow_in_slices` while an exact plan is held, one more
+    /// slice of the tree growing in slices, `None` while that tree has
+    /// neither reached the goal region nor grown the whole budget.
+    fn replan_new(&mut self, z: &[f32], seed: u64) -> Result<Option<PlanResult>, AgentError> {
+        let planners = self
+            .planners
+            .as_mut()
+            .ok_or_else(|| AgentError::model("elast: act before begin"))?;
+        let (planner, termination) = match planners.deep.as_mut() {
+            Some((p, t)) if !self.path_exact => (p, *t),
+            _ => (&mut planners.regular, planners.termination),
+        };
+        planner.reseed(seed);
+        let sliced = match (self.reuse_tree, termination.max_iterations) {
+            (Some(n), Some(budget)) if self.grow_in_slices && self.path_exact => Some((n, budget)),
+            _ => None,
+        };
+        let Some((n, budget)) = sliced else {
+            self.growing = None;
+            self.new_trees += 1;
+            let r = planner.solve(&mut self.model, z, &self.goal, termination)?;
+            self.decision_iterations += r.stats.iterations;
+            return Ok(Some(r));
+        };
+        let slice = Termination {
+            max_iterations: Some(n),
+            ..termination
+        };
+        let (r, grown) = match self.growing.take() {
+            Some((tree, grown)) => (
+                planner.solve_reusing(&mut self.model, &tree, z, &self.goal, slice)?,
+                grown,
+            ),
+            None => {
+                self.new_trees += 1;
+                (planner.solve(&mut self.model, z, &self.goal, slice)?, 0)
+            }
+        };
+        // The iterations the slice grew (a sample cap may end it early).
+        let grown = grown + r.stats.iterations;
+        self.decision_iterations += r.stats.iterations;
+        // A slice that could grow nothing (the node cap) ends the growth.
+        if r.exact || grown >= budget || r.stats.iterations == 0 {
+            return Ok(Some(r));
+        }
+        self.growing = Some((r.tree, grown));
+        Ok(None)
     }
 
     /// Counts re-rooted replans that did not shorten the plan; after
@@ -238,6 +321,28 @@ impl<E: Encoder, M: LatentModel, P: TargetPolicy> ElastAgent<E, M, P> {
         false
     }
 
+    /// Takes a replan's result: its path, unless `keep_exact_plan` keeps
+    /// the held exact plan over an approximate one.
+    fn adopt(&mut self, result: PlanResult, z: &[f32], from_reuse: bool) {
+        let (exact, cost) = (result.exact, result.cost);
+        let keep_old =
+            self.keep_exact_plan && self.path_exact && !result.exact && self.keep_held_plan(z);
+        if keep_old {
+            self.kept_replans += 1;
+        } else {
+            self.kept_best = f64::INFINITY;
+            self.kept_since = 0;
+            self.path = result.path;
+            self.path_exact = result.exact;
+            if self.reuse_tree.is_some() {
+                self.tree = Some(result.tree);
+            }
+            // The path starts at the tree's root, the current latent.
+            self.cursor = 1.min(self.path.len().saturating_sub(1));
+        }
+        self.track_progress(from_reuse, exact, cost);
+    }
+
     fn subgoal(&mut self, z: &[f32]) -> Vec<f32> {
         let reach = self.reach();
         subgoal(&self.path, &mut self.cursor, z, reach, &self.goal)
@@ -256,6 +361,8 @@ impl<E: Encoder, M: LatentModel, P: TargetPolicy> Agent for ElastAgent<E, M, P> 
         self.best_cost = f64::INFINITY;
         self.since_progress = 0;
         self.new_trees = 0;
+        self.growing = None;
+        self.largest_replan = 0;
         self.kept_best = f64::INFINITY;
         self.kept_since = 0;
         self.kept_replans = 0;
@@ -275,41 +382,22 @@ impl<E: Encoder, M: LatentModel, P: TargetPolicy> Agent for ElastAgent<E, M, P> 
         if self.path.is_empty() || self.since_plan >= self.replan_every {
             let began = Instant::now();
             let seed = elast_sim::seed::mix(self.episode_seed, obs.step as u64);
+            let first = self.path.is_empty();
+            self.decision_iterations = 0;
             let reused = self.replan_reusing(&z, seed)?;
             let from_reuse = reused.is_some();
             let result = match reused {
-                Some(r) => r,
-                None => {
-                    let planners = self
-                        .planners
-                        .as_mut()
-                        .ok_or_else(|| AgentError::model("elast: act before begin"))?;
-                    let (planner, termination) = match planners.deep.as_mut() {
-                        Some((p, t)) if !self.path_exact => (p, *t),
-                        _ => (&mut planners.regular, planners.termination),
-                    };
-                    planner.reseed(seed);
-                    self.new_trees += 1;
-                    planner.solve(&mut self.model, &z, &self.goal, termination)?
-                }
+                Some(r) => Some(r),
+                None => self.replan_new(&z, seed)?,
             };
-            let (exact, cost) = (result.exact, result.cost);
-            let keep_old =
-                self.keep_exact_plan && self.path_exact && !result.exact && self.keep_held_plan(&z);
-            if keep_old {
-                self.kept_replans += 1;
-            } else {
-                self.kept_best = f64::INFINITY;
-                self.kept_since = 0;
-                self.path = result.path;
-                self.path_exact = result.exact;
-                if self.reuse_tree.is_some() {
-                    self.tree = Some(result.tree);
-                }
-                // The path starts at the tree's root, the current latent.
-                self.cursor = 1.min(self.path.len().saturating_sub(1));
+            if !first {
+                self.largest_replan = self.largest_replan.max(self.decision_iterations);
             }
-            self.track_progress(from_reuse, exact, cost);
+            // `None`: a tree growing in slices is not ready; the held plan
+            // is followed meanwhile.
+            if let Some(result) = result {
+                self.adopt(result, &z, from_reuse);
+            }
             self.since_plan = 0;
             planning_seconds = Some(began.elapsed().as_secs_f64());
         }
