@@ -449,9 +449,14 @@ pub fn fold_probe(bytes: &[u8], suite: &elast_sim::testcases::TestSuite, n: usiz
     );
     for (k, rows) in per_case.iter().enumerate() {
         let close: Vec<_> = rows.iter().filter(|r| r.0 < 1.5).collect();
-        let steps = close.iter().map(|r| r.1).sum::<f32>() / close.len().max(1) as f32;
+        let apart = if close.is_empty() {
+            String::new()
+        } else {
+            let steps = close.iter().map(|r| r.1).sum::<f32>() / close.len() as f32;
+            format!(" (those {steps:.1} steps apart on average)")
+        };
         println!(
-            "  case {:3}: {} of {} poses within 1.5 r_neigh of a far pose (those {steps:.1} steps apart on average)",
+            "  case {:3}: {} of {} poses within 1.5 r_neigh of a far pose{apart}",
             suite.cases[k].id,
             close.len(),
             rows.len()
