@@ -27,6 +27,12 @@ pub fn infonce(pred: &Tensor, target: &Tensor) -> (Tensor, Tensor) {
     let logits = -(pred.unsqueeze(1) - target.unsqueeze(0))
         .square()
         .sum_dim_intlist(-1, false, Kind::Float);
+    diagonal_cross_entropy(&logits, b)
+}
+
+/// Cross-entropy of `[b, b]` logits whose row `i` has its positive in
+/// column `i`, with the top-1 accuracy.
+fn diagonal_cross_entropy(logits: &Tensor, b: i64) -> (Tensor, Tensor) {
     let labels = Tensor::arange(b, (Kind::Int64, Device::Cpu));
     let loss = logits.cross_entropy_for_logits(&labels);
     let top1 = logits
@@ -47,14 +53,7 @@ fn lagged_infonce(z: &Tensor, zk: &Tensor, k: &Tensor) -> (Tensor, Tensor) {
             .square()
             .sum_dim_intlist(-1, false, Kind::Float)
             / k.unsqueeze(1);
-    let labels = Tensor::arange(b, (Kind::Int64, Device::Cpu));
-    let loss = logits.cross_entropy_for_logits(&labels);
-    let top1 = logits
-        .argmax(-1, false)
-        .eq_tensor(&labels)
-        .to_kind(Kind::Float)
-        .mean(Kind::Float);
-    (loss, top1)
+    diagonal_cross_entropy(&logits, b)
 }
 
 /// Each transition's lag for the multi-step term: `draw(t, max)` picks one
