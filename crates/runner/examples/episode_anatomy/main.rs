@@ -362,12 +362,12 @@ fn main() {
     }
     if let Some(i) = args.iter().position(|a| a == "--true-reach-probe") {
         let depth = args.get(i + 1).and_then(|s| s.parse().ok()).unwrap_or(1);
-        true_reach::true_reach_probe(&env_name, &bytes, &suite, depth, &|c| tune(&args, c));
+        true_reach::true_reach_probe(&env_name, &bytes, &suite, depth, &|c, r| tune(&args, c, r));
         return;
     }
     if let Some(i) = args.iter().position(|a| a == "--reach-probe") {
         let depth = args.get(i + 1).and_then(|s| s.parse().ok()).unwrap_or(16);
-        reach_probe(&env_name, &bytes, &suite, depth, &|c| tune(&args, c));
+        reach_probe(&env_name, &bytes, &suite, depth, &|c, r| tune(&args, c, r));
         return;
     }
     if let Some(i) = args.iter().position(|a| a == "--train-contexts") {
@@ -378,11 +378,6 @@ fn main() {
     let deep: Option<usize> = args
         .iter()
         .position(|a| a == "--deep")
-        .and_then(|i| args.get(i + 1))
-        .and_then(|s| s.parse().ok());
-    let goal_radius: Option<f32> = args
-        .iter()
-        .position(|a| a == "--goal-radius")
         .and_then(|i| args.get(i + 1))
         .and_then(|s| s.parse().ok());
     let skip_oracle = args.iter().any(|a| a == "--no-oracle");
@@ -418,12 +413,8 @@ fn main() {
             if let Some(k) = deep {
                 agent.unsolved_iterations = Some(k * agent.planner.n_iter);
             }
-            tune(&args, &mut agent.planner);
-            if let Some(k) = goal_radius {
-                let r = elast_plan::LatentModel::thresholds(&agent.model).r_neigh;
-                agent.planner.goal_radius = Some(k * r);
-            }
             let reach = elast_plan::LatentModel::thresholds(&agent.model).r_neigh;
+            tune(&args, &mut agent.planner, reach);
             let replay = Some((reach, agent.encoder.clone()));
             let mut e = run(
                 world.as_mut(),
@@ -640,8 +631,9 @@ pub(crate) type Row = (
 /// The planner settings the command line overrides, in episodes and in the
 /// reach probes: `--discard F` (`r_discard` = F x `r_neigh`) and `--p-goal
 /// P` (the share of picks of the node nearest the goal, taken from the
-/// inverse-neighbour share so that the three still sum to 1).
-fn tune(args: &[String], cfg: &mut elast_plan::PlannerConfig) {
+/// inverse-neighbour share so that the three still sum to 1) and
+/// `--goal-radius K` (the goal region's radius, K x `r_neigh`).
+fn tune(args: &[String], cfg: &mut elast_plan::PlannerConfig, r_neigh: f32) {
     let value = |flag: &str| {
         args.iter()
             .position(|a| a == flag)
@@ -653,6 +645,9 @@ fn tune(args: &[String], cfg: &mut elast_plan::PlannerConfig) {
     if let Some(p) = value("--p-goal").and_then(|s| s.parse::<f64>().ok()) {
         cfg.p_bias += cfg.p_goal - p;
         cfg.p_goal = p;
+    }
+    if let Some(k) = value("--goal-radius").and_then(|s| s.parse::<f32>().ok()) {
+        cfg.goal_radius = Some(k * r_neigh);
     }
 }
 

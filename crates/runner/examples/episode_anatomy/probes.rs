@@ -180,7 +180,7 @@ pub fn reach_probe(
     bytes: &[u8],
     suite: &TestSuite,
     depth: usize,
-    tune: &(dyn Fn(&mut elast_plan::PlannerConfig) + Sync),
+    tune: &(dyn Fn(&mut elast_plan::PlannerConfig, f32) + Sync),
 ) {
     const OFF: f32 = 1e30;
     let variants: [(&str, Option<f32>, Option<f32>); 4] = [
@@ -196,9 +196,9 @@ pub fn reach_probe(
         .par_iter()
         .map(|case| {
             let (_, mut m, z0, zg) = encoded_case(env_name, bytes, case);
-            let mut base = elast::planner_config(env_name);
-            tune(&mut base);
             let r_neigh = elast_plan::LatentModel::thresholds(&m).r_neigh;
+            let mut base = elast::planner_config(env_name);
+            tune(&mut base, r_neigh);
             variants
                 .iter()
                 .map(|&(_, tau_t, tau_e)| {

@@ -160,7 +160,9 @@ pub enum Variant {
     Paper,
     /// `Tuned` with real-time replanning: while an exact plan is held, each
     /// replan re-roots the previous tree and grows it by `n_iter /`
-    /// [`ELAST_REUSE_DIVISOR`] iterations (`ElastAgent::reuse_tree`).
+    /// [`ELAST_REUSE_DIVISOR`] iterations (`ElastAgent::reuse_tree`); a new
+    /// tree wanted after the first decision grows as many a decision while
+    /// the held plan is followed (`ElastAgent::grow_in_slices`).
     RealTime,
 }
 
@@ -213,6 +215,7 @@ pub fn agent_with(m: Shared, env: &str, variant: Variant) -> ElastAgent<Shared, 
             agent.unsolved_iterations = Some(ELAST_UNSOLVED_ITERATIONS_FACTOR * cfg.n_iter);
             agent.reuse_tree = Some(reuse_iterations(&cfg));
             agent.reuse_stall = ELAST_REUSE_STALL;
+            agent.grow_in_slices = true;
             agent = agent.named(Method::ElastRt.name());
         }
         Variant::Paper => {
