@@ -30,8 +30,14 @@ pub struct PlannerConfig {
     /// Rewire neighbours through the new node when that lowers their cost
     /// (paper Fig. 5e-f).
     pub rewire: bool,
-    /// Goal region radius; `None`: the model's `r_neigh`.
+    /// Goal region radius; `None`: `goal_radius_factor` x the (effective)
+    /// `r_neigh`, or `r_neigh` itself (SPEC §4, the paper's "vicinity").
     pub goal_radius: Option<f32>,
+    /// `goal_radius` as this multiple of the (effective) `r_neigh`, where
+    /// `goal_radius` itself is not given. Left out of the serialised config
+    /// while unset, so that records written before it existed still match.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub goal_radius_factor: Option<f32>,
     /// Override of the model's `r_neigh`.
     pub r_neigh: Option<f32>,
     /// Override of the model's `r_discard`.
@@ -72,6 +78,7 @@ impl Default for PlannerConfig {
             choose_parent: true,
             rewire: true,
             goal_radius: None,
+            goal_radius_factor: None,
             r_neigh: None,
             r_discard: None,
             r_discard_factor: None,
@@ -139,7 +146,7 @@ impl PlannerConfig {
     /// finite and `>= 0` (`r_neigh > 0`), thresholds not NaN (unset
     /// overrides are valid; [`PlannerConfig::effective`] checks the values a
     /// query runs with by the same rows).
-    fn params(&self) -> [Param<ConfigError>; 12] {
+    fn params(&self) -> [Param<ConfigError>; 13] {
         let probability = |name, value| ConfigError::Probability { name, value };
         [
             Param::new("n_iter", count(self.n_iter), Range::AtLeastOne, |_, _| {
@@ -155,6 +162,7 @@ impl PlannerConfig {
             Param::new("p_bias", self.p_bias, Range::Probability, probability),
             Param::new("p_goal", self.p_goal, Range::Probability, probability),
             radius("goal_radius", self.goal_radius),
+            radius("goal_radius_factor", self.goal_radius_factor),
             radius("r_neigh", self.r_neigh),
             radius("r_discard", self.r_discard),
             radius("r_discard_factor", self.r_discard_factor),
@@ -194,7 +202,11 @@ impl PlannerConfig {
             r_neigh,
             r_discard,
         };
-        let goal_radius = self.goal_radius.unwrap_or(m.r_neigh);
+        let goal_radius = match (self.goal_radius, self.goal_radius_factor) {
+            (Some(r), _) => r,
+            (None, Some(f)) => f * m.r_neigh,
+            (None, None) => m.r_neigh,
+        };
         check_all(&[
             radius("r_neigh", Some(m.r_neigh)),
             neighbour_radius(Some(m.r_neigh)),

@@ -597,4 +597,26 @@ fn config_validation() {
         with(&|c| c.r_discard_factor = Some(-1.0)),
         Err(ConfigError::NegativeRadius { .. })
     ));
+    // goal_radius_factor scales the effective r_neigh too; an absolute
+    // goal_radius wins, and an unset factor stays out of the serialised
+    // config (records written before it existed still match).
+    let c = PlannerConfig {
+        r_neigh: Some(0.2),
+        goal_radius_factor: Some(0.6),
+        ..PlannerConfig::default()
+    };
+    let e = c.effective(model).expect("valid");
+    assert!((e.goal_radius - 0.12).abs() < 1e-6, "{}", e.goal_radius);
+    let c = PlannerConfig {
+        goal_radius: Some(0.05),
+        ..c
+    };
+    assert_eq!(c.effective(model).expect("valid").goal_radius, 0.05);
+    assert!(matches!(
+        with(&|c| c.goal_radius_factor = Some(-1.0)),
+        Err(ConfigError::NegativeRadius { .. })
+    ));
+    let plain = serde_json::to_value(PlannerConfig::default()).expect("serialises");
+    assert!(plain.get("goal_radius_factor").is_none(), "{plain}");
+    assert!(plain.get("goal_radius").is_some(), "{plain}");
 }

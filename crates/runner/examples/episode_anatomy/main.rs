@@ -362,12 +362,12 @@ fn main() {
     }
     if let Some(i) = args.iter().position(|a| a == "--true-reach-probe") {
         let depth = args.get(i + 1).and_then(|s| s.parse().ok()).unwrap_or(1);
-        true_reach::true_reach_probe(&env_name, &bytes, &suite, depth, &|c, r| tune(&args, c, r));
+        true_reach::true_reach_probe(&env_name, &bytes, &suite, depth, &|c| tune(&args, c));
         return;
     }
     if let Some(i) = args.iter().position(|a| a == "--reach-probe") {
         let depth = args.get(i + 1).and_then(|s| s.parse().ok()).unwrap_or(16);
-        reach_probe(&env_name, &bytes, &suite, depth, &|c, r| tune(&args, c, r));
+        reach_probe(&env_name, &bytes, &suite, depth, &|c| tune(&args, c));
         return;
     }
     if let Some(i) = args.iter().position(|a| a == "--train-contexts") {
@@ -413,8 +413,8 @@ fn main() {
             if let Some(k) = deep {
                 agent.unsolved_iterations = Some(k * agent.planner.n_iter);
             }
+            tune(&args, &mut agent.planner);
             let reach = elast_plan::LatentModel::thresholds(&agent.model).r_neigh;
-            tune(&args, &mut agent.planner, reach);
             let replay = Some((reach, agent.encoder.clone()));
             let mut e = run(
                 world.as_mut(),
@@ -633,7 +633,7 @@ pub(crate) type Row = (
 /// P` (the share of picks of the node nearest the goal, taken from the
 /// inverse-neighbour share so that the three still sum to 1) and
 /// `--goal-radius K` (the goal region's radius, K x `r_neigh`).
-fn tune(args: &[String], cfg: &mut elast_plan::PlannerConfig, r_neigh: f32) {
+fn tune(args: &[String], cfg: &mut elast_plan::PlannerConfig) {
     let value = |flag: &str| {
         args.iter()
             .position(|a| a == flag)
@@ -647,7 +647,7 @@ fn tune(args: &[String], cfg: &mut elast_plan::PlannerConfig, r_neigh: f32) {
         cfg.p_goal = p;
     }
     if let Some(k) = value("--goal-radius").and_then(|s| s.parse::<f32>().ok()) {
-        cfg.goal_radius = Some(k * r_neigh);
+        cfg.goal_radius_factor = Some(k);
     }
 }
 

@@ -180,7 +180,7 @@ pub fn reach_probe(
     bytes: &[u8],
     suite: &TestSuite,
     depth: usize,
-    tune: &(dyn Fn(&mut elast_plan::PlannerConfig, f32) + Sync),
+    tune: &(dyn Fn(&mut elast_plan::PlannerConfig) + Sync),
 ) {
     const OFF: f32 = 1e30;
     let variants: [(&str, Option<f32>, Option<f32>); 4] = [
@@ -198,7 +198,7 @@ pub fn reach_probe(
             let (_, mut m, z0, zg) = encoded_case(env_name, bytes, case);
             let r_neigh = elast_plan::LatentModel::thresholds(&m).r_neigh;
             let mut base = elast::planner_config(env_name);
-            tune(&mut base, r_neigh);
+            tune(&mut base);
             variants
                 .iter()
                 .map(|&(_, tau_t, tau_e)| {

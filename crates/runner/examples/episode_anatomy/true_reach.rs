@@ -85,7 +85,7 @@ pub fn true_reach_probe(
     bytes: &[u8],
     suite: &TestSuite,
     depth: usize,
-    tune: &(dyn Fn(&mut elast_plan::PlannerConfig, f32) + Sync),
+    tune: &(dyn Fn(&mut elast_plan::PlannerConfig) + Sync),
 ) {
     let variants: [(&str, Option<f32>); 2] =
         [("learned density", None), ("no density test", Some(-1e30))];
@@ -100,7 +100,7 @@ pub fn true_reach_probe(
             let (env, m, z0, zg) = encoded_case(env_name, bytes, case);
             let r_neigh = m.thresholds().r_neigh;
             let mut base = elast::planner_config(env_name);
-            tune(&mut base, r_neigh);
+            tune(&mut base);
             let res = env.resolution();
             let mut model = EncodedTrue {
                 states: HashMap::from([(key(&z0), env.state())]),
