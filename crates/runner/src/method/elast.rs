@@ -167,9 +167,11 @@ pub enum Variant {
 }
 
 /// A re-rooted tree grows by `n_iter / ELAST_REUSE_DIVISOR` iterations per
-/// replan ([`Variant::RealTime`]): 500 on the block worlds, 250 on the
-/// context envs and the cable.
-pub const ELAST_REUSE_DIVISOR: usize = 10;
+/// replan ([`Variant::RealTime`]): 250 on the block worlds, 125 on the
+/// context envs and the cable. With 10 (500 on block-s) the block-s seed-0
+/// model's replans took twice as long (p95 17-20 ms against 10) for the
+/// same successes (README, "Design choices").
+pub const ELAST_REUSE_DIVISOR: usize = 20;
 
 /// [`Variant::RealTime`] grows a new tree after this many re-rooted
 /// replans in a row that did not shorten the plan by half a reach radius
