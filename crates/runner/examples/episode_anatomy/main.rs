@@ -629,8 +629,8 @@ pub(crate) type Row = (
 );
 
 /// The planner settings the command line overrides, in episodes and in the
-/// reach probes: `--discard F` (`r_discard` = F x `r_neigh`) and `--p-goal
-/// P` (the share of picks of the node nearest the goal, taken from the
+/// reach probes: `--discard F` (`r_discard` = F x `r_neigh`), `--p-goal P`
+/// (the share of picks of the node nearest the goal, taken from the
 /// inverse-neighbour share so that the three still sum to 1) and
 /// `--goal-radius K` (the goal region's radius, K x `r_neigh`).
 fn tune(args: &[String], cfg: &mut elast_plan::PlannerConfig) {

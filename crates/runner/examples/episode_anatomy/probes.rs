@@ -196,9 +196,9 @@ pub fn reach_probe(
         .par_iter()
         .map(|case| {
             let (_, mut m, z0, zg) = encoded_case(env_name, bytes, case);
-            let r_neigh = elast_plan::LatentModel::thresholds(&m).r_neigh;
             let mut base = elast::planner_config(env_name);
             tune(&mut base);
+            let r_neigh = elast_plan::LatentModel::thresholds(&m).r_neigh;
             variants
                 .iter()
                 .map(|&(_, tau_t, tau_e)| {
