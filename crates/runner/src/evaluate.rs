@@ -212,7 +212,7 @@ pub fn cell_record(
             record.settings["reuse_iterations"] =
                 crate::method::elast::reuse_iterations(&planner).into();
             record.settings["reuse_stall"] = crate::method::elast::ELAST_REUSE_STALL.into();
-            record.settings["grow_in_slices"] = true.into();
+            record.settings["grow_in_slices"] = crate::method::elast::ELAST_GROW_IN_SLICES.into();
         }
         // Recorded only where it is set, so that the other envs' cells
         // keep the records they were evaluated under.

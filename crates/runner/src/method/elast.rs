@@ -173,6 +173,12 @@ pub enum Variant {
 /// same successes (README, "Design choices").
 pub const ELAST_REUSE_DIVISOR: usize = 20;
 
+/// Whether [`Variant::RealTime`] grows a new tree wanted while an exact
+/// plan is held in slices of its replans (`ElastAgent::grow_in_slices`):
+/// on block-s seed 0 the hard suite's p95 per decision falls from 133.5 to
+/// 25.7 ms with it (README, "Design choices").
+pub const ELAST_GROW_IN_SLICES: bool = true;
+
 /// [`Variant::RealTime`] grows a new tree after this many re-rooted
 /// replans in a row that did not shorten the plan by half a reach radius
 /// below its best (`ElastAgent::reuse_stall`): without it a re-rooted plan
@@ -217,7 +223,7 @@ pub fn agent_with(m: Shared, env: &str, variant: Variant) -> ElastAgent<Shared, 
             agent.unsolved_iterations = Some(ELAST_UNSOLVED_ITERATIONS_FACTOR * cfg.n_iter);
             agent.reuse_tree = Some(reuse_iterations(&cfg));
             agent.reuse_stall = ELAST_REUSE_STALL;
-            agent.grow_in_slices = true;
+            agent.grow_in_slices = ELAST_GROW_IN_SLICES;
             agent = agent.named(Method::ElastRt.name());
         }
         Variant::Paper => {
