@@ -167,11 +167,12 @@ pub enum Variant {
 }
 
 /// A re-rooted tree grows by `n_iter / ELAST_REUSE_DIVISOR` iterations per
-/// replan ([`Variant::RealTime`]): 250 on the block worlds, 125 on the
-/// context envs and the cable. With 10 (500 on block-s) the block-s seed-0
-/// model's replans took twice as long (p95 17-20 ms against 10) for the
-/// same successes (README, "Design choices").
-pub const ELAST_REUSE_DIVISOR: usize = 20;
+/// replan ([`Variant::RealTime`]): 125 on the block worlds, 62 on the
+/// context envs and the cable. Each halving from 10 (500 on block-s) to 20
+/// and to 40 about halved the block-s replans' p95 (seeds 0 and 1, hard:
+/// 16.2 and 21.3 ms at 20, 8.4 and 8.6 at 40) for the same successes
+/// (README, "Design choices").
+pub const ELAST_REUSE_DIVISOR: usize = 40;
 
 /// Whether [`Variant::RealTime`] grows a new tree wanted while an exact
 /// plan is held in slices of its replans (`ElastAgent::grow_in_slices`):
