@@ -362,45 +362,72 @@ fn elast_agent_grows_a_new_tree_when_its_reused_plan_stalls() {
     }
 }
 
+/// A tree growing in slices while the world holds the agent still (the
+/// held plan no longer shortens) fails after `reuse_stall` slices, and the
+/// next new tree is grown whole: following a held plan into a wall while
+/// slices grow one after another stranded block-s episodes (README,
+/// "Design choices").
+#[test]
+fn elast_agent_grows_whole_trees_after_its_slices_stall() {
+    let mut agent = toy_agent(elast_plan::toy::ToyModel::open(), 2000);
+    agent.unsolved_iterations = Some(20_000);
+    agent.reuse_tree = Some(100);
+    agent.reuse_stall = 3;
+    agent.grow_in_slices = true;
+    let goal = [-0.3, 0.0];
+    begin_toy(&mut agent, &latent_image(goal), goal, 5);
+    act_at(&mut agent, [-0.6, 0.0], 0);
+    assert!(agent.holds_exact_plan());
+    for step in 1..4 {
+        act_at(&mut agent, [0.9, 0.9], step);
+    }
+    assert!(
+        agent.largest_replan() <= 200,
+        "slices before the stall: {}",
+        agent.largest_replan()
+    );
+    for step in 4..8 {
+        act_at(&mut agent, [0.9, 0.9], step);
+    }
+    assert!(
+        agent.largest_replan() >= 2000,
+        "a whole tree after the stalled slices: {}",
+        agent.largest_replan()
+    );
+}
+
 /// With `grow_in_slices`, the new tree an agent grows after its re-rooted
-/// plan stalls comes `reuse_tree` iterations a decision while the held plan
-/// is followed, and still reaches the goal region; grown whole, it costs
-/// one decision the query's whole budget.
+/// tree lost the goal region (here: the agent is carried far from every
+/// node) comes `reuse_tree` iterations a decision while the held plan is
+/// followed; grown whole, it costs one decision the query's whole budget.
 #[test]
 fn elast_agent_grows_new_trees_in_slices_when_asked() {
     for sliced in [false, true] {
-        let mut agent = toy_agent(elast_plan::toy::ToyModel::s_corridor(), 2000);
+        let mut agent = toy_agent(elast_plan::toy::ToyModel::open(), 2000);
         agent.unsolved_iterations = Some(20_000);
         agent.reuse_tree = Some(100);
-        agent.reuse_stall = 3;
         agent.grow_in_slices = sliced;
-        let goal = [0.7, 0.7];
+        let goal = [-0.3, 0.0];
         begin_toy(&mut agent, &latent_image(goal), goal, 5);
-        let first = act_at(&mut agent, [-0.7, -0.7], 0).plan.unwrap();
+        let first = act_at(&mut agent, [-0.6, 0.0], 0).plan.unwrap();
+        assert!(agent.holds_exact_plan());
         let mut plans = vec![first];
-        for step in 1..40 {
-            plans.push(act_at(&mut agent, [-0.7, -0.7], step).plan.unwrap());
+        for step in 1..6 {
+            plans.push(act_at(&mut agent, [0.9, 0.9], step).plan.unwrap());
         }
-        assert!(
-            agent.new_trees() > 1,
-            "sliced {sliced}: no new tree after the stall"
-        );
-        assert!(agent.holds_exact_plan(), "sliced {sliced}");
+        assert!(agent.new_trees() > 1, "sliced {sliced}: no new tree");
         if sliced {
-            // A second stall, hence a third tree, comes only after the
-            // sliced tree was adopted and re-rooted `reuse_stall` times.
-            assert!(agent.new_trees() >= 3, "{} new trees", agent.new_trees());
             assert!(
                 agent.largest_replan() <= 200,
                 "a replan grew {} iterations",
                 agent.largest_replan()
             );
             // While the new tree grows, the held plan is what the agent
-            // follows: some consecutive decisions hand out the same plan.
+            // follows: consecutive decisions hand out the same plan.
             assert!(plans.windows(2).any(|w| w[0] == w[1]));
         } else {
             assert!(
-                agent.largest_replan() > 200,
+                agent.largest_replan() >= 2000,
                 "a new tree grown whole: {}",
                 agent.largest_replan()
             );

@@ -79,8 +79,12 @@ pub struct ElastAgent<E, M, P> {
     /// go on shortening it), or once it has grown the query's whole
     /// iteration budget. Re-rooting drops what lies behind the agent, so
     /// a tree adopted on its budget may hold fewer nodes than a whole one.
-    /// While no exact plan is held, and under a time-only termination, new
-    /// trees are grown whole. Off by default (every new tree grown whole).
+    /// While no exact plan is held, under a time-only termination, and
+    /// after a tree grown in slices failed (it used its whole budget without
+    /// reaching the goal region, or the held plan's remaining length did not
+    /// fall by half a reach radius in `reuse_stall` slices) until a new tree
+    /// reaches the goal region, new trees are grown whole.
+    /// Off by default (every new tree grown whole).
     pub grow_in_slices: bool,
     name: String,
     /// The kept plan's shortest remaining length since it was last
@@ -108,6 +112,15 @@ pub struct ElastAgent<E, M, P> {
     /// A new tree growing in slices (`grow_in_slices`) and the iterations
     /// it has grown.
     growing: Option<(Tree, usize)>,
+    /// Whether the last tree grown in slices used its whole budget without
+    /// reaching the goal region: new trees are then grown whole until one
+    /// does.
+    slices_failed: bool,
+    /// While a tree grows in slices: the held plan's shortest remaining
+    /// length since the growth began, and how many slices since it last
+    /// fell by half a reach radius (`reuse_stall` of them fail the growth).
+    slice_best: f64,
+    slice_since: usize,
     /// The most iterations one replan of this episode grew, the first
     /// query left out.
     largest_replan: usize,
@@ -151,6 +164,9 @@ impl<E: Encoder, M: LatentModel, P: TargetPolicy> ElastAgent<E, M, P> {
             since_progress: 0,
             new_trees: 0,
             growing: None,
+            slices_failed: false,
+            slice_best: f64::INFINITY,
+            slice_since: 0,
             largest_replan: 0,
             decision_iterations: 0,
             cursor: 0,
@@ -239,7 +255,11 @@ impl<E: Encoder, M: LatentModel, P: TargetPolicy> ElastAgent<E, M, P> {
         };
         planner.reseed(seed);
         let sliced = match (self.reuse_tree, termination.max_iterations) {
-            (Some(n), Some(budget)) if self.grow_in_slices && self.path_exact => Some((n, budget)),
+            (Some(n), Some(budget))
+                if self.grow_in_slices && self.path_exact && !self.slices_failed =>
+            {
+                Some((n, budget))
+            }
             _ => None,
         };
         let Some((n, budget)) = sliced else {
@@ -247,12 +267,17 @@ impl<E: Encoder, M: LatentModel, P: TargetPolicy> ElastAgent<E, M, P> {
             self.new_trees += 1;
             let r = planner.solve(&mut self.model, z, &self.goal, termination)?;
             self.decision_iterations += r.stats.iterations;
+            self.slices_failed &= !r.exact;
             return Ok(Some(r));
         };
         let slice = Termination {
             max_iterations: Some(n),
             ..termination
         };
+        if self.growing.is_none() {
+            self.slice_best = f64::INFINITY;
+            self.slice_since = 0;
+        }
         let (r, grown) = match self.growing.take() {
             Some((tree, grown)) => (
                 planner.solve_reusing(&mut self.model, &tree, z, &self.goal, slice)?,
@@ -268,6 +293,26 @@ impl<E: Encoder, M: LatentModel, P: TargetPolicy> ElastAgent<E, M, P> {
         self.decision_iterations += r.stats.iterations;
         // A slice that could grow nothing (the node cap) ends the growth.
         if r.exact || grown >= budget || r.stats.iterations == 0 {
+            // Sliced trees re-root at each decision and keep only what lies
+            // ahead of the agent; one that did not reach the goal region
+            // will not do better from where the held plan leaves the agent
+            // (block-s: a held plan into a wall, followed while sliced
+            // trees ran out one after another; README, "Design choices").
+            self.slices_failed = !r.exact;
+            return Ok(Some(r));
+        }
+        // The held plan no longer shortens while the tree grows (the world
+        // stops the agent): the growth fails, and the next new tree is
+        // grown whole.
+        let remaining = remaining_length(&self.path, self.cursor, z);
+        if remaining < self.slice_best - 0.5 * f64::from(self.reach()) {
+            self.slice_best = remaining;
+            self.slice_since = 0;
+        } else {
+            self.slice_since += 1;
+        }
+        if self.slice_since >= self.reuse_stall {
+            self.slices_failed = true;
             return Ok(Some(r));
         }
         self.growing = Some((r.tree, grown));
@@ -362,6 +407,7 @@ impl<E: Encoder, M: LatentModel, P: TargetPolicy> Agent for ElastAgent<E, M, P> 
         self.since_progress = 0;
         self.new_trees = 0;
         self.growing = None;
+        self.slices_failed = false;
         self.largest_replan = 0;
         self.kept_best = f64::INFINITY;
         self.kept_since = 0;

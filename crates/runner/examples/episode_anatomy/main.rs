@@ -13,7 +13,7 @@
 //! MODEL SUITE [N] [--train-contexts DATA] [--full-speed] [--no-keep]
 //! [--keep-stall K] [--deep K]
 //! [--goal-radius K] [--no-oracle] [--discard F] [--p-goal P] [--recover]
-//! [--shoot K] [--saturated-expansions] [--experience]`
+//! [--shoot K] [--saturated-expansions] [--experience] [--real-time]`
 //! (`--full-speed`: actions stretched to the bound, `ElastAgent::full_speed`;
 //! `--no-keep`: follow every replan; `--keep-stall K`: follow an approximate
 //! replan after K kept ones that did not shorten the kept plan
@@ -29,7 +29,8 @@
 //! `--saturated-expansions`: the tree's random actions stretched to the
 //! action bound, in episodes and reach probes (`saturate.rs`); `--experience`:
 //! the ensemble's predictions corrected by the episode's own steps
-//! (`experience.rs`: a step the world blocked stays blocked); `--recover`: after
+//! (`experience.rs`: a step the world blocked stays blocked); `--real-time`:
+//! the `elast-rt` agent (`Variant::RealTime`); `--recover`: after
 //! each ELAST failure, the oracle from the state it ended in, with a whole
 //! budget, and the cable's gripper and centroid errors at the end: whether
 //! the goal is still reachable from where the planner's route left it).
@@ -393,6 +394,7 @@ fn main() {
         .and_then(|s| s.parse().ok());
     let recover = args.iter().any(|a| a == "--recover");
     let experience = args.iter().any(|a| a == "--experience");
+    let real_time = args.iter().any(|a| a == "--real-time");
     tch::set_num_threads(1);
     let rows: Vec<Row> = suite
         .cases
@@ -400,8 +402,13 @@ fn main() {
         .map(|case| {
             let mut world = make_env(&env_name, None, DEFAULT_RESOLUTION).expect("env");
             let seed = episode_seed(0, case.id);
+            let variant = if real_time {
+                elast::Variant::RealTime
+            } else {
+                elast::Variant::Tuned
+            };
             let (mut agent, memory) = with_policy(
-                elast::agent(elast::shared(&bytes).expect("model"), &env_name),
+                elast::agent_with(elast::shared(&bytes).expect("model"), &env_name, variant),
                 shoot_grid,
                 experience,
             );
@@ -581,6 +588,7 @@ fn with_policy(
     b.full_speed = a.full_speed;
     b.reuse_tree = a.reuse_tree;
     b.reuse_stall = a.reuse_stall;
+    b.grow_in_slices = a.grow_in_slices;
     (b, memory)
 }
 

@@ -177,7 +177,10 @@ pub const ELAST_REUSE_DIVISOR: usize = 40;
 /// Whether [`Variant::RealTime`] grows a new tree wanted while an exact
 /// plan is held in slices of its replans (`ElastAgent::grow_in_slices`):
 /// on block-s seed 0 the hard suite's p95 per decision falls from 133.5 to
-/// 25.7 ms with it (README, "Design choices").
+/// 25.7 ms with it. A sliced growth that fails (its budget spent short of
+/// the goal region, or the held plan stalled for `ELAST_REUSE_STALL`
+/// slices) makes the next new trees whole: without that, 6 block-s cases of
+/// 900 failed that ELAST solves, with it 2 (README, "Design choices").
 pub const ELAST_GROW_IN_SLICES: bool = true;
 
 /// [`Variant::RealTime`] grows a new tree after this many re-rooted
