@@ -213,8 +213,9 @@ pub fn cell_record(
                 crate::method::elast::reuse_iterations(&planner).into();
             record.settings["reuse_stall"] = crate::method::elast::ELAST_REUSE_STALL.into();
             record.settings["grow_in_slices"] = crate::method::elast::ELAST_GROW_IN_SLICES.into();
-            // Cells from before a failed sliced growth (its budget spent, or
-            // the held plan stalled) made the next new trees whole.
+            // Since a failed sliced growth (its budget spent, or the held
+            // plan stalled) makes the next new trees whole; older cells lack
+            // the key and are evaluated again.
             record.settings["whole_after_failed_slices"] = true.into();
         }
         // Recorded only where it is set, so that the other envs' cells

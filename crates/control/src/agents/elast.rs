@@ -112,9 +112,9 @@ pub struct ElastAgent<E, M, P> {
     /// A new tree growing in slices (`grow_in_slices`) and the iterations
     /// it has grown.
     growing: Option<(Tree, usize)>,
-    /// Whether the last tree grown in slices used its whole budget without
-    /// reaching the goal region: new trees are then grown whole until one
-    /// does.
+    /// Whether the last tree grown in slices failed (its budget spent short
+    /// of the goal region, or the held plan stalled while it grew): new
+    /// trees are then grown whole until one reaches the goal region.
     slices_failed: bool,
     /// While a tree grows in slices: the held plan's shortest remaining
     /// length since the growth began, and how many slices since it last
