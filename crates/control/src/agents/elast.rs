@@ -87,10 +87,9 @@ pub struct ElastAgent<E, M, P> {
     /// Off by default (every new tree grown whole).
     pub grow_in_slices: bool,
     name: String,
-    /// The kept plan's shortest remaining length since it was last
-    /// adopted, and how many kept replans since it last fell (`keep_stall`).
-    kept_best: f64,
-    kept_since: usize,
+    /// The kept plan's remaining length since it was last adopted, over
+    /// kept replans (`keep_stall`).
+    kept: Shortening,
     /// Replans of this episode whose approximate path was passed over for
     /// the held exact plan (`keep_exact_plan`).
     kept_replans: usize,
@@ -103,10 +102,9 @@ pub struct ElastAgent<E, M, P> {
     path_exact: bool,
     /// The tree the followed path came from (kept only with `reuse_tree`).
     tree: Option<Tree>,
-    /// The lowest remaining plan cost since the last new tree, and how
-    /// many re-rooted replans since it last fell (`reuse_stall`).
-    best_cost: f64,
-    since_progress: usize,
+    /// The remaining plan cost since the last new tree, over re-rooted
+    /// replans (`reuse_stall`).
+    progress: Shortening,
     /// Replans of this episode that grew a new tree.
     new_trees: usize,
     /// A new tree growing in slices (`grow_in_slices`) and the iterations
@@ -116,11 +114,10 @@ pub struct ElastAgent<E, M, P> {
     /// of the goal region, or the held plan stalled while it grew): new
     /// trees are then grown whole until one reaches the goal region.
     slices_failed: bool,
-    /// While a tree grows in slices: the held plan's shortest remaining
-    /// length since the growth began, and how many slices since it last
-    /// fell by half a reach radius (`reuse_stall` of them fail the growth).
-    slice_best: f64,
-    slice_since: usize,
+    /// While a tree grows in slices: the held plan's remaining length
+    /// since the growth began, over slices (`reuse_stall` of them without
+    /// a fall fail the growth).
+    sliced: Shortening,
     /// The most iterations one replan of this episode grew, the first
     /// query left out.
     largest_replan: usize,
@@ -152,21 +149,18 @@ impl<E: Encoder, M: LatentModel, P: TargetPolicy> ElastAgent<E, M, P> {
             reuse_stall: 8,
             grow_in_slices: false,
             name: "elast".into(),
-            kept_best: f64::INFINITY,
-            kept_since: 0,
+            kept: Shortening::NEW,
             kept_replans: 0,
             planners: None,
             goal: Vec::new(),
             path: Vec::new(),
             path_exact: false,
             tree: None,
-            best_cost: f64::INFINITY,
-            since_progress: 0,
+            progress: Shortening::NEW,
             new_trees: 0,
             growing: None,
             slices_failed: false,
-            slice_best: f64::INFINITY,
-            slice_since: 0,
+            sliced: Shortening::NEW,
             largest_replan: 0,
             decision_iterations: 0,
             cursor: 0,
@@ -275,8 +269,7 @@ impl<E: Encoder, M: LatentModel, P: TargetPolicy> ElastAgent<E, M, P> {
             ..termination
         };
         if self.growing.is_none() {
-            self.slice_best = f64::INFINITY;
-            self.slice_since = 0;
+            self.sliced = Shortening::NEW;
         }
         let (r, grown) = match self.growing.take() {
             Some((tree, grown)) => (
@@ -305,13 +298,8 @@ impl<E: Encoder, M: LatentModel, P: TargetPolicy> ElastAgent<E, M, P> {
         // stops the agent): the growth fails, and the next new tree is
         // grown whole.
         let remaining = remaining_length(&self.path, self.cursor, z);
-        if remaining < self.slice_best - 0.5 * f64::from(self.reach()) {
-            self.slice_best = remaining;
-            self.slice_since = 0;
-        } else {
-            self.slice_since += 1;
-        }
-        if self.slice_since >= self.reuse_stall {
+        let margin = 0.5 * f64::from(self.reach());
+        if self.sliced.observe(remaining, margin) >= self.reuse_stall {
             self.slices_failed = true;
             return Ok(Some(r));
         }
@@ -324,23 +312,27 @@ impl<E: Encoder, M: LatentModel, P: TargetPolicy> ElastAgent<E, M, P> {
     /// grows a new one.
     fn track_progress(&mut self, from_reuse: bool, exact: bool, cost: f64) {
         if !from_reuse {
-            self.best_cost = if exact { cost } else { f64::INFINITY };
-            self.since_progress = 0;
+            self.progress = Shortening {
+                best: if exact { cost } else { f64::INFINITY },
+                since: 0,
+            };
             return;
         }
         let reach = f64::from(self.reach());
         // Within a reach of the goal region the policy aims at its last
         // node or the goal itself, and there is no plan left to shorten.
-        if cost < self.best_cost - 0.5 * reach || cost <= reach {
-            self.best_cost = self.best_cost.min(cost);
-            self.since_progress = 0;
+        let since = if cost <= reach {
+            self.progress = Shortening {
+                best: self.progress.best.min(cost),
+                since: 0,
+            };
+            0
         } else {
-            self.since_progress += 1;
-        }
-        if self.since_progress >= self.reuse_stall {
+            self.progress.observe(cost, 0.5 * reach)
+        };
+        if since >= self.reuse_stall {
             self.tree = None;
-            self.best_cost = f64::INFINITY;
-            self.since_progress = 0;
+            self.progress = Shortening::NEW;
         }
     }
 
@@ -352,17 +344,12 @@ impl<E: Encoder, M: LatentModel, P: TargetPolicy> ElastAgent<E, M, P> {
             return true;
         };
         let remaining = remaining_length(&self.path, self.cursor, z);
-        if remaining < self.kept_best - 0.5 * f64::from(self.reach()) {
-            self.kept_best = remaining;
-            self.kept_since = 0;
+        let margin = 0.5 * f64::from(self.reach());
+        let since = self.kept.observe(remaining, margin);
+        if since == 0 || since < stall {
             return true;
         }
-        self.kept_since += 1;
-        if self.kept_since < stall {
-            return true;
-        }
-        self.kept_best = f64::INFINITY;
-        self.kept_since = 0;
+        self.kept = Shortening::NEW;
         false
     }
 
@@ -375,8 +362,7 @@ impl<E: Encoder, M: LatentModel, P: TargetPolicy> ElastAgent<E, M, P> {
         if keep_old {
             self.kept_replans += 1;
         } else {
-            self.kept_best = f64::INFINITY;
-            self.kept_since = 0;
+            self.kept = Shortening::NEW;
             self.path = result.path;
             self.path_exact = result.exact;
             if self.reuse_tree.is_some() {
@@ -403,14 +389,12 @@ impl<E: Encoder, M: LatentModel, P: TargetPolicy> Agent for ElastAgent<E, M, P> 
         self.path.clear();
         self.path_exact = false;
         self.tree = None;
-        self.best_cost = f64::INFINITY;
-        self.since_progress = 0;
+        self.progress = Shortening::NEW;
         self.new_trees = 0;
         self.growing = None;
         self.slices_failed = false;
         self.largest_replan = 0;
-        self.kept_best = f64::INFINITY;
-        self.kept_since = 0;
+        self.kept = Shortening::NEW;
         self.kept_replans = 0;
         self.since_plan = 0;
         self.episode_seed = setup.seed;
@@ -458,6 +442,34 @@ impl<E: Encoder, M: LatentModel, P: TargetPolicy> Agent for ElastAgent<E, M, P> 
             plan: Some(self.path.clone()),
             latent: Some(z),
         })
+    }
+}
+
+/// The stall rules' counter: the shortest a length (a plan's cost or
+/// remaining length) has been since the last reset, and how many
+/// observations since it last fell by more than a margin.
+#[derive(Clone, Copy, Debug)]
+struct Shortening {
+    best: f64,
+    since: usize,
+}
+
+impl Shortening {
+    const NEW: Shortening = Shortening {
+        best: f64::INFINITY,
+        since: 0,
+    };
+
+    /// Takes one observation; returns the observations since the length
+    /// last fell below its best by more than `margin` (0 if this one did).
+    fn observe(&mut self, value: f64, margin: f64) -> usize {
+        if value < self.best - margin {
+            self.best = value;
+            self.since = 0;
+        } else {
+            self.since += 1;
+        }
+        self.since
     }
 }
 
