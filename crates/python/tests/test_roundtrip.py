@@ -41,8 +41,10 @@ def test_collect_train_act_on_block_s(tmp_path):
     plan = agent.last_plan()
     assert plan is not None and plan.ndim == 2 and plan.shape[0] >= 1
     assert agent.last_latent().shape == (plan.shape[1],)
-    r = elast.evaluate(agent, env.unwrapped, episodes=2, seed=0)
-    assert r.episodes == 2 and len(r.planning_seconds) > 0
+    # Ten steps an episode: the loop, not the quick model's success, is
+    # under test, and the dev build plans a step in about 0.4 s.
+    r = elast.evaluate(agent, env.unwrapped, episodes=2, seed=0, max_steps=10)
+    assert r.episodes == 2 and all(0 < s <= 10 for s in r.steps) and len(r.planning_seconds) > 0
 
 
 def test_collect_train_act_on_a_third_party_env(tmp_path):
