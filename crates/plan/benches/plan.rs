@@ -38,7 +38,7 @@ fn report_stats() {
             + s.density_rows as f64 * model.density().macs_per_row() as f64);
     eprintln!(
         "paper-sized model: {t:?}\n  {} nodes, {} rejected (density {}, uncertainty {}), {} discarded, \
-         {} rewirings; {:.1} neighbours scored per admitted node; {} expand + {} density rows = \
+         {} rewirings; {:.1} density rows per admitted node; {} expand + {} density rows = \
          {:.2} GFLOP, {:.0} GFLOP/s in this run ({:?}, kernel {:?})",
         s.nodes,
         s.rejected_density + s.rejected_uncertainty,
@@ -46,7 +46,7 @@ fn report_stats() {
         s.rejected_uncertainty,
         s.discarded,
         s.rewirings,
-        (s.density_rows - s.expand_rows) as f64 / 2.0 / s.nodes as f64,
+        (s.density_rows - s.expand_rows) as f64 / s.nodes as f64,
         s.expand_rows,
         s.density_rows,
         flop / 1e9,

@@ -444,10 +444,10 @@ impl<'a, M: LatentModel + ?Sized> Search<'a, M> {
     ) -> Result<(), PlanError> {
         let dim = self.dim;
         // Neighbours within r_neigh; both directions of every pair are scored
-        // in one density call (rows 0..k: neighbour -> new, k..2k: new ->
-        // neighbour). expand -> new then takes the candidate check's score, so
-        // that the two tests agree even for a model whose outputs depend on
-        // the batch a row is in.
+        // in one density call, so that `ppsi` holds rows 0..k: neighbour ->
+        // new, k..2k: new -> neighbour. expand -> new is not scored again: it
+        // takes the candidate check's score, so that the two tests agree even
+        // for a model whose outputs depend on the batch a row is in.
         self.neigh.clear();
         let neigh = &mut self.neigh;
         self.grid
@@ -456,30 +456,32 @@ impl<'a, M: LatentModel + ?Sized> Search<'a, M> {
                 false
             });
         let k = self.neigh.len();
+        let expand_at = self.neigh.iter().position(|&(id, _)| id as usize == e);
         self.pfrom.clear();
         let mut pto = std::mem::take(&mut self.pto);
         pto.clear();
-        for &(id, _) in &self.neigh {
-            self.pfrom
-                .extend_from_slice(&self.latents[id as usize * dim..][..dim]);
-            pto.extend_from_slice(zn);
+        for (i, &(id, _)) in self.neigh.iter().enumerate() {
+            if Some(i) != expand_at {
+                self.pfrom
+                    .extend_from_slice(&self.latents[id as usize * dim..][..dim]);
+                pto.extend_from_slice(zn);
+            }
         }
         for &(id, _) in &self.neigh {
             self.pfrom.extend_from_slice(zn);
             pto.extend_from_slice(&self.latents[id as usize * dim..][..dim]);
         }
+        let rows = 2 * k - usize::from(expand_at.is_some());
         self.ppsi.clear();
-        self.ppsi.resize(2 * k, 0.0);
-        if k > 0 {
+        self.ppsi.resize(rows, 0.0);
+        if rows > 0 {
             self.model
                 .log_density(&self.pfrom, &pto, &mut self.ppsi)
                 .map_err(PlanError::Model)?;
-            self.stats.density_rows += 2 * k;
+            self.stats.density_rows += rows;
         }
-        for (i, &(id, _)) in self.neigh.iter().enumerate() {
-            if id as usize == e {
-                self.ppsi[i] = psi_e;
-            }
+        if let Some(i) = expand_at {
+            self.ppsi.insert(i, psi_e);
         }
 
         // Parent: the cheapest of z_expand and the neighbours that reach z_new.
