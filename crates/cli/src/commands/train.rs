@@ -5,6 +5,7 @@ use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
 
+use elast_learn::elast::config::LagScale;
 use elast_learn::{LearnedModel, MODEL_FILE, Precision, Progress, TrainConfig};
 use elast_runner::report::curves::{CURVES_FILE, training_curves};
 use elast_sim::World;
@@ -76,6 +77,12 @@ pub struct Args {
     /// The longest lag of the multi-step term (default 8).
     #[arg(long, value_name = "K")]
     lag_steps: Option<usize>,
+    /// The multi-step critic's width beside the lag k: `unit` (k latent
+    /// units squared, the default) or `step` (k mean squared one-step
+    /// distances of the batch, so that the term leaves the latent's scale to
+    /// Eq. 1).
+    #[arg(long, value_name = "SCALE")]
+    lag_scale: Option<LagScale>,
     /// libtorch threads (default: the cores).
     #[arg(long)]
     threads: Option<usize>,
@@ -135,6 +142,9 @@ pub fn run(a: &Args) -> Result<()> {
     }
     if let Some(k) = a.lag_steps {
         cfg.encoder.lag_steps = k;
+    }
+    if let Some(s) = a.lag_scale {
+        cfg.encoder.lag_scale = s;
     }
     if a.threads.is_some() {
         cfg.threads = a.threads;

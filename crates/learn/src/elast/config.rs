@@ -116,6 +116,46 @@ pub struct EncoderConfig {
         skip_serializing_if = "is_default_lag_steps"
     )]
     pub lag_steps: usize,
+    /// The multi-step critic's width beside the lag `k` (`lag_weight`).
+    /// `unit` (the default) is `k` itself. `step` is `k` times the batch's
+    /// mean squared one-step distance `||z_{t+1} - z_t||^2`, gradient
+    /// included, so that the term is the same for the latent scaled by any
+    /// factor: it shapes where poses lie relative to each other and leaves
+    /// the scale to Eq. 1. Left out of the JSON at `unit`.
+    #[serde(default, skip_serializing_if = "LagScale::is_unit")]
+    pub lag_scale: LagScale,
+}
+
+/// The width of the multi-step critic ([`EncoderConfig::lag_scale`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum LagScale {
+    /// `exp(-||z_t - z_{t+k}||^2 / k)`: lag `k` may span `sqrt(k)` latent
+    /// units.
+    #[default]
+    Unit,
+    /// `exp(-||z_t - z_{t+k}||^2 / (k s^2))`, `s^2` the batch's mean
+    /// squared one-step distance: lag `k` may span `sqrt(k)` steps.
+    Step,
+}
+
+impl LagScale {
+    fn is_unit(&self) -> bool {
+        *self == LagScale::Unit
+    }
+}
+
+impl std::str::FromStr for LagScale {
+    type Err = LearnError;
+    fn from_str(s: &str) -> Result<Self> {
+        match s {
+            "unit" => Ok(LagScale::Unit),
+            "step" => Ok(LagScale::Step),
+            _ => Err(LearnError::Config(format!(
+                "lag scale `{s}`: expected unit or step"
+            ))),
+        }
+    }
 }
 
 /// [`EncoderConfig::lag_steps`] unless set: the arm's folded poses lie over
@@ -350,6 +390,7 @@ impl TrainConfig {
                 neighbour_share: 0.0,
                 lag_weight: 0.0,
                 lag_steps: DEFAULT_LAG_STEPS,
+                lag_scale: LagScale::Unit,
             },
             // Still improving at 100 epochs on block-s (validation MSE
             // 0.075 -> 0.065 by 400); an epoch costs about 0.1 s.
@@ -536,6 +577,11 @@ impl TrainConfig {
                  encoder.lag_weight > 0 (elast train --lag-weight W), or leave lag_steps \
                  at {DEFAULT_LAG_STEPS}"
             ));
+        }
+        if lw == 0.0 && self.encoder.lag_scale != LagScale::Unit {
+            return bad("encoder.lag_scale = step without the multi-step term: set \
+                 encoder.lag_weight > 0 (elast train --lag-weight W)"
+                .into());
         }
         if lw > 0.0 && lag < 2 {
             return bad(format!(

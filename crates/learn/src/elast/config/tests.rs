@@ -244,4 +244,22 @@ fn lag_term_is_off_and_absent_by_default_and_checks_its_settings() {
     c.encoder.lag_steps = 4;
     let err = c.validate().unwrap_err().to_string();
     assert!(err.contains("encoder.lag_steps = 4 without"), "{err}");
+    // The critic's width: absent at `unit`, written and read back as
+    // `step`, refused without the term.
+    c.encoder.lag_steps = DEFAULT_LAG_STEPS;
+    let v = serde_json::to_value(&c).expect("json");
+    assert!(v["encoder"].get("lag_scale").is_none());
+    c.encoder.lag_weight = 1.0;
+    c.encoder.lag_scale = LagScale::Step;
+    c.validate().expect("the step-scaled critic");
+    let v = serde_json::to_value(&c).expect("json");
+    assert_eq!(v["encoder"]["lag_scale"], "step");
+    let back: TrainConfig = serde_json::from_value(v).expect("parse");
+    assert_eq!(back, c);
+    c.encoder.lag_weight = 0.0;
+    let err = c.validate().unwrap_err().to_string();
+    assert!(err.contains("encoder.lag_scale = step without"), "{err}");
+    assert_eq!("step".parse::<LagScale>().expect("parses"), LagScale::Step);
+    let err = "wide".parse::<LagScale>().unwrap_err().to_string();
+    assert!(err.contains("lag scale `wide`"), "{err}");
 }

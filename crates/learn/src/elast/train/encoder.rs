@@ -16,7 +16,7 @@ use crate::common::seed::{ElastStream, stream, torch_seed};
 use crate::common::stage::{
     BatchOut, Restore, Stage, StageReport, batches, run_shuffled, train_batches,
 };
-use crate::elast::config::{ForwardInit, Precision, TrainConfig};
+use crate::elast::config::{ForwardInit, LagScale, Precision, TrainConfig};
 use crate::error::{LearnError, Result};
 use crate::progress::Progress;
 
@@ -45,15 +45,37 @@ fn diagonal_cross_entropy(logits: &Tensor, b: i64) -> (Tensor, Tensor) {
 
 /// The multi-step InfoNCE of `encoder.lag_weight`: row `i` must pick its
 /// own `k_i`-step frame `zk_i` out of the batch's, with critic
-/// `exp(-||z_i - zk_j||^2 / k_i)` and no action; returns (loss, top-1).
-fn lagged_infonce(z: &Tensor, zk: &Tensor, k: &Tensor) -> (Tensor, Tensor) {
+/// `exp(-||z_i - zk_j||^2 / w_i)` and no action, `w_i` the critic's width
+/// for lag `k_i` (`k_i`, or `k_i` times the mean squared step under
+/// `encoder.lag_scale = step`); returns (loss, top-1).
+fn lagged_infonce(z: &Tensor, zk: &Tensor, width: &Tensor) -> (Tensor, Tensor) {
     let b = z.size()[0];
     let logits =
         -(z.unsqueeze(1) - zk.unsqueeze(0))
             .square()
             .sum_dim_intlist(-1, false, Kind::Float)
-            / k.unsqueeze(1);
+            / width.unsqueeze(1);
     diagonal_cross_entropy(&logits, b)
+}
+
+/// The multi-step critic's width for each row's lag (`encoder.lag_scale`):
+/// the lag itself, or the lag times the batch's mean squared one-step
+/// distance `||z1 - z0||^2`, with its gradient, so that the term is
+/// unchanged by any scaling of the latent.
+fn lag_widths(lags: &[usize], z0: &Tensor, z1: &Tensor, scale: LagScale) -> Tensor {
+    let k: Vec<f32> = lags.iter().map(|&k| k as f32).collect();
+    let k = Tensor::from_slice(&k);
+    match scale {
+        LagScale::Unit => k,
+        LagScale::Step => {
+            let step2 = (z1 - z0)
+                .square()
+                .sum_dim_intlist(-1, false, Kind::Float)
+                .mean(Kind::Float)
+                .clamp_min(1e-6);
+            k * step2
+        }
+    }
 }
 
 /// Each transition's lag for the multi-step term: `draw(t, max)` picks one
@@ -91,6 +113,8 @@ struct EncoderData<'a> {
     /// The multi-step term's weight and longest lag (`encoder.lag_weight`,
     /// `encoder.lag_steps`).
     lag: Option<(f64, usize)>,
+    /// The multi-step critic's width (`encoder.lag_scale`).
+    lag_scale: LagScale,
 }
 
 impl EncoderData<'_> {
@@ -150,8 +174,9 @@ impl EncoderData<'_> {
         ];
         if let (true, Some((w, _))) = (lagged, self.lag) {
             let zk = z.narrow(0, 2 * b, b);
-            let k: Vec<f32> = lags.iter().map(|&k| k as f32).collect();
-            let (nce, top1) = lagged_infonce(&z0, &zk, &Tensor::from_slice(&k));
+            let width = lag_widths(lags, &z0, &z1, self.lag_scale);
+            metrics.push(("lag_width", scalar(&width.mean(Kind::Float))));
+            let (nce, top1) = lagged_infonce(&z0, &zk, &width);
             metrics.push(("lag_infonce", scalar(&nce)));
             metrics.push(("lag_top1", scalar(&top1)));
             loss += nce * w;
@@ -274,6 +299,7 @@ pub(super) fn train_encoder(
             (inv, ec.inverse_weight)
         }),
         lag: (ec.lag_weight > 0.0).then_some((ec.lag_weight, ec.lag_steps)),
+        lag_scale: ec.lag_scale,
     };
     // The multi-step term's lags: drawn afresh for every training batch
     // from their own stream (the batch order stays that of the term off),
@@ -476,5 +502,35 @@ mod tests {
         let (wide, _) = lagged_infonce(&z, &zk, &Tensor::from_slice(&[8.0f32, 8.0, 8.0]));
         assert!(scalar(&wide) > scalar(&good));
         assert!(scalar(&wide) < (3f64).ln());
+    }
+
+    #[test]
+    fn the_step_scaled_lag_critic_ignores_the_latent_scale() {
+        let z0 = Tensor::from_slice(&[0.0f32, 0.0, 2.0, 0.0, 0.0, 2.0]).view([3, 2]);
+        let z1 = &z0 + 0.3;
+        let zk = &z0 + 0.8;
+        let lags = [2, 4, 8];
+        let loss = |scale: f64, how: LagScale| {
+            let (a, b, c) = (&z0 * scale, &z1 * scale, &zk * scale);
+            scalar(&lagged_infonce(&a, &c, &lag_widths(&lags, &a, &b, how)).0)
+        };
+        // Step-scaled: one loss at every scale of the latent.
+        let base = loss(1.0, LagScale::Step);
+        for f in [0.1, 3.0, 10.0] {
+            assert!((loss(f, LagScale::Step) - base).abs() < 1e-4, "scale {f}");
+        }
+        // The unit critic's loss moves with the scale (here a larger latent
+        // lowers it): the pull on the scale that the step width removes.
+        assert!(loss(3.0, LagScale::Unit) < loss(1.0, LagScale::Unit) - 0.1);
+        // The widths: the lags, or the lags times the mean squared step
+        // (2 x 0.3^2 = 0.18).
+        let unit: Vec<f32> =
+            Vec::try_from(lag_widths(&lags, &z0, &z1, LagScale::Unit)).expect("f32");
+        assert_eq!(unit, vec![2.0, 4.0, 8.0]);
+        let step: Vec<f32> =
+            Vec::try_from(lag_widths(&lags, &z0, &z1, LagScale::Step)).expect("f32");
+        for (w, k) in step.iter().zip([2.0f32, 4.0, 8.0]) {
+            assert!((w - 0.18 * k).abs() < 1e-5, "{w} against {}", 0.18 * k);
+        }
     }
 }
