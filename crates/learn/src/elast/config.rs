@@ -215,6 +215,15 @@ pub const CABLE_EPISODE_CHUNK: usize = 8;
 /// ([`TrainConfig::for_env`]).
 pub const TUNED_INVERSE_WEIGHT: f64 = 1.0;
 
+/// `encoder.lag_weight` of both presets on the cable
+/// ([`TrainConfig::for_env`]): the multi-step term at a tenth of Eq. 1
+/// moves the cable's wrong-side shapes out of the goal region (side
+/// probe: 62 and 10 of 100 confusers inside it on seeds 0 and 1 without
+/// the term, 1 and 1 with it) and leaves the one-step moves the planner
+/// needs; higher weights blur them (README, "Design choices").
+/// `elast train --lag-weight 0` is the paper's loss.
+pub const CABLE_LAG_WEIGHT: f64 = 0.1;
+
 /// Dynamics ensemble `H_f`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct EnsembleConfig {
@@ -468,7 +477,9 @@ impl TrainConfig {
     /// encoder learns from episode-chunk InfoNCE batches
     /// ([`CABLE_EPISODE_CHUNK`]) with the inverse-dynamics term
     /// ([`TUNED_INVERSE_WEIGHT`]); without them its forward model can end
-    /// predicting no change. planar-robot's encoder gets the inverse term
+    /// predicting no change. It also gets the multi-step term
+    /// ([`CABLE_LAG_WEIGHT`]), which sets apart the cable wrapped round
+    /// the pole either way. planar-robot's encoder gets the inverse term
     /// beside its one-context batches (README, "Design choices", has both
     /// measurements). block-s's encoder stops at [`BLOCK_S_ENCODER_STEPS`]
     /// where the preset caps it (the full one). Every other env, and any
@@ -479,6 +490,7 @@ impl TrainConfig {
             Some(Cable) => {
                 self.encoder.episode_chunk = CABLE_EPISODE_CHUNK;
                 self.encoder.inverse_weight = TUNED_INVERSE_WEIGHT;
+                self.encoder.lag_weight = CABLE_LAG_WEIGHT;
             }
             Some(PlanarRobot) => self.encoder.inverse_weight = TUNED_INVERSE_WEIGHT,
             Some(BlockS) => {

@@ -168,6 +168,7 @@ fn only_the_cable_planar_robot_and_block_s_change_the_presets() {
         let cable = preset.clone().for_env("cable");
         assert_eq!(cable.encoder.episode_chunk, CABLE_EPISODE_CHUNK);
         assert_eq!(cable.encoder.inverse_weight, TUNED_INVERSE_WEIGHT);
+        assert_eq!(cable.encoder.lag_weight, CABLE_LAG_WEIGHT);
         cable.validate().expect("the cable's preset is valid");
         let arm = preset.clone().for_env("planar-robot");
         assert_eq!(
@@ -180,6 +181,7 @@ fn only_the_cable_planar_robot_and_block_s_change_the_presets() {
             let mut back = tuned;
             back.encoder.episode_chunk = 0;
             back.encoder.inverse_weight = 0.0;
+            back.encoder.lag_weight = 0.0;
             assert_eq!(back, preset, "nothing else changes");
         }
         for env in ["block-asym", "block-param", "my-maze"] {
