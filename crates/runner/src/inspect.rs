@@ -124,6 +124,18 @@ pub struct HealthMetrics {
     /// The mean squared latent step of the blocked transitions.
     #[serde(default)]
     pub mean_sq_step_blocked: Option<f64>,
+    /// Share of the blocked transitions whose ensemble prediction
+    /// `z -> H_f(z, a)` the planner would grow as an edge: the density
+    /// passes it (`>= tau_t`) and the members agree (`<= tau_e`). Where
+    /// the ensemble predicts the free move through an obstacle, this says
+    /// whether the density and the disagreement test catch it; near
+    /// [`HealthMetrics::accepted_free`], they do not. `None`: fewer than
+    /// [`MIN_BLOCKED`], or a report written before it was measured.
+    #[serde(default)]
+    pub accepted_blocked: Option<f64>,
+    /// The same share on the free (not blocked) transitions.
+    #[serde(default)]
+    pub accepted_free: Option<f64>,
     /// The planner's goal region, seen on pairs of sampled states of one
     /// context ([`GoalRegion`]). `None` in reports written before it was
     /// measured.
@@ -140,6 +152,16 @@ impl HealthMetrics {
         match (self.ensemble_mse_blocked, self.mean_sq_step_blocked) {
             (Some(e), Some(st)) => format!("{share:.3}; {e:.4} / {st:.4}"),
             _ => format!("{share:.3}; –"),
+        }
+    }
+
+    /// `blocked / free` shares of ensemble predictions the planner would
+    /// grow ([`HealthMetrics::accepted_blocked`]), for tables.
+    pub fn accepted_summary(&self) -> String {
+        match (self.accepted_blocked, self.accepted_free) {
+            (Some(b), Some(f)) => format!("{b:.3} / {f:.3}"),
+            (None, Some(f)) => format!("– / {f:.3}"),
+            _ => "–".into(),
         }
     }
 }
@@ -388,6 +410,9 @@ struct Measured {
     sq_step: Vec<f64>,
     /// Per sample, the ensemble mean's squared error.
     sq_ensemble: Vec<f64>,
+    /// Per sample, whether the planner would grow the ensemble's
+    /// prediction as an edge (density `>= tau_t`, disagreement `<= tau_e`).
+    accepted: Vec<bool>,
     sq_forward: f64,
     policy: Vec<f32>,
 }
@@ -458,6 +483,13 @@ fn measure_group(
         .expand(&z, &actions, &mut pred, &mut unc)
         .map_err(RunError::LatentModel)?;
     acc.sq_ensemble.extend(row_sq_dists(&pred, &z1, dz));
+    let th = model.thresholds();
+    let psi = density(model, &z, &pred)?;
+    acc.accepted.extend(
+        psi.iter()
+            .zip(&unc)
+            .map(|(&p, &u)| p >= th.tau_t && u <= th.tau_e),
+    );
     model.predict_forward(&z, &actions, &mut pred)?;
     acc.sq_forward += sum_sq_dist(&pred, &z1);
     let mut policy = vec![0.0f32; actions.len()];
@@ -511,6 +543,17 @@ fn measure(model: &mut LearnedModel, data: &Dataset, stream: u64) -> Result<Heal
         (blocked_rows.len() >= MIN_BLOCKED)
             .then(|| blocked_rows.iter().map(|&i| v[i]).sum::<f64>() / blocked_rows.len() as f64)
     };
+    let accepted: Vec<f64> = acc
+        .accepted
+        .iter()
+        .map(|&a| f64::from(u8::from(a)))
+        .collect();
+    let free_rows = samples.len() - blocked_rows.len();
+    let accepted_free = (free_rows > 0).then(|| {
+        let all: f64 = accepted.iter().sum();
+        let blocked: f64 = blocked_rows.iter().map(|&i| accepted[i]).sum();
+        (all - blocked) / free_rows as f64
+    });
     let positions: Vec<[f32; 2]> = samples
         .iter()
         .map(|s| probe_env.agent_position(data.state(s.t)))
@@ -600,6 +643,8 @@ fn measure(model: &mut LearnedModel, data: &Dataset, stream: u64) -> Result<Heal
         blocked_share: Some(blocked_rows.len() as f64 / n),
         ensemble_mse_blocked: blocked_mean(&acc.sq_ensemble),
         mean_sq_step_blocked: blocked_mean(&acc.sq_step),
+        accepted_blocked: blocked_mean(&accepted),
+        accepted_free,
         goal_region,
     })
 }

@@ -129,6 +129,16 @@ fn quick_grid_produces_records_table_and_resumes() {
         let share = m.blocked_share.expect("measured");
         assert!(share > 0.05 && share < 0.95, "{m:?}");
         assert!(m.ensemble_mse_blocked.is_some() && m.mean_sq_step_blocked.is_some());
+        let (b, f) = (
+            m.accepted_blocked.expect("measured"),
+            m.accepted_free.expect("measured"),
+        );
+        assert!((0.0..=1.0).contains(&b), "{m:?}");
+        // tau_t passes nearly every real successor and tau_e a high
+        // percentile of the data's disagreement, so the ensemble's
+        // predictions of free steps, near their real successors, mostly
+        // pass both: the planner can grow the moves the data shows.
+        assert!(f > 0.5, "{m:?}");
         // block-s's state is the agent's position: the whole-state probe is
         // the mean of the agent's two.
         let whole = m.state_probe_r2.expect("measured");

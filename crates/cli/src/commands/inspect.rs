@@ -111,6 +111,9 @@ pub fn run(a: &Args) -> Result<()> {
     row("blocked steps: share; ensemble MSE / step²", &|m| {
         m.blocked_summary()
     });
+    row("ensemble steps the planner grows: blocked / free", &|m| {
+        m.accepted_summary()
+    });
     row("goal region: false arrivals; missed arrivals", &|m| {
         GoalRegion::summary(m.goal_region.as_ref())
     });

@@ -49,7 +49,7 @@ pub fn health_markdown(reports: &[(String, HealthReport)]) -> String {
         let _ = writeln!(out, "\n## Model health ({split}; `elast inspect`)\n");
         let _ = writeln!(
             out,
-            "| run | probe R² x, y | whole-state probe R² | context share | density AUC shuffled / reversed / noise | pass tau_t | ensemble MSE / step² | blocked: share, ensemble MSE / step² | goal region: false arrivals; missed | h_f MSE | policy MSE / zero-action | witness followed | context probe R² | side probe: confusers in goal region |"
+            "| run | probe R² x, y | whole-state probe R² | context share | density AUC shuffled / reversed / noise | pass tau_t | ensemble MSE / step² | blocked: share, ensemble MSE / step² | ensemble steps grown: blocked / free | goal region: false arrivals; missed | h_f MSE | policy MSE / zero-action | witness followed | context probe R² | side probe: confusers in goal region |"
         );
         let _ = writeln!(
             out,
@@ -59,7 +59,7 @@ pub fn health_markdown(reports: &[(String, HealthReport)]) -> String {
             let m: &HealthMetrics = if held_out { &r.held_out } else { &r.training };
             let _ = writeln!(
                 out,
-                "| {name} | {:.2}, {:.2} | {} | {} | {:.3} / {:.3} / {:.3} | {:.3} | {:.4} / {:.4} | {} | {} | {:.4} | {:.3} / {:.3} | {} | {} | {} |",
+                "| {name} | {:.2}, {:.2} | {} | {} | {:.3} / {:.3} / {:.3} | {:.3} | {:.4} / {:.4} | {} | {} | {} | {:.4} | {:.3} / {:.3} | {} | {} | {} |",
                 m.probe_r2[0],
                 m.probe_r2[1],
                 m.state_probe_r2
@@ -73,6 +73,7 @@ pub fn health_markdown(reports: &[(String, HealthReport)]) -> String {
                 m.ensemble_mse,
                 m.mean_sq_step,
                 m.blocked_summary(),
+                m.accepted_summary(),
                 GoalRegion::summary(m.goal_region.as_ref()),
                 m.forward_mse,
                 m.policy_mse,
