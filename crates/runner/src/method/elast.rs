@@ -35,6 +35,14 @@ pub const ELAST_DISCARD_FACTOR: f32 = 0.75;
 /// cases against 46 (README, "Design choices").
 pub const ELAST_PAPER_DISCARD_FACTOR: f32 = 0.25;
 
+/// The cable's goal region, in `r_neigh` (the paper's region is 1): with
+/// the cable's multi-step encoder term (`CABLE_LAG_WEIGHT`) a wrong-side
+/// cable lies 2.6 to 4.3 `r_neigh` from the goal (side probe, median)
+/// and 0.90 to 0.92 of the held-out pairs that meet the success test lie
+/// farther apart than `r_neigh`, so most queries never count the goal
+/// reached; 1.5 `r_neigh` lets them (README, "Design choices").
+pub const ELAST_CABLE_GOAL_RADIUS: f32 = 1.5;
+
 /// While ELAST-MPC follows no exact plan, a query may grow its tree up to
 /// this many times `n_iter` iterations, stopping at the first node in the
 /// goal region (`ElastAgent::unsolved_iterations`).
@@ -46,7 +54,8 @@ pub const ELAST_UNSOLVED_ITERATIONS_FACTOR: usize = 4;
 /// paper's value fills the lanes with nodes that differ only off the data
 /// manifold, and the tree rarely reaches a goal past a wall (README,
 /// "Design choices", has the measurements). planar-robot and the cable keep
-/// the paper's 0.25 ([`ELAST_PAPER_DISCARD_FACTOR`]).
+/// the paper's 0.25 ([`ELAST_PAPER_DISCARD_FACTOR`]). The cable's goal
+/// region is [`ELAST_CABLE_GOAL_RADIUS`] `r_neigh`.
 pub fn planner_config(env: &str) -> PlannerConfig {
     use elast_sim::EnvKind::{BlockParam, Cable, PlanarRobot};
     let kind = elast_sim::EnvKind::from_name(env);
@@ -59,6 +68,7 @@ pub fn planner_config(env: &str) -> PlannerConfig {
     PlannerConfig {
         n_iter: if short { 2500 } else { 5000 },
         r_discard_factor: Some(discard),
+        goal_radius_factor: (kind == Some(Cable)).then_some(ELAST_CABLE_GOAL_RADIUS),
         ..PlannerConfig::default()
     }
 }
@@ -153,10 +163,13 @@ pub enum Variant {
     /// queries while no exact plan is held
     /// ([`ELAST_UNSOLVED_ITERATIONS_FACTOR`]), an exact plan kept over an
     /// approximate replan, on the cable only while it progresses
-    /// ([`keep_stall`]; README, "Design choices", has the measurements).
+    /// ([`keep_stall`]), and on the cable a goal region of
+    /// [`ELAST_CABLE_GOAL_RADIUS`] `r_neigh` (README, "Design choices",
+    /// has the measurements).
     Tuned,
     /// Paper Table 4 and Fig. 1c as written: `r_discard = 0.25 r_neigh`,
-    /// every query `n_iter` iterations, every replan followed.
+    /// every query `n_iter` iterations, every replan followed, the goal
+    /// region `r_neigh`.
     Paper,
     /// `Tuned` with real-time replanning: while an exact plan is held, each
     /// replan re-roots the previous tree and grows it by `n_iter /`
@@ -249,6 +262,7 @@ pub fn variant_planner(env: &str, variant: Variant) -> PlannerConfig {
     let mut cfg = planner_config(env);
     if variant == Variant::Paper {
         cfg.r_discard_factor = None;
+        cfg.goal_radius_factor = None;
     }
     cfg
 }
@@ -272,6 +286,23 @@ mod tests {
             ("planar-robot", Variant::Tuned),
         ] {
             assert_eq!(keep_stall(env, variant), None, "{env} {variant:?}");
+        }
+    }
+
+    #[test]
+    fn only_the_cables_tuned_planner_widens_the_goal_region() {
+        for variant in [Variant::Tuned, Variant::RealTime] {
+            let cfg = variant_planner("cable", variant);
+            assert_eq!(cfg.goal_radius_factor, Some(ELAST_CABLE_GOAL_RADIUS));
+            cfg.validate()
+                .expect("the cable's planner settings are valid");
+        }
+        assert_eq!(
+            variant_planner("cable", Variant::Paper).goal_radius_factor,
+            None
+        );
+        for env in ["block-s", "block-asym", "block-param", "planar-robot"] {
+            assert_eq!(planner_config(env).goal_radius_factor, None, "{env}");
         }
     }
 
