@@ -60,10 +60,13 @@ use crate::method::Method;
 use crate::method::elast::Shared;
 use crate::{Result, RunError};
 
+mod blocked_steps;
 mod context_probe;
 mod goal_region;
 mod linear_probe;
 mod side_probe;
+pub use blocked_steps::MIN_BLOCKED;
+use blocked_steps::{BlockedSteps, replay_blocked};
 pub use context_probe::{CONTEXT_PROBE_NEIGHBOURS, ContextProbe, context_probe, knn_r2};
 pub use goal_region::GoalRegion;
 use goal_region::goal_region;
@@ -142,32 +145,6 @@ pub struct HealthMetrics {
     #[serde(default)]
     pub goal_region: Option<GoalRegion>,
 }
-
-impl HealthMetrics {
-    /// `share; ensemble MSE / step²` of the blocked steps, for tables.
-    pub fn blocked_summary(&self) -> String {
-        let Some(share) = self.blocked_share else {
-            return "–".into();
-        };
-        match (self.ensemble_mse_blocked, self.mean_sq_step_blocked) {
-            (Some(e), Some(st)) => format!("{share:.3}; {e:.4} / {st:.4}"),
-            _ => format!("{share:.3}; –"),
-        }
-    }
-
-    /// `blocked / free` shares of ensemble predictions the planner would
-    /// grow ([`HealthMetrics::accepted_blocked`]), for tables.
-    pub fn accepted_summary(&self) -> String {
-        match (self.accepted_blocked, self.accepted_free) {
-            (Some(b), Some(f)) => format!("{b:.3} / {f:.3}"),
-            (None, Some(f)) => format!("– / {f:.3}"),
-            _ => "–".into(),
-        }
-    }
-}
-
-/// Blocked transitions needed to report the ensemble's error on them.
-pub const MIN_BLOCKED: usize = 20;
 
 /// The report of one checkpoint.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -436,14 +413,6 @@ fn row_sq_dists(a: &[f32], b: &[f32], dim: usize) -> Vec<f64> {
         .collect()
 }
 
-/// Whether the world cut transition `t` short, replayed in `env` (its
-/// context set). A recorded state the env refuses is an error: the dataset
-/// and the env disagree, and every blocked-step number would be wrong.
-fn replay_blocked(env: &mut dyn elast_sim::Env, data: &Dataset, t: usize) -> Result<bool> {
-    env.set_state(data.state(t))?;
-    Ok(env.step(data.action(t))?.blocked)
-}
-
 /// Measures one context's samples into `acc`.
 fn measure_group(
     model: &mut LearnedModel,
@@ -538,22 +507,7 @@ fn measure(model: &mut LearnedModel, data: &Dataset, stream: u64) -> Result<Heal
         }
         blocked.push(replay_blocked(probe_env.as_mut(), data, s.t)?);
     }
-    let blocked_rows: Vec<usize> = (0..samples.len()).filter(|&i| blocked[i]).collect();
-    let blocked_mean = |v: &[f64]| {
-        (blocked_rows.len() >= MIN_BLOCKED)
-            .then(|| blocked_rows.iter().map(|&i| v[i]).sum::<f64>() / blocked_rows.len() as f64)
-    };
-    let accepted: Vec<f64> = acc
-        .accepted
-        .iter()
-        .map(|&a| f64::from(u8::from(a)))
-        .collect();
-    let free_rows = samples.len() - blocked_rows.len();
-    let accepted_free = (free_rows > 0).then(|| {
-        let all: f64 = accepted.iter().sum();
-        let blocked: f64 = blocked_rows.iter().map(|&i| accepted[i]).sum();
-        (all - blocked) / free_rows as f64
-    });
+    let steps = BlockedSteps::measure(&blocked, &acc.sq_ensemble, &acc.sq_step, &acc.accepted);
     let positions: Vec<[f32; 2]> = samples
         .iter()
         .map(|s| probe_env.agent_position(data.state(s.t)))
@@ -640,11 +594,11 @@ fn measure(model: &mut LearnedModel, data: &Dataset, stream: u64) -> Result<Heal
         zero_action_mse: mean(&actions, &|x| x * x),
         policy_mean_abs_action: mean(&acc.policy, &f32::abs),
         data_mean_abs_action: mean(&actions, &f32::abs),
-        blocked_share: Some(blocked_rows.len() as f64 / n),
-        ensemble_mse_blocked: blocked_mean(&acc.sq_ensemble),
-        mean_sq_step_blocked: blocked_mean(&acc.sq_step),
-        accepted_blocked: blocked_mean(&accepted),
-        accepted_free,
+        blocked_share: Some(steps.share),
+        ensemble_mse_blocked: steps.ensemble_mse,
+        mean_sq_step_blocked: steps.mean_sq_step,
+        accepted_blocked: steps.accepted_blocked,
+        accepted_free: steps.accepted_free,
         goal_region,
     })
 }
