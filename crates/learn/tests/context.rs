@@ -117,6 +117,31 @@ fn context_pipeline_learns_the_scene() {
     assert_eq!(pa, pb);
     assert!(back.set_context(&[0.0; 3]).is_err());
     std::fs::remove_file(&path).ok();
+
+    // Retraining the heads keeps the context autoencoder: on the model's
+    // own data it keeps the stored codes; on a dataset of other and more
+    // contexts each code is the kept autoencoder's code of that scene.
+    let bytes = model.to_bytes().expect("bytes");
+    let mut quick = cfg.clone();
+    quick.ensemble.stage.max_epochs = 1;
+    quick.density.stage.max_epochs = 1;
+    quick.policy.stage.max_epochs = 1;
+    quick.bc_policy.max_epochs = 1;
+    let base = || LearnedModel::from_bytes(&bytes).expect("base");
+    let same = elast_learn::retrain_heads(base(), &ds, &quick, Progress::Lines).expect("same data");
+    assert_eq!(same.model.context_codes(), model.context_codes());
+    let more = block_param_data(14, 9);
+    let re = elast_learn::retrain_heads(base(), &more, &quick, Progress::Lines).expect("more data");
+    let dim = cfg.context.dim;
+    let codes = re.model.context_codes();
+    assert_eq!(codes.len(), 14 * dim);
+    let px = 64 * 64 * 3;
+    for (k, scene) in more.context_images.chunks(px).enumerate() {
+        let want = model.scene_code(scene).expect("code");
+        let got = &codes[k * dim..(k + 1) * dim];
+        let gap = elast_plan::dist(got, &want);
+        assert!(gap < 1e-3, "context {k}: code {gap} from the scene's");
+    }
 }
 
 /// The per-context offset of the latents, against their spread within a

@@ -88,7 +88,9 @@ pub struct Args {
     threads: Option<usize>,
     /// Keep this checkpoint's encoder, forward model and context autoencoder
     /// and retrain only the networks on frozen latents (ensemble, density,
-    /// policy) and the thresholds: for tuning those in minutes.
+    /// policy) and the thresholds: for tuning those in minutes. --data may
+    /// be the checkpoint's own dataset or another of its env (e.g. more
+    /// contexts, which the kept context autoencoder codes).
     #[arg(long, value_name = "MODEL")]
     reuse_encoder: Option<PathBuf>,
 }

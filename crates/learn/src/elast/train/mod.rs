@@ -25,7 +25,7 @@ pub use encoder::infonce;
 pub use report::{FinalMetrics, TrainReport, Trained};
 
 use crate::common::data::{self, Split, SplitCounts};
-use crate::common::nets::{ContextAe, Encoder, MlpNet, codes_to_vec};
+use crate::common::nets::{ContextAe, Encoder, MlpNet, codes_to_vec, images_to_tensor};
 use crate::cpc_bc;
 use crate::elast::config::TrainConfig;
 use crate::elast::latents::Latents;
@@ -102,8 +102,9 @@ struct EncoderPart {
 
 /// Retrain the networks that work on frozen latents (ensemble, density,
 /// policy) and the thresholds, keeping `base`'s encoder, forward model and
-/// context autoencoder. `ds` must be the dataset `base` was trained on (or
-/// one of the same env and contexts); `cfg`'s encoder settings are unused.
+/// context autoencoder. `ds` may be the dataset `base` was trained on or
+/// another of the same env (its scenes are then coded by the kept context
+/// autoencoder); `cfg`'s encoder settings are unused.
 /// Minutes instead of the encoder's hours, for tuning the small networks.
 pub fn retrain_heads(
     base: LearnedModel,
@@ -141,25 +142,11 @@ pub fn retrain_heads(
         context: kept.context.clone(),
         ..cfg.clone()
     };
-    let codes = if meta.context_dim > 0 {
-        let n_ctx = context_codes
-            .len()
-            .checked_div(meta.context_dim)
-            .unwrap_or(0);
-        let want = ds
-            .contexts
-            .len()
-            .checked_div(ds.meta.context_dim)
-            .unwrap_or(0);
-        if n_ctx != want {
-            return Err(LearnError::Data(format!(
-                "the model holds codes of {n_ctx} contexts but the dataset has {want}: \
-                 retrain the heads on the dataset the model was trained on"
-            )));
+    let codes = match &context_ae {
+        Some(ae) if meta.context_dim > 0 => {
+            Some(dataset_codes(ae, ds, &context_codes, meta.context_dim)?)
         }
-        Some(Tensor::from_slice(&context_codes).view([n_ctx as i64, meta.context_dim as i64]))
-    } else {
-        None
+        _ => None,
     };
     let split = data::elast_split(ds, cfg.val_fraction, cfg.seed)?;
     let encoder_part = EncoderPart {
@@ -180,6 +167,27 @@ pub fn retrain_heads(
         t0,
         progress,
     )
+}
+
+/// The codes of `ds`'s contexts under the kept context autoencoder: the
+/// checkpoint's own codes where `ds` holds the contexts it was trained on
+/// (so that retraining on its own data reproduces it), else the scenes of
+/// `ds` encoded afresh, as the agent encodes a new scene (a larger or
+/// another dataset of the env).
+fn dataset_codes(ae: &ContextAe, ds: &Dataset, kept: &[f32], dim: usize) -> Result<Tensor> {
+    let size = ds.meta.image_size;
+    let x = images_to_tensor(&ds.context_images, size, true)?;
+    let fresh = tch::no_grad(|| ae.encode(&x)).detach();
+    let n = fresh.size()[0];
+    if kept.len() == n as usize * dim {
+        let stored = Tensor::from_slice(kept).view([n, dim as i64]);
+        let gap = (&stored - &fresh).abs().max().double_value(&[]);
+        // The same scenes give the same codes up to the batch's rounding.
+        if gap < 1e-3 {
+            return Ok(stored);
+        }
+    }
+    Ok(fresh)
 }
 
 #[allow(clippy::too_many_arguments)]
