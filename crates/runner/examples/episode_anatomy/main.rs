@@ -242,7 +242,7 @@ fn run<A: Agent + ?Sized>(
             let z = dec.latent.clone().unwrap_or_default();
             let plan = dec.plan.as_ref().map_or(0, Vec::len);
             eprintln!(
-                "step {:2} q [{:+.2} {:+.2}] goal [{:+.2} {:+.2}] a [{:+.2} {:+.2}] exact {:?} plan {plan:3} |z-plan_end| {:.2} end->now {:.2} |z-subgoal|/reach {sub_d:.2}",
+                "step {:2} q [{:+.2} {:+.2}] goal [{:+.2} {:+.2}] a [{:+.2} {:+.2}] exact {:?} plan {plan:3} |z-plan_end| {:.2} end->now {:.2} |z-subgoal|/reach {sub_d:.2} |z-goal|/reach {:.2} true {:.3}",
                 a.steps,
                 state[0],
                 state[1],
@@ -256,6 +256,10 @@ fn run<A: Agent + ?Sized>(
                     .and_then(|p| p.last())
                     .map_or(-1.0, |e| elast_plan::dist(e, &z)),
                 elast_plan::dist(zg, &z),
+                subgoals
+                    .as_ref()
+                    .map_or(-1.0, |(reach, goal)| elast_plan::dist(goal, &z) / reach),
+                env.distance(&state, &d.goal),
             );
         }
         let info = env.step(&dec.action).expect("step");
