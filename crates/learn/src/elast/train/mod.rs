@@ -142,11 +142,13 @@ pub fn retrain_heads(
         context: kept.context.clone(),
         ..cfg.clone()
     };
-    let codes = match &context_ae {
-        Some(ae) if meta.context_dim > 0 => {
-            Some(dataset_codes(ae, ds, &context_codes, meta.context_dim)?)
-        }
-        _ => None,
+    let codes = if meta.context_dim > 0 {
+        let ae = context_ae.as_ref().ok_or_else(|| {
+            LearnError::Data("the checkpoint has context codes but no context autoencoder".into())
+        })?;
+        Some(dataset_codes(ae, ds, &context_codes, meta.context_dim)?)
+    } else {
+        None
     };
     let split = data::elast_split(ds, cfg.val_fraction, cfg.seed)?;
     let encoder_part = EncoderPart {
