@@ -35,6 +35,10 @@ pub struct Grid {
     /// replacing the preset's: `elast demo` trains the quick preset on 400
     /// block-s episodes instead of 100, enough for ELAST to cross the S.
     pub episodes: Option<usize>,
+    /// Contexts of the collected datasets of the context envs (block-param,
+    /// planar-robot), replacing the preset's 100; the other envs' datasets
+    /// keep theirs.
+    pub contexts: Option<usize>,
     /// Test cases per suite (100 in the paper).
     pub cases: usize,
     /// The convolutions' arithmetic in training (ELAST's encoder and
@@ -69,13 +73,16 @@ impl Grid {
         Ok(World::resolve(Some(env), self.layout.as_deref())?)
     }
 
-    /// The size of the grid's datasets.
-    pub fn size(&self) -> SizeRequest {
-        SizeRequest {
+    /// The size of the grid's datasets of `world` (`contexts` only where
+    /// the world has contexts).
+    pub fn size(&self, world: &World) -> Result<SizeRequest> {
+        let context_env = world.make(elast_sim::DEFAULT_RESOLUTION)?.context_dim() > 0;
+        Ok(SizeRequest {
             quick: self.quick,
             episodes: self.episodes,
+            contexts: self.contexts.filter(|_| context_env),
             ..SizeRequest::default()
-        }
+        })
     }
 
     /// The folder of an (env, seed) run of the grid.
@@ -144,7 +151,6 @@ pub fn reproduce(grid: &Grid, on: &dyn Fn(Event)) -> Result<()> {
             "--shard {i}/{n}: need 0 <= i < n"
         )));
     }
-    let size = grid.size();
     if grid.layout.is_some() && grid.envs.len() != 1 {
         return Err(RunError::Invalid(format!(
             "--layout runs one world, the layout's; got {} envs ({})",
@@ -186,7 +192,7 @@ pub fn reproduce(grid: &Grid, on: &dyn Fn(Event)) -> Result<()> {
         let done = finished(grid, env, seed)?;
         let status = match done {
             true => Status::Reused,
-            false => ensure_data(&data, &world, seed, &size)?,
+            false => ensure_data(&data, &world, seed, &grid.size(&world)?)?,
         };
         stage("collect", &status);
         let data_id = provenance::id_of(&data)?;
@@ -316,7 +322,7 @@ pub fn finished(grid: &Grid, env: &str, seed: u64) -> Result<bool> {
     let world = grid.world(env)?;
     let run = grid.run(env, seed)?;
     let data = run.data();
-    let (_, collect) = crate::data::collect_plan(&world, seed, &grid.size())?;
+    let (_, collect) = crate::data::collect_plan(&world, seed, &grid.size(&world)?)?;
     if !provenance::check_record(&data, &collect).reused() {
         return Ok(false);
     }
@@ -466,4 +472,38 @@ pub fn load_cells(out: &Results) -> (Vec<CellResult>, Vec<Skipped>) {
         }
     }
     (cells, skipped)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `--contexts` sizes the context envs' datasets and leaves the others'.
+    #[test]
+    fn contexts_size_only_the_context_envs_datasets() {
+        let grid = Grid {
+            envs: vec!["block-s".into(), "planar-robot".into()],
+            seeds: vec![0],
+            methods: vec![Method::Elast],
+            quick: false,
+            episodes: None,
+            contexts: Some(200),
+            cases: 100,
+            precision: None,
+            out: Results::new(Path::new("unused")),
+            shard: (0, 1),
+            layout: None,
+        };
+        let size = |env: &str| {
+            let world = grid.world(env).expect("world");
+            grid.size(&world)
+                .expect("size")
+                .resolve(&world)
+                .expect("resolve")
+        };
+        assert_eq!(size("planar-robot").contexts, 200);
+        assert_eq!(size("block-param").contexts, 200);
+        let block_s = size("block-s");
+        assert_eq!(block_s, elast_sim::dataset::CollectSize::paper(false));
+    }
 }

@@ -22,6 +22,7 @@ fn quick_grid_produces_records_table_and_resumes() {
         methods: Method::TABLE1.to_vec(),
         quick: true,
         episodes: None,
+        contexts: None,
         cases: 2,
         precision: None,
         out: Results::new(&out),

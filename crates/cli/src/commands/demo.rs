@@ -47,6 +47,7 @@ pub fn run(a: &Args) -> Result<()> {
         methods: Method::TABLE1.to_vec(),
         quick: true,
         episodes: Some(DEMO_EPISODES),
+        contexts: None,
         cases: a.cases,
         precision: None,
         out: Results::new(&a.out),

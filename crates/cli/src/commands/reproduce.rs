@@ -36,6 +36,10 @@ pub struct Args {
     /// preset's (100 quick, 1000 or 25 per context full).
     #[arg(long)]
     episodes: Option<usize>,
+    /// Contexts of the collected datasets of block-param and planar-robot,
+    /// replacing the preset's 100 (the paper's); the other envs keep theirs.
+    #[arg(long)]
+    contexts: Option<usize>,
     /// Test cases per suite.
     #[arg(long, default_value_t = 100)]
     cases: usize,
@@ -88,6 +92,7 @@ pub fn run(a: &Args) -> Result<()> {
         methods: a.methods.clone().unwrap_or_else(|| Method::TABLE1.to_vec()),
         quick: a.quick,
         episodes: a.episodes,
+        contexts: a.contexts,
         cases: a.cases,
         precision: a.precision,
         out: Results::new(&a.out),
