@@ -8,6 +8,14 @@ use elast_sim::{DEFAULT_RESOLUTION, World};
 use crate::provenance::{self, Record, Status};
 use crate::{Result, RunError};
 
+/// Contexts of planar-robot's full-preset dataset, twice the paper's 100
+/// (A.1): ELAST on the grid's seeds 0-2 solved 0.58 +- 0.05 of the
+/// paper-literal suite with 100, seeds 0 and 1 0.72 and 0.68 with 200
+/// (the other methods alike train on it). With the arm's multi-step encoder
+/// term and deeper search the lift is 0.76 / 0.79 against about 0.62
+/// (README, "Design choices"). `--contexts 100` is the paper's dataset.
+pub const PLANAR_ROBOT_CONTEXTS: usize = 200;
+
 /// A dataset size: a preset, with any of its numbers replaced.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct SizeRequest {
@@ -32,6 +40,10 @@ impl SizeRequest {
         } else {
             CollectSize::paper(context_env)
         };
+        let arm = elast_sim::EnvKind::from_name(env) == Some(elast_sim::EnvKind::PlanarRobot);
+        if !self.quick && arm && !world.is_custom() {
+            size.contexts = PLANAR_ROBOT_CONTEXTS;
+        }
         let positive = |flag: &str, v: usize| {
             if v == 0 {
                 Err(RunError::Invalid(format!("--{flag} 0: must be positive")))
@@ -101,4 +113,47 @@ pub fn collect_plan<'w>(
         settings["layout"] = hash.into();
     }
     Ok((spec, Record::new("collect", settings)))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use elast_sim::dataset::CollectSize;
+
+    fn resolve(env: &str, quick: bool, contexts: Option<usize>) -> CollectSize {
+        let world = World::builtin(env).expect("a built-in env");
+        SizeRequest {
+            quick,
+            contexts,
+            ..SizeRequest::default()
+        }
+        .resolve(&world)
+        .expect("a valid size")
+    }
+
+    /// planar-robot's full dataset has PLANAR_ROBOT_CONTEXTS contexts unless
+    /// `--contexts` says otherwise; the other envs and the quick preset keep
+    /// theirs.
+    #[test]
+    fn only_planar_robots_full_dataset_has_more_contexts_than_the_papers() {
+        let paper = CollectSize::paper(true);
+        assert_eq!(paper.contexts, 100, "the paper's A.1");
+        let arm = resolve("planar-robot", false, None);
+        assert_eq!(arm.contexts, PLANAR_ROBOT_CONTEXTS);
+        assert_eq!(
+            CollectSize {
+                contexts: paper.contexts,
+                ..arm
+            },
+            paper,
+            "only the contexts change"
+        );
+        assert_eq!(resolve("planar-robot", false, Some(100)), paper);
+        assert_eq!(resolve("block-param", false, None), paper);
+        assert_eq!(resolve("block-s", false, None), CollectSize::paper(false));
+        assert_eq!(
+            resolve("planar-robot", true, None),
+            CollectSize::quick(true)
+        );
+    }
 }

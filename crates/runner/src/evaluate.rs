@@ -223,6 +223,14 @@ pub fn cell_record(
         if let Some(k) = crate::method::elast::keep_stall(world.name(), v) {
             record.settings["keep_stall"] = k.into();
         }
+        // Likewise the deeper search, recorded only where it is not the
+        // runner's usual factor.
+        let usual = crate::method::elast::ELAST_UNSOLVED_ITERATIONS_FACTOR;
+        if let Some(k) =
+            crate::method::elast::unsolved_factor(world.name(), v).filter(|&k| k != usual)
+        {
+            record.settings["unsolved_factor"] = k.into();
+        }
     }
     if let Some(m) = model.filter(|_| method.needs_model()) {
         record = record.input("model", &provenance::id_of(m)?);

@@ -36,8 +36,8 @@ pub struct Grid {
     /// block-s episodes instead of 100, enough for ELAST to cross the S.
     pub episodes: Option<usize>,
     /// Contexts of the collected datasets of the context envs (block-param,
-    /// planar-robot), replacing the preset's 100; the other envs' datasets
-    /// keep theirs.
+    /// planar-robot), replacing the preset's (`SizeRequest::resolve`); the
+    /// other envs' datasets keep theirs.
     pub contexts: Option<usize>,
     /// Test cases per suite (100 in the paper).
     pub cases: usize,
@@ -487,7 +487,7 @@ mod tests {
             methods: vec![Method::Elast],
             quick: false,
             episodes: None,
-            contexts: Some(200),
+            contexts: Some(150),
             cases: 100,
             precision: None,
             out: Results::new(Path::new("unused")),
@@ -501,8 +501,8 @@ mod tests {
                 .resolve(&world)
                 .expect("resolve")
         };
-        assert_eq!(size("planar-robot").contexts, 200);
-        assert_eq!(size("block-param").contexts, 200);
+        assert_eq!(size("planar-robot").contexts, 150);
+        assert_eq!(size("block-param").contexts, 150);
         let block_s = size("block-s");
         assert_eq!(block_s, elast_sim::dataset::CollectSize::paper(false));
     }

@@ -22,7 +22,8 @@ pub struct Args {
     /// Override the number of episodes (per context for context envs).
     #[arg(long)]
     episodes: Option<usize>,
-    /// Override the number of contexts (context envs only).
+    /// Override the number of contexts (context envs only; the full preset
+    /// has the paper's 100, but 200 on planar-robot).
     #[arg(long)]
     contexts: Option<usize>,
     /// Override the frames per episode.

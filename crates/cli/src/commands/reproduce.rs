@@ -37,7 +37,9 @@ pub struct Args {
     #[arg(long)]
     episodes: Option<usize>,
     /// Contexts of the collected datasets of block-param and planar-robot,
-    /// replacing the preset's 100 (the paper's); the other envs keep theirs.
+    /// replacing the full preset's (block-param 100, the paper's;
+    /// planar-robot 200, `--contexts 100` for the paper's); the other envs
+    /// keep theirs.
     #[arg(long)]
     contexts: Option<usize>,
     /// Test cases per suite.

@@ -71,7 +71,8 @@ pub struct Args {
     neighbour_share: Option<f64>,
     /// Weight of a multi-step InfoNCE term in the encoder's loss (each frame
     /// picks out the frame 2..=--lag-steps steps later in its episode, with
-    /// a critic widened with the lag; default 0, the paper's loss).
+    /// a critic widened with the lag; default 0, the paper's loss, but 0.1
+    /// on the cable and 0.3 on planar-robot).
     #[arg(long, value_name = "W")]
     lag_weight: Option<f64>,
     /// The longest lag of the multi-step term (default 8).

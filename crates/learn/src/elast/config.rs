@@ -106,7 +106,9 @@ pub struct EncoderConfig {
     /// latent, README, Status planar-robot); this term asks every pair to
     /// lie farther apart than the frames `k` steps along one episode. It
     /// encodes a third frame per transition (half as many again as Eq. 1).
-    /// 0 (every preset) is the paper's loss; left out of the JSON when 0.
+    /// 0 (the presets', but [`CABLE_LAG_WEIGHT`] on the cable and
+    /// [`PLANAR_ROBOT_LAG_WEIGHT`] on planar-robot, [`TrainConfig::for_env`])
+    /// is the paper's loss; left out of the JSON when 0.
     #[serde(default, skip_serializing_if = "is_zero")]
     pub lag_weight: f64,
     /// The longest lag of the multi-step term (`lag_weight`), in steps;
@@ -223,6 +225,17 @@ pub const TUNED_INVERSE_WEIGHT: f64 = 1.0;
 /// needs; higher weights blur them (README, "Design choices").
 /// `elast train --lag-weight 0` is the paper's loss.
 pub const CABLE_LAG_WEIGHT: f64 = 0.1;
+
+/// `encoder.lag_weight` of both presets on planar-robot
+/// ([`TrainConfig::for_env`]): Eq. 1 alone folds the arm's latent, poses
+/// of opposite elbow bends lying within a reach radius or two of each
+/// other (fold probe on seed 1's model of 200 contexts: 0.110 of the
+/// far pose pairs within 1.5 `r_neigh`; 0.002 with the term at 0.3), and
+/// the tree cannot tell them apart. With the runner's deeper search on
+/// the arm (`ELAST_PLANAR_ROBOT_UNSOLVED_FACTOR`) the unfolded latent
+/// solves about twice the elbow flips (README, "Design choices").
+/// `elast train --lag-weight 0` is the paper's loss.
+pub const PLANAR_ROBOT_LAG_WEIGHT: f64 = 0.3;
 
 /// Dynamics ensemble `H_f`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -492,7 +505,10 @@ impl TrainConfig {
                 self.encoder.inverse_weight = TUNED_INVERSE_WEIGHT;
                 self.encoder.lag_weight = CABLE_LAG_WEIGHT;
             }
-            Some(PlanarRobot) => self.encoder.inverse_weight = TUNED_INVERSE_WEIGHT,
+            Some(PlanarRobot) => {
+                self.encoder.inverse_weight = TUNED_INVERSE_WEIGHT;
+                self.encoder.lag_weight = PLANAR_ROBOT_LAG_WEIGHT;
+            }
             Some(BlockS) => {
                 let cap = &mut self.encoder.stage.max_steps;
                 *cap = cap.map(|c| c.min(BLOCK_S_ENCODER_STEPS));

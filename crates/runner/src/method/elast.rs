@@ -48,6 +48,26 @@ pub const ELAST_CABLE_GOAL_RADIUS: f32 = 1.5;
 /// goal region (`ElastAgent::unsolved_iterations`).
 pub const ELAST_UNSOLVED_ITERATIONS_FACTOR: usize = 4;
 
+/// [`ELAST_UNSOLVED_ITERATIONS_FACTOR`] on planar-robot. Half of the arm's
+/// test cases flip the elbow, and a tree grown from one bend reaches the
+/// other only through the few poses near straight: with the unfolded
+/// latent of planar-robot's multi-step encoder term (`PLANAR_ROBOT_LAG_WEIGHT`)
+/// queries of 16 x `n_iter` solved 18 and 16 of the 34 flips on seeds 1
+/// and 0 against 9 and 8 with 4 x, and on the folded latent of the paper's
+/// loss 10 against 9 (README, "Design choices").
+pub const ELAST_PLANAR_ROBOT_UNSOLVED_FACTOR: usize = 16;
+
+/// How many times `n_iter` a query of a variant's agent on `env` may grow
+/// while no exact plan is held; `None` ([`Variant::Paper`]): `n_iter`.
+pub fn unsolved_factor(env: &str, variant: Variant) -> Option<usize> {
+    let arm = elast_sim::EnvKind::from_name(env) == Some(elast_sim::EnvKind::PlanarRobot);
+    match variant {
+        Variant::Paper => None,
+        Variant::Tuned | Variant::RealTime if arm => Some(ELAST_PLANAR_ROBOT_UNSOLVED_FACTOR),
+        Variant::Tuned | Variant::RealTime => Some(ELAST_UNSOLVED_ITERATIONS_FACTOR),
+    }
+}
+
 /// Paper A.3.2: 2500 iterations for the context envs (block-param,
 /// planar-robot) and the cable, 5000 otherwise. `r_discard` is 0.75
 /// `r_neigh` instead of Table 4's 0.25: on the learned block-s latents the
@@ -161,7 +181,8 @@ pub enum Variant {
     /// block worlds ([`ELAST_PAPER_DISCARD_FACTOR`] on planar-robot and the
     /// cable, [`planner_config`]), deeper
     /// queries while no exact plan is held
-    /// ([`ELAST_UNSOLVED_ITERATIONS_FACTOR`]), an exact plan kept over an
+    /// ([`ELAST_UNSOLVED_ITERATIONS_FACTOR`], on planar-robot
+    /// [`ELAST_PLANAR_ROBOT_UNSOLVED_FACTOR`]), an exact plan kept over an
     /// approximate replan, on the cable only while it progresses
     /// ([`keep_stall`]), and on the cable a goal region of
     /// [`ELAST_CABLE_GOAL_RADIUS`] `r_neigh` (README, "Design choices",
@@ -231,13 +252,12 @@ pub fn agent(m: Shared, env: &str) -> ElastAgent<Shared, Shared, Shared> {
 pub fn agent_with(m: Shared, env: &str, variant: Variant) -> ElastAgent<Shared, Shared, Shared> {
     let cfg = variant_planner(env, variant);
     let mut agent = ElastAgent::new(m.clone(), m.clone(), m, cfg.clone());
+    agent.unsolved_iterations = unsolved_factor(env, variant).map(|k| k * cfg.n_iter);
     match variant {
         Variant::Tuned => {
-            agent.unsolved_iterations = Some(ELAST_UNSOLVED_ITERATIONS_FACTOR * cfg.n_iter);
             agent.keep_stall = keep_stall(env, variant);
         }
         Variant::RealTime => {
-            agent.unsolved_iterations = Some(ELAST_UNSOLVED_ITERATIONS_FACTOR * cfg.n_iter);
             agent.reuse_tree = Some(reuse_iterations(&cfg));
             agent.reuse_stall = ELAST_REUSE_STALL;
             agent.grow_in_slices = ELAST_GROW_IN_SLICES;
@@ -290,6 +310,27 @@ mod tests {
     }
 
     #[test]
+    fn the_runners_agents_search_deepest_on_planar_robot_and_the_papers_not_at_all() {
+        for variant in [Variant::Tuned, Variant::RealTime] {
+            assert_eq!(
+                unsolved_factor("planar-robot", variant),
+                Some(ELAST_PLANAR_ROBOT_UNSOLVED_FACTOR)
+            );
+            for env in ["block-s", "block-asym", "block-param", "cable", "my-maze"] {
+                assert_eq!(
+                    unsolved_factor(env, variant),
+                    Some(ELAST_UNSOLVED_ITERATIONS_FACTOR),
+                    "{env} {variant:?}"
+                );
+            }
+        }
+        const { assert!(ELAST_PLANAR_ROBOT_UNSOLVED_FACTOR > ELAST_UNSOLVED_ITERATIONS_FACTOR) };
+        for env in ["block-s", "planar-robot", "cable"] {
+            assert_eq!(unsolved_factor(env, Variant::Paper), None, "{env}");
+        }
+    }
+
+    #[test]
     fn only_the_cables_tuned_planner_widens_the_goal_region() {
         for variant in [Variant::Tuned, Variant::RealTime] {
             let cfg = variant_planner("cable", variant);
@@ -307,12 +348,12 @@ mod tests {
     }
 
     #[test]
-    fn the_cable_trains_with_its_own_encoder_settings_and_the_run_seed() {
+    fn the_cable_and_the_arm_train_with_their_own_encoder_settings_and_the_run_seed() {
         let run = RunLayout::new(std::path::Path::new("unused"));
-        for (env, chunk, inverse) in [
-            ("cable", 8, 1.0),
-            ("planar-robot", 0, 1.0),
-            ("block-s", 0, 0.0),
+        for (env, chunk, inverse, lag) in [
+            ("cable", 8, 1.0, 0.1),
+            ("planar-robot", 0, 1.0, 0.3),
+            ("block-s", 0, 0.0, 0.0),
         ] {
             for quick in [false, true] {
                 let plan = TrainPlan {
@@ -329,6 +370,7 @@ mod tests {
                 assert_eq!(cfg.seed, 7);
                 assert_eq!(cfg.encoder.episode_chunk, chunk, "{env}");
                 assert_eq!(cfg.encoder.inverse_weight, inverse, "{env}");
+                assert_eq!(cfg.encoder.lag_weight, lag, "{env}");
                 // The record names the settings, so a run trained before
                 // they existed trains again on resume.
                 let record = serde_json::to_value(&cfg).expect("json");

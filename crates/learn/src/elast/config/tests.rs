@@ -176,6 +176,7 @@ fn only_the_cable_planar_robot_and_block_s_change_the_presets() {
             "the arm has one-context batches"
         );
         assert_eq!(arm.encoder.inverse_weight, TUNED_INVERSE_WEIGHT);
+        assert_eq!(arm.encoder.lag_weight, PLANAR_ROBOT_LAG_WEIGHT);
         arm.validate().expect("planar-robot's preset is valid");
         for tuned in [cable, arm] {
             let mut back = tuned;
