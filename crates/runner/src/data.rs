@@ -41,7 +41,7 @@ impl SizeRequest {
             CollectSize::paper(context_env)
         };
         let arm = elast_sim::EnvKind::from_name(env) == Some(elast_sim::EnvKind::PlanarRobot);
-        if !self.quick && arm && !world.is_custom() {
+        if !self.quick && arm {
             size.contexts = PLANAR_ROBOT_CONTEXTS;
         }
         let positive = |flag: &str, v: usize| {
@@ -118,7 +118,6 @@ pub fn collect_plan<'w>(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use elast_sim::dataset::CollectSize;
 
     fn resolve(env: &str, quick: bool, contexts: Option<usize>) -> CollectSize {
         let world = World::builtin(env).expect("a built-in env");

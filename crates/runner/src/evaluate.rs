@@ -205,31 +205,8 @@ pub fn cell_record(
     .input("suite", &provenance::file_id(suite_file)?);
     // ELAST's results depend on its planner settings, which differ by env.
     if let Some(v) = method.elast_variant() {
-        let planner = crate::method::elast::variant_planner(world.name(), v);
-        record.settings["planner"] = serde_json::to_value(&planner)
-            .map_err(|source| RunError::Invalid(format!("planner settings: {source}")))?;
-        if v == crate::method::elast::Variant::RealTime {
-            record.settings["reuse_iterations"] =
-                crate::method::elast::reuse_iterations(&planner).into();
-            record.settings["reuse_stall"] = crate::method::elast::ELAST_REUSE_STALL.into();
-            record.settings["grow_in_slices"] = crate::method::elast::ELAST_GROW_IN_SLICES.into();
-            // Since a failed sliced growth (its budget spent, or the held
-            // plan stalled) makes the next new trees whole; older cells lack
-            // the key and are evaluated again.
-            record.settings["whole_after_failed_slices"] = true.into();
-        }
-        // Recorded only where it is set, so that the other envs' cells
-        // keep the records they were evaluated under.
-        if let Some(k) = crate::method::elast::keep_stall(world.name(), v) {
-            record.settings["keep_stall"] = k.into();
-        }
-        // Likewise the deeper search, recorded only where it is not the
-        // runner's usual factor.
-        let usual = crate::method::elast::ELAST_UNSOLVED_ITERATIONS_FACTOR;
-        if let Some(k) =
-            crate::method::elast::unsolved_factor(world.name(), v).filter(|&k| k != usual)
-        {
-            record.settings["unsolved_factor"] = k.into();
+        for (key, value) in crate::method::elast::cell_settings(world.name(), v)? {
+            record.settings[key] = value;
         }
     }
     if let Some(m) = model.filter(|_| method.needs_model()) {

@@ -15,7 +15,9 @@
 //!
 //! The step cap bounds the encoder, which is nearly all of the time: on the
 //! paper's datasets it is about 9 epochs of block-s (1500 steps there,
-//! [`BLOCK_S_ENCODER_STEPS`]) and 9 of a context env.
+//! [`BLOCK_S_ENCODER_STEPS`]) and 9 of a context env (4.5 of planar-robot's
+//! 200 contexts, whose encoder, with its multi-step term, also encodes a
+//! third frame per transition).
 //! `quick` trains in about a minute on a `CollectSize::quick` dataset, for
 //! tests and demos.
 
@@ -233,7 +235,8 @@ pub const CABLE_LAG_WEIGHT: f64 = 0.1;
 /// far pose pairs within 1.5 `r_neigh`; 0.002 with the term at 0.3), and
 /// the tree cannot tell them apart. With the runner's deeper search on
 /// the arm (`ELAST_PLANAR_ROBOT_UNSOLVED_FACTOR`) the unfolded latent
-/// solves about twice the elbow flips (README, "Design choices").
+/// solves about twice the elbow flips (seeds 0 and 1, in the
+/// `episode_anatomy` example's episodes; README, "Design choices").
 /// `elast train --lag-weight 0` is the paper's loss.
 pub const PLANAR_ROBOT_LAG_WEIGHT: f64 = 0.3;
 
@@ -493,8 +496,9 @@ impl TrainConfig {
     /// predicting no change. It also gets the multi-step term
     /// ([`CABLE_LAG_WEIGHT`]), which sets apart the cable wrapped round
     /// the pole either way. planar-robot's encoder gets the inverse term
-    /// beside its one-context batches (README, "Design choices", has both
-    /// measurements). block-s's encoder stops at [`BLOCK_S_ENCODER_STEPS`]
+    /// beside its one-context batches, and the multi-step term
+    /// ([`PLANAR_ROBOT_LAG_WEIGHT`]), which unfolds the arm's latent
+    /// (README, "Design choices", has the measurements). block-s's encoder stops at [`BLOCK_S_ENCODER_STEPS`]
     /// where the preset caps it (the full one). Every other env, and any
     /// custom world, keeps the preset as it is.
     pub fn for_env(mut self, env: &str) -> Self {

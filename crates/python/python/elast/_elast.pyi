@@ -118,5 +118,6 @@ def train(
 
     Without ``config`` (a full TrainConfig as JSON, used as given) it trains
     the quick or full preset with its per-env settings: on the cable, episode
-    chunks of 8 and the encoder's inverse-dynamics term; on planar-robot, the
-    inverse-dynamics term."""
+    chunks of 8, the encoder's inverse-dynamics term and its multi-step term
+    at 0.1; on planar-robot, the inverse-dynamics term and the multi-step
+    term at 0.3."""

@@ -10,9 +10,10 @@ use elast_learn::{LearnedModel, TrainConfig, train_to_dir};
 use elast_plan::{PlannerConfig, delegate_latent_model};
 
 use super::{Method, Stage, TrainPlan};
-use crate::Result;
 use crate::layout::timing_file;
 use crate::provenance::{Record, Status};
+use crate::{Result, RunError};
+use serde_json::Value;
 
 /// The paper's Table 1 row (BlockS medium, hard, BlockAsym, BlockParam,
 /// PlanarRobot, CableEnv).
@@ -48,13 +49,17 @@ pub const ELAST_CABLE_GOAL_RADIUS: f32 = 1.5;
 /// goal region (`ElastAgent::unsolved_iterations`).
 pub const ELAST_UNSOLVED_ITERATIONS_FACTOR: usize = 4;
 
-/// [`ELAST_UNSOLVED_ITERATIONS_FACTOR`] on planar-robot. Half of the arm's
-/// test cases flip the elbow, and a tree grown from one bend reaches the
+/// [`ELAST_UNSOLVED_ITERATIONS_FACTOR`] on planar-robot, for
+/// [`Variant::Tuned`]. A third of the arm's paper-literal test cases (34 of
+/// 100) flip the elbow, and a tree grown from one bend reaches the
 /// other only through the few poses near straight: with the unfolded
 /// latent of planar-robot's multi-step encoder term (`PLANAR_ROBOT_LAG_WEIGHT`)
 /// queries of 16 x `n_iter` solved 18 and 16 of the 34 flips on seeds 1
 /// and 0 against 9 and 8 with 4 x, and on the folded latent of the paper's
-/// loss 10 against 9 (README, "Design choices").
+/// loss 10 against 9 (the `episode_anatomy` example; README, "Design
+/// choices"). [`Variant::RealTime`] keeps 4 x: a new tree it wants while
+/// unsolved grows whole in one decision, and up to 40,000 iterations
+/// there would defeat its latency, unmeasured with 16 x.
 pub const ELAST_PLANAR_ROBOT_UNSOLVED_FACTOR: usize = 16;
 
 /// How many times `n_iter` a query of a variant's agent on `env` may grow
@@ -63,7 +68,7 @@ pub fn unsolved_factor(env: &str, variant: Variant) -> Option<usize> {
     let arm = elast_sim::EnvKind::from_name(env) == Some(elast_sim::EnvKind::PlanarRobot);
     match variant {
         Variant::Paper => None,
-        Variant::Tuned | Variant::RealTime if arm => Some(ELAST_PLANAR_ROBOT_UNSOLVED_FACTOR),
+        Variant::Tuned if arm => Some(ELAST_PLANAR_ROBOT_UNSOLVED_FACTOR),
         Variant::Tuned | Variant::RealTime => Some(ELAST_UNSOLVED_ITERATIONS_FACTOR),
     }
 }
@@ -196,7 +201,9 @@ pub enum Variant {
     /// replan re-roots the previous tree and grows it by `n_iter /`
     /// [`ELAST_REUSE_DIVISOR`] iterations (`ElastAgent::reuse_tree`); a new
     /// tree wanted after the first decision grows as many a decision while
-    /// the held plan is followed (`ElastAgent::grow_in_slices`).
+    /// the held plan is followed (`ElastAgent::grow_in_slices`). Unsolved
+    /// queries grow up to [`ELAST_UNSOLVED_ITERATIONS_FACTOR`] x `n_iter`
+    /// on every env, planar-robot included ([`unsolved_factor`]).
     RealTime,
 }
 
@@ -271,6 +278,37 @@ pub fn agent_with(m: Shared, env: &str, variant: Variant) -> ElastAgent<Shared, 
     agent
 }
 
+/// The agent's settings an evaluated cell of `variant` on `env` records
+/// beside its method, so that a change of them evaluates the cell again.
+pub fn cell_settings(env: &str, variant: Variant) -> Result<serde_json::Map<String, Value>> {
+    let planner = variant_planner(env, variant);
+    let mut settings = serde_json::Map::new();
+    let json = serde_json::to_value(&planner)
+        .map_err(|source| RunError::Invalid(format!("planner settings: {source}")))?;
+    settings.insert("planner".into(), json);
+    if variant == Variant::RealTime {
+        settings.insert("reuse_iterations".into(), reuse_iterations(&planner).into());
+        settings.insert("reuse_stall".into(), ELAST_REUSE_STALL.into());
+        settings.insert("grow_in_slices".into(), ELAST_GROW_IN_SLICES.into());
+        // Since a failed sliced growth (its budget spent, or the held plan
+        // stalled) makes the next new trees whole; older cells lack the key
+        // and are evaluated again.
+        settings.insert("whole_after_failed_slices".into(), true.into());
+    }
+    // Recorded only where it is set, so that the other envs' cells keep the
+    // records they were evaluated under.
+    if let Some(k) = keep_stall(env, variant) {
+        settings.insert("keep_stall".into(), k.into());
+    }
+    // Likewise the deeper search, recorded only where it is not the
+    // runner's usual factor.
+    let deeper = unsolved_factor(env, variant).filter(|&k| k != ELAST_UNSOLVED_ITERATIONS_FACTOR);
+    if let Some(k) = deeper {
+        settings.insert("unsolved_factor".into(), k.into());
+    }
+    Ok(settings)
+}
+
 /// The iterations a re-rooted tree grows by per replan ([`Variant::RealTime`]).
 pub fn reuse_iterations(cfg: &PlannerConfig) -> usize {
     (cfg.n_iter / ELAST_REUSE_DIVISOR).max(1)
@@ -311,11 +349,16 @@ mod tests {
 
     #[test]
     fn the_runners_agents_search_deepest_on_planar_robot_and_the_papers_not_at_all() {
+        assert_eq!(
+            unsolved_factor("planar-robot", Variant::Tuned),
+            Some(ELAST_PLANAR_ROBOT_UNSOLVED_FACTOR)
+        );
+        assert_eq!(
+            unsolved_factor("planar-robot", Variant::RealTime),
+            Some(ELAST_UNSOLVED_ITERATIONS_FACTOR),
+            "real-time replanning keeps its latency"
+        );
         for variant in [Variant::Tuned, Variant::RealTime] {
-            assert_eq!(
-                unsolved_factor("planar-robot", variant),
-                Some(ELAST_PLANAR_ROBOT_UNSOLVED_FACTOR)
-            );
             for env in ["block-s", "block-asym", "block-param", "cable", "my-maze"] {
                 assert_eq!(
                     unsolved_factor(env, variant),
@@ -327,6 +370,29 @@ mod tests {
         const { assert!(ELAST_PLANAR_ROBOT_UNSOLVED_FACTOR > ELAST_UNSOLVED_ITERATIONS_FACTOR) };
         for env in ["block-s", "planar-robot", "cable"] {
             assert_eq!(unsolved_factor(env, Variant::Paper), None, "{env}");
+        }
+    }
+
+    /// The arm's deeper search is in its cells' records (so that they are
+    /// evaluated again), and in no other env's (so that theirs stand).
+    #[test]
+    fn only_the_arms_tuned_cells_record_the_deeper_search() {
+        let factor = |env: &str, v: Variant| {
+            let settings = cell_settings(env, v).expect("settings");
+            assert!(settings.contains_key("planner"), "{env} {v:?}");
+            settings.get("unsolved_factor").and_then(Value::as_u64)
+        };
+        assert_eq!(
+            factor("planar-robot", Variant::Tuned),
+            Some(ELAST_PLANAR_ROBOT_UNSOLVED_FACTOR as u64)
+        );
+        for v in [Variant::RealTime, Variant::Paper] {
+            assert_eq!(factor("planar-robot", v), None, "{v:?}");
+        }
+        for env in ["block-s", "block-param", "cable"] {
+            for v in [Variant::Tuned, Variant::RealTime, Variant::Paper] {
+                assert_eq!(factor(env, v), None, "{env} {v:?}");
+            }
         }
     }
 
@@ -350,9 +416,10 @@ mod tests {
     #[test]
     fn the_cable_and_the_arm_train_with_their_own_encoder_settings_and_the_run_seed() {
         let run = RunLayout::new(std::path::Path::new("unused"));
+        use elast_learn::elast::config::{CABLE_LAG_WEIGHT, PLANAR_ROBOT_LAG_WEIGHT};
         for (env, chunk, inverse, lag) in [
-            ("cable", 8, 1.0, 0.1),
-            ("planar-robot", 0, 1.0, 0.3),
+            ("cable", 8, 1.0, CABLE_LAG_WEIGHT),
+            ("planar-robot", 0, 1.0, PLANAR_ROBOT_LAG_WEIGHT),
             ("block-s", 0, 0.0, 0.0),
         ] {
             for quick in [false, true] {
@@ -377,6 +444,11 @@ mod tests {
                 assert_eq!(
                     record["encoder"].get("inverse_weight").is_some(),
                     inverse > 0.0,
+                    "{env}"
+                );
+                assert_eq!(
+                    record["encoder"].get("lag_weight").is_some(),
+                    lag > 0.0,
                     "{env}"
                 );
             }
