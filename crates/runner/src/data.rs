@@ -12,8 +12,9 @@ use crate::{Result, RunError};
 /// (A.1): ELAST on the grid's seeds 0-2 solved 0.58 +- 0.05 of the
 /// paper-literal suite with 100, seeds 0 and 1 0.72 and 0.68 with 200
 /// (the other methods alike train on it). With the arm's multi-step encoder
-/// term and deeper search the lift is 0.76 / 0.79 against about 0.62
-/// (README, "Design choices"). `--contexts 100` is the paper's dataset.
+/// term and deeper search seeds 0 and 1 solve 0.76 and 0.79 against the
+/// old grid pairs' 0.62 and 0.61 (README, "Design choices" and Table 1).
+/// `--contexts 100` is the paper's dataset.
 pub const PLANAR_ROBOT_CONTEXTS: usize = 200;
 
 /// A dataset size: a preset, with any of its numbers replaced.
