@@ -12,6 +12,7 @@
 //! `OUT_PREFIX`, each model's episodes go to `OUT_PREFIX-{h_f,ensemble}.json`
 //! in the cells' `episodes` layout).
 
+use std::error::Error;
 use std::path::PathBuf;
 
 use rayon::prelude::*;
@@ -26,15 +27,18 @@ use elast_runner::method::elast;
 use elast_sim::testcases::TestSuite;
 use elast_sim::{DEFAULT_RESOLUTION, make_env};
 
-fn main() {
+type Result<T> = std::result::Result<T, Box<dyn Error + Send + Sync>>;
+
+fn main() -> Result<()> {
     let args: Vec<String> = std::env::args().collect();
     if args.len() < 4 {
         eprintln!("usage: cem_models ENV MODEL SUITE [N] [RUN_SEED] [OUT_PREFIX]");
         std::process::exit(2);
     }
     let env_name = args[1].clone();
-    let bytes = std::fs::read(&args[2]).expect("read model");
-    let suite = TestSuite::load(&PathBuf::from(&args[3])).expect("load suite");
+    let bytes = std::fs::read(&args[2]).map_err(|e| format!("MODEL {}: {e}", args[2]))?;
+    let suite =
+        TestSuite::load(&PathBuf::from(&args[3])).map_err(|e| format!("SUITE {}: {e}", args[3]))?;
     let n: usize = args.get(4).and_then(|s| s.parse().ok()).unwrap_or(100);
     let run_seed: u64 = args.get(5).and_then(|s| s.parse().ok()).unwrap_or(0);
     let out = args.get(6);
@@ -42,11 +46,11 @@ fn main() {
     // One libtorch thread per episode: episodes are the parallelism.
     tch::set_num_threads(1);
     for which in ["h_f", "ensemble"] {
-        let episodes: Vec<_> = cases
+        let episodes = cases
             .par_iter()
-            .map(|case| {
-                let mut world = make_env(&env_name, None, DEFAULT_RESOLUTION).expect("env");
-                let m = elast::shared(&bytes).expect("model");
+            .map(|case| -> Result<_> {
+                let mut world = make_env(&env_name, None, DEFAULT_RESOLUTION)?;
+                let m = elast::shared(&bytes)?;
                 let mut agent: Box<dyn Agent> = if which == "h_f" {
                     Box::new(CemAgent::new(
                         m.clone(),
@@ -57,20 +61,33 @@ fn main() {
                     Box::new(CemAgent::new(m.clone(), m, CemConfig::default()))
                 };
                 let seed = episode_seed(run_seed, case.id);
-                run_episode(world.as_mut(), agent.as_mut(), case, seed, None).expect("episode")
+                Ok(run_episode(
+                    world.as_mut(),
+                    agent.as_mut(),
+                    case,
+                    seed,
+                    None,
+                )?)
             })
-            .collect();
+            .collect::<Result<Vec<_>>>()?;
         let solved: Vec<_> = episodes.iter().filter(|e| e.success).collect();
-        let steps = solved.iter().map(|e| e.steps as f64).sum::<f64>() / solved.len().max(1) as f64;
+        let steps = match solved.len() {
+            0 => "-".to_string(),
+            n => format!(
+                "{:.1}",
+                solved.iter().map(|e| e.steps as f64).sum::<f64>() / n as f64
+            ),
+        };
         println!(
-            "{which}: {} of {} solved, {steps:.1} steps (successes)",
+            "{which}: {} of {} solved, {steps} steps (successes)",
             solved.len(),
             episodes.len()
         );
         if let Some(prefix) = out {
             let path = format!("{prefix}-{which}.json");
             let json = serde_json::json!({ "episodes": episodes });
-            std::fs::write(&path, json.to_string()).expect("write episodes");
+            std::fs::write(&path, json.to_string()).map_err(|e| format!("{path}: {e}"))?;
         }
     }
+    Ok(())
 }
