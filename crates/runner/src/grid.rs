@@ -13,13 +13,14 @@ use elast_sim::World;
 use elast_sim::testcases::TestSuite;
 
 use crate::data::{SizeRequest, ensure_data};
-use crate::evaluate::{cell_record, ensure_cell};
+use crate::evaluate::ensure_cell;
 use crate::inspect::{HEALTH_FILE, held_out_seed, inspect, side_probe_level};
 use crate::io::read_json;
 use crate::layout::{Results, RunLayout, suite_file};
 use crate::method::{Method, Stage, TrainPlan};
 use crate::provenance::{self, Record, Status};
 use crate::report::table::CellResult;
+use crate::resume::{data_need, stage_need};
 use crate::suites::{Generate, SuiteId, load_or_generate, suites_of};
 use crate::{Result, RunError};
 
@@ -97,6 +98,28 @@ impl Grid {
             .into_iter()
             .map(|id| id.in_layout(hash.clone()))
             .collect())
+    }
+
+    /// What a run of the grid trains for `env` in `run` from the dataset
+    /// `data` (whose record's id is `data_id`).
+    pub fn train_plan<'a>(
+        &self,
+        env: &'a str,
+        run: &'a RunLayout,
+        (data, data_id): (&'a Path, &'a str),
+        seed: u64,
+        progress: Progress,
+    ) -> TrainPlan<'a> {
+        TrainPlan {
+            env,
+            run,
+            data,
+            data_id,
+            seed,
+            quick: self.quick,
+            precision: self.precision,
+            progress,
+        }
     }
 
     /// The first `cases` test cases of a suite of the grid's results folder.
@@ -187,34 +210,27 @@ pub fn reproduce(grid: &Grid, on: &dyn Fn(Event)) -> Result<()> {
             })
         };
         let data = run.data();
-        // A finished pair needs neither its dataset nor its models, which
-        // may have been deleted since (`finished`).
-        let done = finished(grid, env, seed)?;
-        let status = match done {
-            true => Status::Reused,
-            false => ensure_data(&data, &world, seed, &grid.size(&world)?)?,
+        // A dataset or checkpoint whose record matches is collected or
+        // trained again only when something still to do reads it (it may
+        // have been deleted: `resume`).
+        let status = match data_need(grid, env, seed)? {
+            Some(_) => ensure_data(&data, &world, seed, &grid.size(&world)?)?,
+            None => Status::Reused,
         };
         stage("collect", &status);
         let data_id = provenance::id_of(&data)?;
         // Training's per-epoch lines go to the run's log, not the terminal.
         elast_learn::set_log(Some(run.dir().join(TRAIN_LOG)));
-        let plan = TrainPlan {
-            env: world.name(),
-            run: &run,
-            data: &data,
-            data_id: &data_id,
-            seed,
-            quick: grid.quick,
-            precision: grid.precision,
-            progress: Progress::Bars,
-        };
+        let plan = grid.train_plan(world.name(), &run, (&data, &data_id), seed, Progress::Bars);
         for s in Stage::needed_by(&grid.methods) {
-            let (model, status) = match done {
-                true => (s.model_record(&plan)?.0, Status::Reused),
-                false => s.ensure(&plan)?,
+            let (model, status) = match stage_need(grid, env, &plan, s)? {
+                Some(_) => s.ensure(&plan)?,
+                None => (s.model_record(&plan)?.0, Status::Reused),
             };
             stage(s.label(), &status);
             if s == Stage::Elast {
+                // Current, or made now from the checkpoint, which is there
+                // then (`stage_need` asks for it).
                 let (health, record, suite, side) = health_record(grid, env, &model)?;
                 let status = provenance::ensure(&health, &record, || {
                     let ds = elast_sim::dataset::Dataset::load(&data)?;
@@ -273,7 +289,7 @@ pub fn reproduce(grid: &Grid, on: &dyn Fn(Event)) -> Result<()> {
 /// The model health report of an ELAST checkpoint, beside it, the record
 /// it is written with (the model's, the first suite's and the side probe's
 /// suite's) and those suites, generated if they are not there yet.
-fn health_record(
+pub(crate) fn health_record(
     grid: &Grid,
     env: &str,
     model: &Path,
@@ -319,60 +335,7 @@ fn health_record(
 /// provenance are made of, and still resumes without training. Like a run,
 /// it generates the env's test suites where they are missing.
 pub fn finished(grid: &Grid, env: &str, seed: u64) -> Result<bool> {
-    let world = grid.world(env)?;
-    let run = grid.run(env, seed)?;
-    let data = run.data();
-    let (_, collect) = crate::data::collect_plan(&world, seed, &grid.size(&world)?)?;
-    if !provenance::check_record(&data, &collect).reused() {
-        return Ok(false);
-    }
-    // As `reproduce` reads it (the record just matched, so it is there).
-    let data_id = provenance::id_of(&data)?;
-    let plan = TrainPlan {
-        env: world.name(),
-        run: &run,
-        data: &data,
-        data_id: &data_id,
-        seed,
-        quick: grid.quick,
-        precision: grid.precision,
-        progress: Progress::Quiet,
-    };
-    for s in Stage::needed_by(&grid.methods) {
-        // In training order: a stage's record is read only after those of
-        // the stages it takes as inputs matched.
-        let (model, record) = s.model_record(&plan)?;
-        if !provenance::check_record(&model, &record).reused() {
-            return Ok(false);
-        }
-        if s == Stage::Elast {
-            let (health, record, _, _) = health_record(grid, env, &model)?;
-            if !provenance::check(&health, &record).reused() {
-                return Ok(false);
-            }
-        }
-    }
-    for (k, id) in grid.suite_ids(env)?.into_iter().enumerate() {
-        let Some(suite) = grid.suite(env, k)? else {
-            break;
-        };
-        let file = suite_file(&grid.out.testcases(), &id.name());
-        for &method in &grid.methods {
-            let model = method.model_file(&run);
-            let (cell, record) = cell_record(
-                &run,
-                (&suite, &file),
-                method,
-                model.as_deref(),
-                seed,
-                &world,
-            )?;
-            if !provenance::check(&cell, &record).reused() {
-                return Ok(false);
-            }
-        }
-    }
-    Ok(true)
+    Ok(crate::resume::pending(grid, env, seed)?.is_empty())
 }
 
 /// The hash each suite's cells must carry: the one of its file in

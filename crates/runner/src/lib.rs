@@ -8,6 +8,7 @@
 //! - [`inspect`]: the model health report of an ELAST checkpoint.
 //! - [`grid`]: the resumable, shardable (env, seed) grid behind
 //!   `elast reproduce`.
+//! - [`resume`]: what a resumed pair must make again, from the records.
 //! - [`report`]: Table 1 (Markdown, CSV, HTML) and every figure.
 
 pub mod data;
@@ -20,6 +21,7 @@ pub mod layout;
 pub mod method;
 pub mod provenance;
 pub mod report;
+pub mod resume;
 pub mod suites;
 
 pub use error::{Result, RunError};

@@ -277,6 +277,68 @@ fn quick_grid_produces_records_table_and_resumes() {
     let mut other = grid.clone();
     other.methods.push(Method::ElastRt);
     assert!(!finished(&other, "block-s", 0).unwrap(), "a new method");
+    // A stale cell of a finished grid whose checkpoints are gone trains
+    // only what it reads: nothing for a model-free method's cell ...
+    let stages_of = |grid: &Grid| {
+        let stages = std::sync::Mutex::new(Vec::new());
+        reproduce(grid, &|ev| {
+            if let Event::Stage { stage, status, .. } = ev {
+                stages.lock().unwrap().push(format!("{stage}: {status:?}"));
+            }
+        })
+        .unwrap();
+        stages.into_inner().unwrap()
+    };
+    let random_cell = run.cell("block-s-hard", Method::Random);
+    std::fs::remove_file(&random_cell).unwrap();
+    let pending = elast_runner::resume::pending(&grid, "block-s", 0).unwrap();
+    assert_eq!(pending.len(), 1, "{pending:?}");
+    assert!(pending[0].contains("block-s-hard random"), "{pending:?}");
+    let stages = stages_of(&grid);
+    assert!(stages.iter().all(|s| s.ends_with("Reused")), "{stages:?}");
+    assert!(random_cell.exists() && !run.data().exists() && !model.exists());
+    // ... and for a cell of CPC-BC (which acts with the ELAST checkpoint),
+    // the dataset and the ELAST model, not Visual-BC's or HTM's.
+    let bc_cell = run.cell("block-s-hard", Method::CpcBc);
+    std::fs::remove_file(&bc_cell).unwrap();
+    let pending = elast_runner::resume::pending(&grid, "block-s", 0).unwrap();
+    let first = |prefix: &str| pending.iter().any(|l| l.starts_with(prefix));
+    assert!(
+        first("collect:")
+            && first("train:")
+            && first("inspect:")
+            && first("eval: cell block-s-hard cpc-bc"),
+        "{pending:?}"
+    );
+    assert!(
+        !first("train visual-bc") && !first("train htm"),
+        "{pending:?}"
+    );
+    let stages = stages_of(&grid);
+    let status = |label: &str| {
+        stages
+            .iter()
+            .find(|s| s.split(':').next() == Some(label))
+            .cloned()
+            .unwrap_or_default()
+    };
+    assert!(status("collect").ends_with("Made"), "{stages:?}");
+    assert!(status("train").ends_with("Made"), "{stages:?}");
+    // Made again where the rebuilt bytes differ (training on several
+    // threads), else reused; never missing.
+    let inspect = status("inspect");
+    assert!(
+        inspect.contains("Redone") || inspect.ends_with("Reused"),
+        "{stages:?}"
+    );
+    assert!(status("train visual-bc").ends_with("Reused"), "{stages:?}");
+    assert!(status("train htm").ends_with("Reused"), "{stages:?}");
+    assert!(model.exists() && bc_cell.exists());
+    assert!(!run.visual_bc_model().exists() && !run.htm_model().exists());
+    // The rebuilt ELAST checkpoint has the settings id of the old one: the
+    // pair's other cells stay.
+    assert_eq!(mtime(&cell), c1);
+    assert!(finished(&grid, "block-s", 0).unwrap());
     std::fs::remove_file(provenance::record_file(&run.visual_bc_model())).unwrap();
     assert!(!finished(&grid, "block-s", 0).unwrap(), "a model record");
     // No temporary files were left behind anywhere.

@@ -59,6 +59,10 @@ pub struct Args {
     /// grid runs on it alone, filed under its name and hash.
     #[arg(long)]
     layout: Option<PathBuf>,
+    /// Print what the run would collect, train and evaluate, and why, for
+    /// every (env, seed) pair of the share, and do none of it.
+    #[arg(long)]
+    dry_run: bool,
 }
 
 pub fn run(a: &Args) -> Result<()> {
@@ -101,7 +105,30 @@ pub fn run(a: &Args) -> Result<()> {
         shard,
         layout: a.layout.clone(),
     };
-    run_grid(&grid)
+    match a.dry_run {
+        true => dry_run(&grid),
+        false => run_grid(&grid),
+    }
+}
+
+/// Prints what resuming each pair of the grid's share would do.
+fn dry_run(grid: &Grid) -> Result<()> {
+    for (env, seed) in grid.share() {
+        let lines = elast_runner::resume::pending(grid, env, seed)?;
+        let run = grid.run(env, seed)?;
+        match lines.is_empty() {
+            true => println!("{env} seed {seed}: done ({})", run.dir().display()),
+            false => println!(
+                "{env} seed {seed}: {} to do ({})",
+                lines.len(),
+                run.dir().display()
+            ),
+        }
+        for line in lines {
+            println!("  {line}");
+        }
+    }
+    Ok(())
 }
 
 /// Runs the grid's share, draws the figures its runs lack, writes the report.
