@@ -42,8 +42,8 @@ struct Episode {
 
 #[pymethods]
 impl Agent {
-    /// The agent of `method` (elast, elast-paper, elast-rt, cpc-cem, cpc-bc,
-    /// htm, visual-bc, random, oracle) trained in `run_dir` (a folder of
+    /// The agent of `method` (elast, elast-paper, elast-rt, cpc-cem,
+    /// cpc-cem-ensemble, cpc-bc, htm, visual-bc, random, oracle) trained in `run_dir` (a folder of
     /// `elast reproduce`, or one with `model/model.safetensors` from
     /// `elast train --out RUN/model`). Random and the oracle need no model:
     /// name their world with `env` / `layout`.

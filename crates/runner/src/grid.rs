@@ -74,10 +74,35 @@ impl Grid {
         Ok(World::resolve(Some(env), self.layout.as_deref())?)
     }
 
+    /// The error unless the grid's shard and layout settings make sense.
+    pub fn validate(&self) -> Result<()> {
+        let (i, n) = self.shard;
+        if n == 0 || i >= n {
+            return Err(RunError::Invalid(format!(
+                "--shard {i}/{n}: need 0 <= i < n"
+            )));
+        }
+        if self.layout.is_some() && self.envs.len() != 1 {
+            return Err(RunError::Invalid(format!(
+                "--layout runs one world, the layout's; got {} envs ({})",
+                self.envs.len(),
+                self.envs.join(", ")
+            )));
+        }
+        Ok(())
+    }
+
+    /// Whether `world` has contexts (block-param, planar-robot): their
+    /// datasets take `contexts`, and Visual-BC borrows ELAST's context
+    /// autoencoder there.
+    pub fn has_contexts(&self, world: &World) -> Result<bool> {
+        Ok(world.make(elast_sim::DEFAULT_RESOLUTION)?.context_dim() > 0)
+    }
+
     /// The size of the grid's datasets of `world` (`contexts` only where
     /// the world has contexts).
     pub fn size(&self, world: &World) -> Result<SizeRequest> {
-        let context_env = world.make(elast_sim::DEFAULT_RESOLUTION)?.context_dim() > 0;
+        let context_env = self.has_contexts(world)?;
         Ok(SizeRequest {
             quick: self.quick,
             episodes: self.episodes,
@@ -168,19 +193,7 @@ pub const TRAIN_LOG: &str = "train.log";
 /// Runs the grid's share: data, models, every cell. Already finished stages
 /// are found and not redone.
 pub fn reproduce(grid: &Grid, on: &dyn Fn(Event)) -> Result<()> {
-    let (i, n) = grid.shard;
-    if n == 0 || i >= n {
-        return Err(RunError::Invalid(format!(
-            "--shard {i}/{n}: need 0 <= i < n"
-        )));
-    }
-    if grid.layout.is_some() && grid.envs.len() != 1 {
-        return Err(RunError::Invalid(format!(
-            "--layout runs one world, the layout's; got {} envs ({})",
-            grid.envs.len(),
-            grid.envs.join(", ")
-        )));
-    }
+    grid.validate()?;
     for path in elast_sim::io::remove_stale_temps(grid.out.dir()) {
         on(Event::StaleTemp { path: &path });
     }
@@ -221,7 +234,7 @@ pub fn reproduce(grid: &Grid, on: &dyn Fn(Event)) -> Result<()> {
         let data_id = provenance::id_of(&data)?;
         // Training's per-epoch lines go to the run's log, not the terminal.
         elast_learn::set_log(Some(run.dir().join(TRAIN_LOG)));
-        let plan = grid.train_plan(world.name(), &run, (&data, &data_id), seed, Progress::Bars);
+        let plan = grid.train_plan(env, &run, (&data, &data_id), seed, Progress::Bars);
         for s in Stage::needed_by(&grid.methods) {
             let (model, status) = match stage_need(grid, env, &plan, s)? {
                 Some(_) => s.ensure(&plan)?,

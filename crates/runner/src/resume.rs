@@ -2,37 +2,44 @@
 //! the records alone.
 //!
 //! A stage runs when its record differs from the one this run would write
-//! (or has none). A stage whose record matches but whose artifact is gone
-//! (checkpoints and datasets are not committed: a clean clone of a
+//! (or there is none). A stage whose record matches but whose artifact is
+//! gone (checkpoints and datasets are not committed: a clean clone of a
 //! finished grid has their records only) runs only when something still to
 //! do reads its bytes: a cell of a method that acts with it, the health
 //! report, or another stage that trains from it. So a grid resumed on a
 //! clean clone trains nothing when every cell is current, and a new or
-//! stale cell trains only the model it needs.
+//! stale cell trains only the model it acts with.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use crate::Result;
 use crate::data::collect_plan;
 use crate::evaluate::cell_record;
 use crate::grid::{Grid, health_record};
-use crate::layout::suite_file;
+use crate::layout::{RunLayout, suite_file};
 use crate::method::{Stage, TrainPlan};
-use crate::provenance::{self, Status};
+use crate::provenance::{self, Record, Status};
 
 /// Why something must be done, for people (`None`: nothing to do).
 pub type Why = Option<String>;
 
+/// A cell still to evaluate: `eval <suite> <method>`, and why.
+struct PendingCell {
+    label: String,
+    why: String,
+}
+
 /// The cells of the pair acting with the model at `artifact` (`None`: the
-/// methods without one) that are not current, and why; all of them, or
-/// the first only.
+/// methods without one) that are not current; all of them, or the first
+/// only. With `renewed`, every such cell is listed: its model is made anew
+/// with a new record, which no cell was made from.
 fn pending_cells(
     grid: &Grid,
-    env: &str,
-    seed: u64,
+    (env, seed): (&str, u64),
     artifact: Option<&Path>,
     all: bool,
-) -> Result<Vec<String>> {
+    renewed: bool,
+) -> Result<Vec<PendingCell>> {
     let world = grid.world(env)?;
     let run = grid.run(env, seed)?;
     let mut pending = Vec::new();
@@ -46,16 +53,25 @@ fn pending_cells(
             if model.as_deref() != artifact {
                 continue;
             }
-            let (cell, record) = cell_record(
-                &run,
-                (&suite, &file),
-                method,
-                model.as_deref(),
-                seed,
-                &world,
-            )?;
-            if let Some(why) = not_current(&provenance::check(&cell, &record)) {
-                pending.push(format!("cell {} {method} {why}", id.name()));
+            let why = match renewed {
+                true => Some("its model is trained anew".to_string()),
+                false => {
+                    let (cell, record) = cell_record(
+                        &run,
+                        (&suite, &file),
+                        method,
+                        model.as_deref(),
+                        seed,
+                        &world,
+                    )?;
+                    not_current(&provenance::check(&cell, &record))
+                }
+            };
+            if let Some(why) = why {
+                pending.push(PendingCell {
+                    label: format!("eval {} {method}", id.name()),
+                    why,
+                });
                 if !all {
                     return Ok(pending);
                 }
@@ -65,159 +81,148 @@ fn pending_cells(
     Ok(pending)
 }
 
-/// The first cell of the pair acting with the model at `artifact` (or with
-/// no model, for `None`) that is not current, and why.
-pub fn pending_cell(grid: &Grid, env: &str, seed: u64, artifact: Option<&Path>) -> Result<Why> {
-    Ok(pending_cells(grid, env, seed, artifact, false)?
-        .into_iter()
-        .next())
-}
-
-/// The health report's reason to be made again, if it has one (only for
-/// the ELAST stage's checkpoint).
+/// The health report's reason to be made again, if it has one (of the
+/// ELAST stage's checkpoint `model`, whose record is current).
 pub fn pending_health(grid: &Grid, env: &str, model: &Path) -> Result<Why> {
     let (health, record, _, _) = health_record(grid, env, model)?;
-    Ok(not_current(&provenance::check(&health, &record)).map(|w| format!("health report {w}")))
+    Ok(not_current(&provenance::check(&health, &record)))
 }
 
 /// Whether `stage` must run now, and why: its record is not the one the
 /// run writes, or its artifact is gone and a cell, the health report or a
-/// later stage still to be made reads it. Called in training order, after
-/// the stages before it ran (their records are this run's).
+/// later stage still to be made reads it. The records of the stages
+/// before it must be current (this run's): Visual-BC's record names
+/// ELAST's.
 pub fn stage_need(grid: &Grid, env: &str, plan: &TrainPlan, stage: Stage) -> Result<Why> {
     let (model, record) = stage.model_record(plan)?;
-    if let Some(why) = not_current(&provenance::check_record(&model, &record)) {
+    if let Some(why) = not_current(&record_status(&model, &record)) {
         return Ok(Some(why));
     }
     if model.exists() {
         return Ok(None);
     }
-    let gone = |why: String| Some(format!("its checkpoint is gone and {why} reads it"));
-    if let Some(why) = pending_cell(grid, env, plan.seed, Some(&model))? {
-        return Ok(gone(why));
+    let needed_by = |what: String| Some(format!("missing; needed by {what}"));
+    if let Some(cell) = pending_cells(grid, (env, plan.seed), Some(&model), false, false)?
+        .into_iter()
+        .next()
+    {
+        return Ok(needed_by(format!("{} ({})", cell.label, cell.why)));
     }
     if stage != Stage::Elast {
         return Ok(None);
     }
     if let Some(why) = pending_health(grid, env, &model)? {
-        return Ok(gone(why));
+        return Ok(needed_by(format!("inspect ({why})")));
     }
     // On context envs Visual-BC trains from ELAST's context autoencoder.
-    let lends = grid
-        .world(env)?
-        .make(elast_sim::DEFAULT_RESOLUTION)?
-        .context_dim()
-        > 0;
     let later = Stage::needed_by(&grid.methods);
-    if lends
+    if grid.has_contexts(&grid.world(env)?)?
         && later.contains(&Stage::VisualBc)
         && stage_need(grid, env, plan, Stage::VisualBc)?.is_some()
     {
-        return Ok(gone("Visual-BC's training".into()));
+        return Ok(needed_by(Stage::VisualBc.label().to_string()));
     }
     Ok(None)
 }
 
+/// The pair's dataset, the record its collection writes, and whether that
+/// record is current.
+fn data_of(grid: &Grid, env: &str, seed: u64) -> Result<(PathBuf, Record, Status)> {
+    let world = grid.world(env)?;
+    let data = grid.run(env, seed)?.data();
+    let (_, collect) = collect_plan(&world, seed, &grid.size(&world)?)?;
+    let status = record_status(&data, &collect);
+    Ok((data, collect, status))
+}
+
 /// Whether the pair's dataset must be collected now, and why: its record
 /// is not this run's, or the file is gone and a stage must train or the
-/// health report be made.
+/// health report be made (they read it).
 pub fn data_need(grid: &Grid, env: &str, seed: u64) -> Result<Why> {
-    let world = grid.world(env)?;
-    let run = grid.run(env, seed)?;
-    let data = run.data();
-    let (_, collect) = collect_plan(&world, seed, &grid.size(&world)?)?;
-    if let Some(why) = not_current(&provenance::check_record(&data, &collect)) {
+    let (data, _, status) = data_of(grid, env, seed)?;
+    if let Some(why) = not_current(&status) {
         return Ok(Some(why));
     }
     if data.exists() {
         return Ok(None);
     }
-    let data_id = provenance::id_of(&data)?;
-    let plan = grid.train_plan(
-        world.name(),
-        &run,
-        (&data, &data_id),
-        seed,
-        elast_learn::Progress::Quiet,
-    );
+    let (run, data_id) = (grid.run(env, seed)?, provenance::id_of(&data)?);
+    let plan = quiet_plan(grid, env, &run, (&data, &data_id), seed);
     for s in Stage::needed_by(&grid.methods) {
-        if let Some(why) = stage_need(grid, env, &plan, s)? {
-            return Ok(Some(format!(
-                "it is gone and {} must run ({why})",
-                s.label()
-            )));
+        if stage_need(grid, env, &plan, s)?.is_some() {
+            return Ok(Some(format!("missing; needed by {}", s.label())));
         }
         if s == Stage::Elast {
             // The report reads the dataset too (its held-out episodes).
             let (model, _) = s.model_record(&plan)?;
-            if let Some(why) = pending_health(grid, env, &model)? {
-                return Ok(Some(format!("it is gone and the {why}")));
+            if pending_health(grid, env, &model)?.is_some() {
+                return Ok(Some("missing; needed by inspect".into()));
             }
         }
     }
     Ok(None)
 }
 
-/// The reason in a status that is not `Reused`.
-fn not_current(status: &Status) -> Why {
-    match status {
-        Status::Reused => None,
-        Status::Made => Some("is not made yet".into()),
-        Status::Redone(why) => Some(format!("is out of date: {why}")),
-    }
-}
-
 /// What resuming the pair would do, a line each, in order, without doing
-/// it (`elast reproduce --dry-run`). Past a stage whose record changes
-/// (which changes the records of everything made from it), the lines stop
-/// with what follows from it.
+/// it (`elast reproduce --dry-run`; like a run, it generates the env's
+/// test suites where they are missing). A model trained with a new record
+/// (new settings or data) renews everything made from it: Visual-BC's
+/// training on ELAST's, every cell acting with it, its health report.
 pub fn pending(grid: &Grid, env: &str, seed: u64) -> Result<Vec<String>> {
-    let world = grid.world(env)?;
     let run = grid.run(env, seed)?;
-    let data = run.data();
-    let (_, collect) = collect_plan(&world, seed, &grid.size(&world)?)?;
+    let stages = Stage::needed_by(&grid.methods);
     let mut lines = Vec::new();
+    // The artifacts made anew with a new record.
+    let mut renewed: Vec<PathBuf> = Vec::new();
+    let (data, _, data_status) = data_of(grid, env, seed)?;
     if let Some(why) = data_need(grid, env, seed)? {
-        lines.push(format!("collect: the dataset {why}"));
+        lines.push(format!("collect: {why}"));
     }
-    if !provenance::check_record(&data, &collect).reused() {
-        lines.push("then every model and cell of the pair, made from the new dataset".into());
-        return Ok(lines);
-    }
-    let data_id = provenance::id_of(&data)?;
-    let plan = grid.train_plan(
-        world.name(),
-        &run,
-        (&data, &data_id),
-        seed,
-        elast_learn::Progress::Quiet,
-    );
-    for s in Stage::needed_by(&grid.methods) {
-        let (model, record) = s.model_record(&plan)?;
-        if let Some(why) = stage_need(grid, env, &plan, s)? {
-            lines.push(format!("{}: the model {why}", s.label()));
-            if !provenance::check_record(&model, &record).reused() {
-                lines.push(format!(
-                    "then every stage and cell made from {}",
-                    model.display()
-                ));
-                return Ok(lines);
-            }
-        }
-        if s == Stage::Elast {
-            // A rebuilt checkpoint whose bytes differ gets its own report.
-            let why = match stage_need(grid, env, &plan, s)? {
-                Some(_) => {
-                    Some("health report, if the rebuilt checkpoint's bytes differ".to_string())
+    if data_status.reused() {
+        let data_id = provenance::id_of(&data)?;
+        let plan = quiet_plan(grid, env, &run, (&data, &data_id), seed);
+        for &s in &stages {
+            let model = s.artifact(&run);
+            // Visual-BC's record names ELAST's, which changes.
+            let from_renewed =
+                s == Stage::VisualBc && renewed.contains(&Stage::Elast.artifact(&run));
+            let need = match from_renewed {
+                true => Some("its input, the ELAST model, is trained anew".to_string()),
+                false => stage_need(grid, env, &plan, s)?,
+            };
+            if let Some(why) = &need {
+                lines.push(format!("{}: {why}", s.label()));
+                let (_, record) = s.model_record(&plan)?;
+                if from_renewed || !record_status(&model, &record).reused() {
+                    renewed.push(model.clone());
                 }
-                None => pending_health(grid, env, &model)?,
+            }
+            if s != Stage::Elast {
+                continue;
+            }
+            // A rebuilt checkpoint whose bytes differ gets its own report.
+            let why = match (renewed.contains(&model), pending_health(grid, env, &model)?) {
+                (true, _) => Some("its model is trained anew".to_string()),
+                (false, Some(why)) => Some(why),
+                (false, None) if need.is_some() => {
+                    Some("made again if the rebuilt checkpoint's bytes differ".to_string())
+                }
+                (false, None) => None,
             };
             if let Some(why) = why {
-                lines.push(format!("inspect: the {why}"));
+                lines.push(format!("inspect: {why}"));
             }
         }
+    } else {
+        for &s in &stages {
+            lines.push(format!("{}: trained on the new dataset", s.label()));
+            renewed.push(s.artifact(&run));
+        }
+        if stages.contains(&Stage::Elast) {
+            lines.push("inspect: of the new model".into());
+        }
     }
-    let mut artifacts: Vec<Option<std::path::PathBuf>> = Vec::new();
+    let mut artifacts: Vec<Option<PathBuf>> = Vec::new();
     for m in &grid.methods {
         let file = m.model_file(&run);
         if !artifacts.contains(&file) {
@@ -225,9 +230,39 @@ pub fn pending(grid: &Grid, env: &str, seed: u64) -> Result<Vec<String>> {
         }
     }
     for artifact in &artifacts {
-        for why in pending_cells(grid, env, seed, artifact.as_deref(), true)? {
-            lines.push(format!("eval: {why}"));
+        let anew = artifact.as_ref().is_some_and(|a| renewed.contains(a));
+        for cell in pending_cells(grid, (env, seed), artifact.as_deref(), true, anew)? {
+            lines.push(format!("{}: {}", cell.label, cell.why));
         }
     }
     Ok(lines)
+}
+
+/// A plan of the grid for reading records (no progress shown).
+fn quiet_plan<'a>(
+    grid: &Grid,
+    env: &'a str,
+    run: &'a RunLayout,
+    data: (&'a Path, &'a str),
+    seed: u64,
+) -> TrainPlan<'a> {
+    grid.train_plan(env, run, data, seed, elast_learn::Progress::Quiet)
+}
+
+/// How the record of `artifact` stands against `expected`, whether or not
+/// the artifact is there; `Made` when neither the artifact nor a record is.
+fn record_status(artifact: &Path, expected: &Record) -> Status {
+    if !artifact.exists() && !provenance::record_file(artifact).exists() {
+        return Status::Made;
+    }
+    provenance::check_record(artifact, expected)
+}
+
+/// The reason in a status that is not `Reused`.
+fn not_current(status: &Status) -> Why {
+    match status {
+        Status::Reused => None,
+        Status::Made => Some("not made yet".into()),
+        Status::Redone(why) => Some(format!("out of date: {why}")),
+    }
 }

@@ -292,8 +292,11 @@ fn quick_grid_produces_records_table_and_resumes() {
     let random_cell = run.cell("block-s-hard", Method::Random);
     std::fs::remove_file(&random_cell).unwrap();
     let pending = elast_runner::resume::pending(&grid, "block-s", 0).unwrap();
-    assert_eq!(pending.len(), 1, "{pending:?}");
-    assert!(pending[0].contains("block-s-hard random"), "{pending:?}");
+    assert_eq!(
+        pending,
+        ["eval block-s-hard random: not made yet"],
+        "{pending:?}"
+    );
     let stages = stages_of(&grid);
     assert!(stages.iter().all(|s| s.ends_with("Reused")), "{stages:?}");
     assert!(random_cell.exists() && !run.data().exists() && !model.exists());
@@ -302,18 +305,17 @@ fn quick_grid_produces_records_table_and_resumes() {
     let bc_cell = run.cell("block-s-hard", Method::CpcBc);
     std::fs::remove_file(&bc_cell).unwrap();
     let pending = elast_runner::resume::pending(&grid, "block-s", 0).unwrap();
-    let first = |prefix: &str| pending.iter().any(|l| l.starts_with(prefix));
+    let has = |prefix: &str| pending.iter().any(|l| l.starts_with(prefix));
     assert!(
-        first("collect:")
-            && first("train:")
-            && first("inspect:")
-            && first("eval: cell block-s-hard cpc-bc"),
+        has("collect: missing; needed by train")
+            && has("train: missing; needed by eval block-s-hard cpc-bc (not made yet)")
+            && has("inspect:")
+            && has("eval block-s-hard cpc-bc: not made yet"),
         "{pending:?}"
     );
-    assert!(
-        !first("train visual-bc") && !first("train htm"),
-        "{pending:?}"
-    );
+    assert!(!has("train visual-bc") && !has("train htm"), "{pending:?}");
+    assert_eq!(pending.len(), 4, "{pending:?}");
+    let bytes_before = provenance::content_id_of(&model).unwrap();
     let stages = stages_of(&grid);
     let status = |label: &str| {
         stages
@@ -324,13 +326,12 @@ fn quick_grid_produces_records_table_and_resumes() {
     };
     assert!(status("collect").ends_with("Made"), "{stages:?}");
     assert!(status("train").ends_with("Made"), "{stages:?}");
-    // Made again where the rebuilt bytes differ (training on several
-    // threads), else reused; never missing.
+    // The report is made again exactly when the rebuilt bytes differ
+    // (training on several threads need not repeat them).
+    let rebuilt_differs = provenance::content_id_of(&model).unwrap() != bytes_before;
     let inspect = status("inspect");
-    assert!(
-        inspect.contains("Redone") || inspect.ends_with("Reused"),
-        "{stages:?}"
-    );
+    assert_eq!(inspect.contains("Redone"), rebuilt_differs, "{stages:?}");
+    assert_eq!(inspect.ends_with("Reused"), !rebuilt_differs, "{stages:?}");
     assert!(status("train visual-bc").ends_with("Reused"), "{stages:?}");
     assert!(status("train htm").ends_with("Reused"), "{stages:?}");
     assert!(model.exists() && bc_cell.exists());

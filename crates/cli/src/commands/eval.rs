@@ -23,8 +23,8 @@ pub struct Args {
     /// it, every suite of the env.
     #[arg(long)]
     level: Option<String>,
-    /// elast, elast-paper, elast-rt, cpc-cem, cpc-bc, htm, visual-bc, random or
-    /// oracle.
+    /// elast, elast-paper, elast-rt, cpc-cem, cpc-cem-ensemble, cpc-bc, htm,
+    /// visual-bc, random or oracle.
     #[arg(long, default_value = "elast")]
     method: Method,
     /// Run folder holding model/model.safetensors (from `elast reproduce` or

@@ -23,7 +23,8 @@ pub struct Args {
     /// elast,cpc-cem,cpc-bc,htm,visual-bc,random,oracle; also known:
     /// elast-paper, ELAST with the paper's Table 4 settings unchanged;
     /// elast-rt, ELAST with real-time replanning, each replan re-rooting
-    /// the previous tree).
+    /// the previous tree; cpc-cem-ensemble, CPC-CEM's CEM on ELAST's
+    /// dynamics ensemble instead of h_f).
     #[arg(long, value_delimiter = ',')]
     methods: Option<Vec<Method>>,
     /// Seeds, comma-separated: each is an independent run (data, training).
@@ -113,6 +114,7 @@ pub fn run(a: &Args) -> Result<()> {
 
 /// Prints what resuming each pair of the grid's share would do.
 fn dry_run(grid: &Grid) -> Result<()> {
+    grid.validate()?;
     for (env, seed) in grid.share() {
         let lines = elast_runner::resume::pending(grid, env, seed)?;
         let run = grid.run(env, seed)?;

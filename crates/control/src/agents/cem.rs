@@ -15,6 +15,7 @@ pub struct CemAgent<E, M> {
     goal: Vec<f32>,
     warm: Option<Vec<f32>>,
     seed: u64,
+    name: String,
 }
 
 impl<E: Encoder, M: LatentModel> CemAgent<E, M> {
@@ -26,13 +27,21 @@ impl<E: Encoder, M: LatentModel> CemAgent<E, M> {
             goal: Vec::new(),
             warm: None,
             seed: 0,
+            name: "cpc-cem".to_string(),
         }
+    }
+
+    /// The agent under another name (a variant of the baseline, e.g. on
+    /// another forward model), as its episode records name it.
+    pub fn named(mut self, name: &str) -> Self {
+        self.name = name.to_string();
+        self
     }
 }
 
 impl<E: Encoder, M: LatentModel> Agent for CemAgent<E, M> {
     fn name(&self) -> &str {
-        "cpc-cem"
+        &self.name
     }
     fn begin(&mut self, setup: &EpisodeSetup) -> Result<(), AgentError> {
         self.goal = encode_goal(&mut self.encoder, setup)?;

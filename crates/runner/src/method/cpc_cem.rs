@@ -1,11 +1,14 @@
 //! CPC-CEM (paper A.4.1): CEM over action sequences with the forward model
 //! `h_f` of Eq. 1 in the learned embedding, first action executed,
-//! replanned every step. It runs on the ELAST checkpoint.
+//! replanned every step. It runs on the ELAST checkpoint. Beside it,
+//! `cpc-cem-ensemble` runs the same CEM on the mean of ELAST's dynamics
+//! ensemble instead of `h_f` (README, "Design choices").
 
 use elast_control::Agent;
 use elast_control::agents::CemAgent;
 use elast_plan::{CemConfig, LatentModel, ModelError, ModelResult, ModelThresholds};
 
+use super::Method;
 use super::elast::{Shared, shared};
 use crate::Result;
 
@@ -56,4 +59,13 @@ pub fn agent(bytes: &[u8]) -> Result<Box<dyn Agent>> {
         ForwardModel(m),
         CemConfig::default(),
     )))
+}
+
+/// The same CEM on the mean of the checkpoint's dynamics ensemble (the
+/// ELAST model as a [`LatentModel`]) instead of `h_f`.
+pub fn ensemble_agent(bytes: &[u8]) -> Result<Box<dyn Agent>> {
+    let m = shared(bytes)?;
+    Ok(Box::new(
+        CemAgent::new(m.clone(), m, CemConfig::default()).named(Method::CpcCemEnsemble.name()),
+    ))
 }

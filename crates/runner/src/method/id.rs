@@ -19,6 +19,10 @@ pub enum Method {
     /// Table 1 row; beyond the paper.
     ElastRt,
     CpcCem,
+    /// CPC-CEM's CEM on the mean of ELAST's dynamics ensemble instead of
+    /// `h_f` (the paper does not say which latent model its CEM rolls
+    /// out). Not a Table 1 row; for comparison.
+    CpcCemEnsemble,
     CpcBc,
     Htm,
     VisualBc,
@@ -40,7 +44,7 @@ impl Method {
     ];
 
     /// The methods the runner knows besides Table 1's.
-    pub const EXTRA: [Method; 2] = [Method::ElastPaper, Method::ElastRt];
+    pub const EXTRA: [Method; 3] = [Method::ElastPaper, Method::ElastRt, Method::CpcCemEnsemble];
 
     /// Every method the runner knows.
     pub fn all() -> impl Iterator<Item = Method> {
@@ -53,6 +57,7 @@ impl Method {
             Method::ElastPaper => "elast-paper",
             Method::ElastRt => "elast-rt",
             Method::CpcCem => "cpc-cem",
+            Method::CpcCemEnsemble => "cpc-cem-ensemble",
             Method::CpcBc => "cpc-bc",
             Method::Htm => "htm",
             Method::VisualBc => "visual-bc",
@@ -70,7 +75,12 @@ impl Method {
     pub fn uses_elast_model(self) -> bool {
         matches!(
             self,
-            Method::Elast | Method::ElastPaper | Method::ElastRt | Method::CpcCem | Method::CpcBc
+            Method::Elast
+                | Method::ElastPaper
+                | Method::ElastRt
+                | Method::CpcCem
+                | Method::CpcCemEnsemble
+                | Method::CpcBc
         )
     }
 }
@@ -101,5 +111,25 @@ impl FromStr for Method {
                     .collect::<Vec<_>>()
                     .join(", "),
             })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every method is parsed back from the name its records and tables
+    /// write, and no two share a name; an unknown name lists the known.
+    #[test]
+    fn every_method_name_parses_back_to_its_method() {
+        let mut names = std::collections::BTreeSet::new();
+        for m in Method::all() {
+            assert_eq!(m.name().parse::<Method>(), Ok(m));
+            assert!(names.insert(m.name()), "two methods named {}", m.name());
+            let json = serde_json::to_string(&m).expect("serializes");
+            assert_eq!(json, format!("\"{}\"", m.name()), "serde's name");
+        }
+        let err = "cpc-cem-ens".parse::<Method>().expect_err("unknown");
+        assert!(err.known.contains("cpc-cem-ensemble"), "{err}");
     }
 }

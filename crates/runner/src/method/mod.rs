@@ -32,7 +32,7 @@ impl Method {
     pub fn paper_row(self) -> Option<[(f64, f64); 6]> {
         match self {
             Method::Elast | Method::ElastPaper | Method::ElastRt => Some(elast::PAPER),
-            Method::CpcCem => Some(cpc_cem::PAPER),
+            Method::CpcCem | Method::CpcCemEnsemble => Some(cpc_cem::PAPER),
             Method::CpcBc => Some(cpc_bc::PAPER),
             Method::Htm => Some(htm::PAPER),
             Method::VisualBc => Some(visual_bc::PAPER),
@@ -48,6 +48,7 @@ impl Method {
             | Method::ElastPaper
             | Method::ElastRt
             | Method::CpcCem
+            | Method::CpcCemEnsemble
             | Method::CpcBc => Some(run.elast_model()),
             Method::VisualBc => Some(run.visual_bc_model()),
             Method::Htm => Some(run.htm_model()),
@@ -79,6 +80,7 @@ impl Method {
                 self.elast_variant().unwrap_or(elast::Variant::Tuned),
             )),
             Method::CpcCem => cpc_cem::agent(bytes()?)?,
+            Method::CpcCemEnsemble => cpc_cem::ensemble_agent(bytes()?)?,
             Method::CpcBc => cpc_bc::agent(bytes()?)?,
             Method::VisualBc => visual_bc::agent(bytes()?)?,
             Method::Htm => htm::agent(bytes()?)?,
@@ -220,6 +222,15 @@ impl Stage {
             Stage::Elast => "train",
             Stage::VisualBc => "train visual-bc",
             Stage::Htm => "train htm",
+        }
+    }
+
+    /// The stage's artifact in run folder `run`.
+    pub fn artifact(self, run: &RunLayout) -> PathBuf {
+        match self {
+            Stage::Elast => run.elast_model(),
+            Stage::VisualBc => run.visual_bc_model(),
+            Stage::Htm => run.htm_model(),
         }
     }
 
