@@ -266,3 +266,98 @@ fn not_current(status: &Status) -> Why {
         Status::Redone(why) => Some(format!("out of date: {why}")),
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::io::{write_file, write_json};
+    use crate::method::Method;
+    use crate::{Results, RunError};
+
+    /// Writes the records a finished pair of `grid` keeps on a clean clone
+    /// (dataset, ELAST and Visual-BC models: records only; the health
+    /// report: file and record), and no cell. Returns the pair's folder.
+    fn clean_clone(grid: &Grid, env: &str) -> std::result::Result<RunLayout, RunError> {
+        let world = grid.world(env)?;
+        let run = grid.run(env, 0)?;
+        let (_, collect) = collect_plan(&world, 0, &grid.size(&world)?)?;
+        write_json(&provenance::record_file(&run.data()), &collect)?;
+        let (data, data_id) = (run.data(), provenance::id_of(&run.data())?);
+        let plan = quiet_plan(grid, env, &run, (&data, &data_id), 0);
+        for s in [Stage::Elast, Stage::VisualBc] {
+            let (model, record) = s.model_record(&plan)?;
+            write_json(&provenance::record_file(&model), &record)?;
+        }
+        let (health, record, _, _) = health_record(grid, env, &run.elast_model())?;
+        write_file(&health, b"{}")?;
+        write_json(&provenance::record_file(&health), &record)?;
+        Ok(run)
+    }
+
+    /// Visual-BC borrows ELAST's context autoencoder on a context env, so
+    /// a Visual-BC cell still to do there needs the ELAST checkpoint
+    /// rebuilt first; on block-s it does not.
+    #[test]
+    fn visual_bc_to_train_needs_elast_only_on_context_envs() {
+        let out = std::env::temp_dir().join(format!("elast-resume-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&out);
+        for (env, lends) in [("planar-robot", true), ("block-s", false)] {
+            let grid = Grid {
+                envs: vec![env.into()],
+                seeds: vec![0],
+                methods: vec![Method::VisualBc],
+                quick: true,
+                episodes: None,
+                contexts: None,
+                cases: 2,
+                precision: None,
+                out: Results::new(&out),
+                shard: (0, 1),
+                layout: None,
+            };
+            let run = clean_clone(&grid, env).expect("records written");
+            let data = run.data();
+            let data_id = provenance::id_of(&data).expect("data record");
+            let plan = quiet_plan(&grid, env, &run, (&data, &data_id), 0);
+            let bc = stage_need(&grid, env, &plan, Stage::VisualBc).expect("reads");
+            assert!(
+                bc.as_deref()
+                    .is_some_and(|w| w.starts_with("missing; needed by eval")),
+                "{env}: {bc:?}"
+            );
+            let elast = stage_need(&grid, env, &plan, Stage::Elast).expect("reads");
+            match lends {
+                true => assert_eq!(
+                    elast.as_deref(),
+                    Some("missing; needed by train visual-bc"),
+                    "{env}"
+                ),
+                false => assert_eq!(elast, None, "{env}"),
+            }
+            let data = data_need(&grid, env, 0).expect("reads");
+            // The first stage to train reads the dataset.
+            let first = if lends { "train" } else { "train visual-bc" };
+            assert_eq!(data, Some(format!("missing; needed by {first}")), "{env}");
+            // With Visual-BC's cells current, nothing needs either model.
+            for (k, id) in grid.suite_ids(env).expect("ids").into_iter().enumerate() {
+                let suite = grid.suite(env, k).expect("suite").expect("generated");
+                let file = suite_file(&grid.out.testcases(), &id.name());
+                let model = run.visual_bc_model();
+                let world = grid.world(env).expect("world");
+                let (cell, record) = cell_record(
+                    &run,
+                    (&suite, &file),
+                    Method::VisualBc,
+                    Some(&model),
+                    0,
+                    &world,
+                )
+                .expect("record");
+                write_file(&cell, b"{}").expect("cell");
+                write_json(&provenance::record_file(&cell), &record).expect("cell record");
+            }
+            assert_eq!(pending(&grid, env, 0).expect("reads"), Vec::<String>::new());
+        }
+        let _ = std::fs::remove_dir_all(&out);
+    }
+}
