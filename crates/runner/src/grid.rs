@@ -15,7 +15,7 @@ use elast_sim::testcases::TestSuite;
 use crate::data::{SizeRequest, ensure_data};
 use crate::evaluate::ensure_cell;
 use crate::inspect::{HEALTH_FILE, held_out_seed, inspect, side_probe_level};
-use crate::io::read_json;
+use crate::io::{read_json, sorted_entries};
 use crate::layout::{Results, RunLayout, suite_file};
 use crate::method::{Method, Stage, TrainPlan};
 use crate::provenance::{self, Record, Status};
@@ -394,16 +394,6 @@ pub struct Skipped {
 /// cell, or one whose seed or suite disagrees with its folder. One bad file
 /// never hides the others.
 pub fn load_cells(out: &Results) -> (Vec<CellResult>, Vec<Skipped>) {
-    let list = |dir: &std::path::Path| -> Vec<std::path::PathBuf> {
-        let mut v: Vec<_> = std::fs::read_dir(dir)
-            .into_iter()
-            .flatten()
-            .flatten()
-            .map(|e| e.path())
-            .collect();
-        v.sort();
-        v
-    };
     let (mut cells, mut skipped) = (Vec::new(), Vec::new());
     let mut skip = |path: &std::path::Path, reason: String| {
         skipped.push(Skipped {
@@ -412,8 +402,8 @@ pub fn load_cells(out: &Results) -> (Vec<CellResult>, Vec<Skipped>) {
         })
     };
     let mut suite_hashes = SuiteHashes::default();
-    for env in list(&out.runs()) {
-        for seed_dir in list(&env) {
+    for env in sorted_entries(&out.runs()) {
+        for seed_dir in sorted_entries(&env) {
             let name = seed_dir.file_name().and_then(|n| n.to_str()).unwrap_or("");
             let Some(seed) = name
                 .strip_prefix("seed")
@@ -422,9 +412,9 @@ pub fn load_cells(out: &Results) -> (Vec<CellResult>, Vec<Skipped>) {
                 skip(&seed_dir, "not a seed<N> run folder".into());
                 continue;
             };
-            for suite in list(&seed_dir.join("eval")) {
+            for suite in sorted_entries(&seed_dir.join("eval")) {
                 let suite_name = suite.file_name().and_then(|n| n.to_str()).unwrap_or("");
-                for path in list(&suite)
+                for path in sorted_entries(&suite)
                     .into_iter()
                     .filter(|p| p.extension().is_some_and(|e| e == "json"))
                     .filter(|p| !provenance::is_record_file(p))

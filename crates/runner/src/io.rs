@@ -1,6 +1,7 @@
-//! Writing the runner's JSON records atomically, and the timing beside a model.
+//! Writing the runner's JSON records atomically, the timing beside a model,
+//! and listing a results folder.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use serde::{Deserialize, Serialize};
@@ -58,4 +59,18 @@ pub fn train_seconds(model: &Path) -> Option<f64> {
     read_json::<Timing>(&crate::layout::timing_file(dir))
         .ok()
         .map(|t| t.train_seconds)
+}
+
+/// The entries of `dir`, sorted by path; none where it cannot be read (a
+/// results folder that is not there yet has nothing to report). Sorting
+/// makes reports and their order independent of the file system's.
+pub fn sorted_entries(dir: &Path) -> Vec<PathBuf> {
+    let mut v: Vec<PathBuf> = std::fs::read_dir(dir)
+        .into_iter()
+        .flatten()
+        .flatten()
+        .map(|e| e.path())
+        .collect();
+    v.sort();
+    v
 }

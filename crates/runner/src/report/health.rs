@@ -6,25 +6,15 @@ use std::fmt::Write as _;
 use crate::inspect::{
     ContextProbe, GoalRegion, HEALTH_FILE, HealthMetrics, HealthReport, SideProbe,
 };
-use crate::io::read_json;
+use crate::io::{read_json, sorted_entries};
 use crate::layout::{Results, RunLayout};
 
 /// Every run's health report (`runs/<env>/seed<k>/model/health.json`), with
 /// its run's name; reports that cannot be read are left out.
 pub fn load_health(out: &Results) -> Vec<(String, HealthReport)> {
     let mut found = Vec::new();
-    let dirs = |p: &std::path::Path| -> Vec<std::path::PathBuf> {
-        let mut v: Vec<_> = std::fs::read_dir(p)
-            .into_iter()
-            .flatten()
-            .flatten()
-            .map(|e| e.path())
-            .collect();
-        v.sort();
-        v
-    };
-    for env in dirs(&out.runs()) {
-        for seed in dirs(&env) {
+    for env in sorted_entries(&out.runs()) {
+        for seed in sorted_entries(&env) {
             let path = RunLayout::new(&seed).elast_dir().join(HEALTH_FILE);
             if let Ok(report) = read_json::<HealthReport>(&path) {
                 let name = format!(
